@@ -1,0 +1,93 @@
+"""AngleTrajectory and the SPEC §3 CSV: round trips, resampling, and clear errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from zeno_session.errors import InputError
+from zeno_session.trajectory import (
+    COLUMNS,
+    AngleTrajectory,
+    arm_columns,
+    read_angles_csv,
+    write_angles_csv,
+)
+
+
+def _traj(n: int = 11, cols=COLUMNS) -> AngleTrajectory:
+    t = np.linspace(0, 1, n)
+    vals = np.stack([np.sin(t * (k + 1)) * 10 * (k + 1) for k in range(len(cols))], axis=1)
+    return AngleTrajectory(t, tuple(cols), vals, {"source": "unit"})
+
+
+def test_csv_round_trip_keeps_values_nan_and_meta(tmp_path):
+    tr = _traj()
+    tr.values[3, 2] = np.nan
+    p = tmp_path / "a.csv"
+    write_angles_csv(tr, p)
+    assert p.read_text().splitlines()[0] == "time_s," + ",".join(COLUMNS)
+    back = read_angles_csv(p)
+    assert back.columns == COLUMNS
+    np.testing.assert_allclose(back.time_s, tr.time_s, atol=1e-6)
+    np.testing.assert_allclose(back.values, tr.values, atol=1e-6, equal_nan=True)
+    assert math.isnan(back.values[3, 2])
+    assert back.meta == {"source": "unit"}
+
+
+def test_one_arm_file_and_arm_slicing(tmp_path):
+    tr = _traj(cols=arm_columns("left"))
+    p = tmp_path / "left.csv"
+    write_angles_csv(tr, p)
+    back = read_angles_csv(p)
+    assert back.arms == ("left",)
+    with pytest.raises(KeyError):
+        back.arm("right")
+    assert back.arm("left").columns == arm_columns("left")
+
+
+def test_resample_is_linear_and_does_not_bridge_nan():
+    t = np.array([0.0, 0.1, 0.2, 0.3])
+    v = np.array([[0.0], [10.0], [np.nan], [30.0]])
+    tr = AngleTrajectory(t, ("right_alpha",), v)
+    r = tr.resample(20.0)  # 0, .05, ..., .30
+    assert len(r) == 7
+    np.testing.assert_allclose(r.values[:3, 0], [0.0, 5.0, 10.0])
+    assert np.isnan(r.values[3:6, 0]).all()  # 0.15, 0.2, 0.25 touch the NaN sample
+    assert r.values[6, 0] == 30.0
+    assert r.meta["rate_hz"] == 20.0
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        ("", "empty file"),
+        ("a,b\n1,2\n", "header must start with 'time_s'"),
+        ("time_s,right_alpha\n0,1\n", "right arm is incomplete"),
+        ("time_s,right_alpha,right_beta,right_gamma,right_theta\n0,1,2,3,x\n", "not a number"),
+        ("time_s,right_alpha,right_beta,right_gamma,right_theta\n0,1,2,3\n", "4 fields, expected 5"),
+        ("time_s,right_alpha,right_beta,right_gamma,right_theta\n1,1,2,3,4\n0,1,2,3,4\n",
+         "not strictly increasing"),
+        ("time_s,elbow\n0,1\n", "unknown column"),
+    ],
+)
+def test_bad_csv_gives_input_error_naming_the_file(tmp_path, content, needle):
+    p = tmp_path / "bad.csv"
+    p.write_text(content)
+    with pytest.raises(InputError) as err:
+        read_angles_csv(p)
+    assert needle in str(err.value)
+    assert str(err.value).startswith(str(p))
+
+
+def test_binary_and_directory_inputs(tmp_path):
+    b = tmp_path / "bin.csv"
+    b.write_bytes(b"\x00\x01\x02garbage")
+    with pytest.raises(InputError, match="binary"):
+        read_angles_csv(b)
+    with pytest.raises(InputError, match="directory"):
+        read_angles_csv(tmp_path)
+    with pytest.raises(InputError, match="no such file"):
+        read_angles_csv(tmp_path / "nope.csv")

@@ -1,0 +1,112 @@
+"""Crash-safe file writes: a write either lands whole or not at all (SPEC §8).
+
+Every file the package writes goes through here: data goes to a temporary file in the
+same folder, is flushed and fsync'ed, then renamed over the target (atomic on POSIX), and
+the folder is fsync'ed so the rename survives a power cut.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some filesystems refuse fsync on folders; the rename is still atomic
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike[str], mode: str = "w", *, fsync: bool = True,
+                **kwargs: Any) -> Iterator[IO[Any]]:
+    """Open `path` for writing through a temporary file that replaces it on success only.
+
+    If the body raises, the temporary file is removed and `path` is left as it was.
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError("atomic_open supports modes 'w' and 'wb' only")
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if mode == "w":
+        kwargs.setdefault("encoding", "utf-8")
+        kwargs.setdefault("newline", "")
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, mode, **kwargs) as fh:
+            yield fh
+            fh.flush()
+            if fsync:
+                os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    if fsync:
+        _fsync_dir(target.parent)
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, fsync: bool = True) -> None:
+    """Write `data` to `path` atomically."""
+    with atomic_open(path, "wb", fsync=fsync) as fh:
+        fh.write(data)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str, *, fsync: bool = True) -> None:
+    """Write `text` (UTF-8) to `path` atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"), fsync=fsync)
+
+
+def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, fsync: bool = True) -> None:
+    """Write `obj` as indented JSON (NaN written as null) atomically."""
+    text = json.dumps(_nan_to_none(obj), indent=2, ensure_ascii=False, allow_nan=False)
+    atomic_write_text(path, text + "\n", fsync=fsync)
+
+
+def append_line(path: str | os.PathLike[str], line: str, *, fsync: bool = True) -> None:
+    """Append one line to an append-only log (events.jsonl); fsync'ed so it is durable.
+
+    A crash can at worst leave the last line incomplete; readers skip an unterminated
+    final line.
+    """
+    if "\n" in line:
+        raise ValueError("a log line must not contain a newline")
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with open(target, "a", encoding="utf-8") as fh:
+        fh.write(line + "\n")
+        fh.flush()
+        if fsync:
+            os.fsync(fh.fileno())
+
+
+def _nan_to_none(obj: Any) -> Any:
+    """Replace float NaN/inf by None recursively so the JSON is standard (no NaN tokens)."""
+    if isinstance(obj, float):
+        return obj if obj == obj and obj not in (float("inf"), float("-inf")) else None
+    if isinstance(obj, dict):
+        return {k: _nan_to_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_nan_to_none(v) for v in obj]
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover - numpy is a dependency
+        return obj
+    if isinstance(obj, np.ndarray):
+        return _nan_to_none(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _nan_to_none(obj.item())
+    return obj
