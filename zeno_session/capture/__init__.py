@@ -1,1 +1,99 @@
-"""Skeleton sources (SPEC §2): recorded Kinect files, generic skeleton CSV, video and cameras."""
+"""Skeleton sources (SPEC §2): recorded Kinect files, generic skeleton CSV, video and cameras.
+
+The one pipeline the CLI, the session engine and the app use:
+`load_skeleton` (any source → `Skeleton`), `preprocess` (gaps, rate, smoothing) and
+`angles_from_source` (source → preprocessed skeleton + SPEC §3 `AngleTrajectory`).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from zeno_session.capture.preprocess import preprocess
+from zeno_session.capture.readers import (
+    FORMATS,
+    detect_format,
+    read_skeleton_file,
+    write_skeleton_csv,
+)
+from zeno_session.capture.skeleton import REQUIRED_JOINTS, Skeleton
+from zeno_session.errors import InputError
+
+__all__ = [
+    "FORMATS", "REQUIRED_JOINTS", "Skeleton", "angles_from_source", "detect_format",
+    "load_skeleton", "preprocess", "write_skeleton_csv",
+]
+
+Progress = Callable[[int, int | None], Any] | None
+
+_CAMERA = re.compile(r"^camera:(\d+)$")
+
+
+def camera_index(source: str | os.PathLike[str] | int) -> int | None:
+    """The OpenCV device index if `source` names a camera (an int or "camera:N"), else None."""
+    if isinstance(source, bool):
+        return None
+    if isinstance(source, int):
+        return source
+    m = _CAMERA.match(str(source).strip()) if isinstance(source, str) else None
+    return int(m.group(1)) if m else None
+
+
+def load_skeleton(source: str | os.PathLike[str] | int, format: str = "auto", *,
+                  progress: Progress = None, cancel: Any = None) -> Skeleton:
+    """Read any skeleton source: a recorded file, a video file or a camera ("camera:0" or 0).
+
+    `format` is one of `FORMATS` or "auto" (detected from the file's content). Video and
+    camera sources go through MediaPipe (`zeno_session.capture.video`), which reports
+    `progress(done, total)` and stops when `cancel` (a threading/multiprocessing Event) is set.
+    Bad input raises `InputError`.
+    """
+    if format != "auto" and format not in FORMATS:
+        raise InputError(str(source), f"unknown format {format!r}; one of auto, "
+                                      f"{', '.join(FORMATS)}")
+    cam = camera_index(source)
+    if format == "camera" or (format == "auto" and cam is not None):
+        if cam is None:
+            raise InputError(str(source), "a camera source is an integer device index or "
+                                          "'camera:N'")
+        return _video(cam, progress, cancel)
+    path = Path(source)  # type: ignore[arg-type]
+    fmt = detect_format(path) if format == "auto" else format
+    if fmt == "video":
+        if format == "video" and not path.is_file():
+            detect_format(path)  # raises the right "no such file" / "directory" error
+        return _video(path, progress, cancel)
+    return read_skeleton_file(path, fmt)
+
+
+def _video(source: Path | int, progress: Progress, cancel: Any) -> Skeleton:
+    try:
+        from zeno_session.capture.video import extract_skeleton
+    except ImportError as exc:
+        raise InputError(str(source), f"video/camera capture is not available ({exc})") from None
+    return extract_skeleton(source, progress=progress, cancel=cancel)
+
+
+def angles_from_source(source: str | os.PathLike[str] | int, format: str = "auto", *,
+                       side: str = "both", rate_hz: float | None = 30.0, smooth: str = "none",
+                       max_gap_s: float = 0.3, progress: Progress = None,
+                       cancel: Any = None) -> tuple[Skeleton, Any]:
+    """Source → (preprocessed `Skeleton`, SPEC §3 `AngleTrajectory`) with all steps in meta.
+
+    `rate_hz=None` keeps the native frames; with `smooth="none"` the angles are those of the
+    raw frames (only gaps ≤ `max_gap_s` filled).
+    """
+    from zeno_session.kinematics import arm_angles
+
+    raw = load_skeleton(source, format, progress=progress, cancel=cancel)
+    if len(raw) < 2:
+        raise InputError(str(source), f"only {len(raw)} frame(s); need at least 2")
+    sk = preprocess(raw, rate_hz=rate_hz, max_gap_s=max_gap_s, smooth=smooth)
+    traj = arm_angles(sk, side)
+    meta = {k: v for k, v in sk.meta.items() if k != "frame_numbers"}
+    traj = traj.with_meta(skeleton=meta)
+    return sk, traj

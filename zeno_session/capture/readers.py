@@ -1,0 +1,438 @@
+"""Readers for recorded skeleton files (SPEC §2), format detection from content, generic CSV.
+
+Formats (exact layouts in `../shared/data/README.md`, joint mappings in `docs/capture.md`):
+
+- ``kinect2``  Labanotation KinectReader CSV: 100 ns timestamp + 25 joints × (x, y, z, state),
+  trailing comma. State 0 → NaN, 1 (inferred) → confidence 0.5, 2 (tracked) → 1.
+- ``msrc12``   MSRC-12 Kinect v1: space-separated µs timestamp + 20 joints × (x, y, z, w);
+  all-zero rows (no skeleton yet) → NaN frames.
+- ``msr3d``    MSR Action3D ``skeleton3D.txt``: 20 lines of ``x y z c`` per frame, own joint
+  order, no timestamps (assumed `MSR3D_RATE_HZ`, recorded in meta).
+- ``utkinect`` UTKinect ``joints_*.txt``: frame number + 20 joints × xyz; frame numbers are a
+  30 Hz clock (`UTKINECT_CLOCK_HZ`), rows sharing a frame number are averaged.
+- ``generic``  the app's own CSV: header ``time_s,joint,x,y,z,confidence``, one row per frame
+  and joint, empty cell = NaN.
+
+Every reader raises `InputError(path, what)` for bad input and never returns fake zeros.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from zeno_session.atomic import atomic_write_json, atomic_write_text
+from zeno_session.capture.skeleton import REQUIRED_JOINTS, Skeleton
+from zeno_session.errors import InputError
+
+SKELETON_FORMATS: tuple[str, ...] = ("kinect2", "msrc12", "msr3d", "utkinect", "generic")
+VIDEO_FORMATS: tuple[str, ...] = ("video", "camera")
+FORMATS: tuple[str, ...] = (*SKELETON_FORMATS, *VIDEO_FORMATS)
+
+#: MSR Action3D files carry no timestamps; the dataset is described as about 15 frames/s.
+MSR3D_RATE_HZ = 15.0
+#: UTKinect frame numbers count frames of the 30 Hz Kinect RGB/depth stream.
+UTKINECT_CLOCK_HZ = 30.0
+
+#: Kinect v2 JointType order (Labanotation KinectReader).
+KINECT2_JOINTS: tuple[str, ...] = (
+    "spine_base", "spine_mid", "neck", "head",
+    "left_shoulder", "left_elbow", "left_wrist", "left_hand",
+    "right_shoulder", "right_elbow", "right_wrist", "right_hand",
+    "left_hip", "left_knee", "left_ankle", "left_foot",
+    "right_hip", "right_knee", "right_ankle", "right_foot",
+    "spine_shoulder", "left_hand_tip", "left_thumb", "right_hand_tip", "right_thumb",
+)
+#: Kinect SDK v1 JointType order (MSRC-12 and UTKinect).
+KINECT1_JOINTS: tuple[str, ...] = (
+    "hip_center", "spine", "shoulder_center", "head",
+    "left_shoulder", "left_elbow", "left_wrist", "left_hand",
+    "right_shoulder", "right_elbow", "right_wrist", "right_hand",
+    "left_hip", "left_knee", "left_ankle", "left_foot",
+    "right_hip", "right_knee", "right_ankle", "right_foot",
+)
+#: MSR Action3D line order within a frame (from the dataset's drawskt.m bones; README §2).
+MSR3D_JOINTS: tuple[str, ...] = (
+    "left_shoulder", "right_shoulder", "shoulder_center", "spine",
+    "left_hip", "right_hip", "hip_center",
+    "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hand", "right_hand",
+    "left_knee", "right_knee", "left_ankle", "right_ankle", "left_foot", "right_foot", "head",
+)
+
+GENERIC_HEADER: tuple[str, ...] = ("time_s", "joint", "x", "y", "z", "confidence")
+_JOINT_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
+
+# magic bytes of video containers (detected from content, not the file name)
+_VIDEO_MAGIC = "MP4/MOV (ftyp), AVI (RIFF…AVI), Matroska/WebM (EBML)"
+
+
+# -- reading bytes ------------------------------------------------------------------------
+def _read_bytes(path: Path) -> bytes:
+    if path.is_dir():
+        raise InputError(path, "is a directory, not a skeleton file")
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
+    if not raw.strip():
+        raise InputError(path, "empty file")
+    return raw
+
+
+def is_video_bytes(head: bytes) -> bool:
+    """True if `head` (the first bytes of a file) starts a MP4/MOV, AVI or Matroska container."""
+    if len(head) >= 12 and head[4:8] == b"ftyp":
+        return True
+    if head[:4] == b"RIFF" and head[8:12] == b"AVI ":
+        return True
+    return head[:4] == b"\x1a\x45\xdf\xa3"
+
+
+def _text(path: Path, raw: bytes, what: str) -> str:
+    if b"\x00" in raw[:65536]:
+        raise InputError(path, f"binary data, not a {what}")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError(path, f"not text (not UTF-8), not a {what}") from None
+
+
+def _numbers(path: Path, text: str, delimiter: str | None, what: str) -> np.ndarray:
+    """Parse a table of numbers with numpy's C parser; ragged or non-numeric rows → InputError."""
+    try:
+        data = np.loadtxt(io.StringIO(text), delimiter=delimiter, dtype=float, ndmin=2)
+    except ValueError as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else "unparsable"
+        raise InputError(path, f"not a {what} ({msg}; a truncated or corrupt file?)") from None
+    if data.size == 0:
+        raise InputError(path, f"no data rows, not a {what}")
+    if not np.all(np.isfinite(data)):
+        raise InputError(path, f"non-finite numbers in a {what}")
+    return data
+
+
+def _first_data_line(text: str) -> str:
+    for line in text.splitlines():
+        if line.strip():
+            return line.strip()
+    return ""
+
+
+# -- detection ----------------------------------------------------------------------------
+def detect_format(path: str | os.PathLike[str]) -> str:
+    """Name the format of `path` from its content (never its name): one of `FORMATS` minus camera.
+
+    Raises `InputError` when the content matches no known format.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(path, "is a directory, not a skeleton or video file")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(65536)
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
+    if not head.strip():
+        raise InputError(path, "empty file")
+    if is_video_bytes(head):
+        return "video"
+    if b"\x00" in head:
+        raise InputError(path, "binary data: not a known skeleton format nor a video "
+                               f"({_VIDEO_MAGIC})")
+    try:
+        text = head.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 4:  # not just a multi-byte character cut at the 64 KiB boundary
+            raise InputError(path, "not text (not UTF-8) and not a known video container") from None
+        text = head[: exc.start].decode("utf-8-sig")
+    line = _first_data_line(text)
+    if line.split(",")[0].strip().lower() == "time_s":
+        return "generic"
+    fmt = _format_of_line(line)
+    if fmt is None:
+        raise InputError(path, "content matches no known skeleton format (Kinect v2 CSV, MSRC-12, "
+                               f"MSR Action3D, UTKinect, generic CSV) nor a video: "
+                               f"first line {line[:60]!r}")
+    return fmt
+
+
+def _format_of_line(line: str) -> str | None:
+    if "," in line:
+        fields = line.split(",")
+        if fields and fields[-1].strip() == "":
+            fields = fields[:-1]
+        if len(fields) == 1 + 4 * 25 and _all_numbers(fields):
+            return "kinect2"
+        return None
+    fields = line.split()
+    if not _all_numbers(fields):
+        return None
+    if len(fields) == 1 + 4 * 20:
+        return "msrc12"
+    if len(fields) == 1 + 3 * 20:
+        return "utkinect"
+    if len(fields) == 4:
+        return "msr3d"
+    return None
+
+
+def _all_numbers(fields: list[str]) -> bool:
+    try:
+        for f in fields:
+            float(f)
+    except ValueError:
+        return False
+    return bool(fields)
+
+
+# -- the readers ----------------------------------------------------------------------------
+def read_kinect2(path: str | os.PathLike[str]) -> Skeleton:
+    """Labanotation KinectReader CSV (Kinect v2, 25 joints, 100 ns timestamps, tracking states)."""
+    path = Path(path)
+    what = "Kinect v2 (Labanotation) CSV"
+    text = _text(path, _read_bytes(path), what)
+    # every line ends with a trailing comma (an empty 102nd field); drop it before parsing
+    text = re.sub(r",[ \t]*(\r?\n|$)", r"\1", text)
+    data = _numbers(path, text, ",", what)
+    if data.shape[1] != 1 + 4 * 25:
+        raise InputError(path, f"{data.shape[1]} fields per line, a {what} has 101")
+    ticks = data[:, 0]
+    block = data[:, 1:].reshape(-1, 25, 4)
+    state = block[:, :, 3]
+    if not np.all(np.isin(state, (0.0, 1.0, 2.0))):
+        raise InputError(path, "tracking state must be 0, 1 or 2 in a Kinect v2 CSV")
+    pos = block[:, :, :3].copy()
+    pos[state == 0] = np.nan
+    conf = np.select([state == 2, state == 1], [1.0, 0.5], 0.0)
+    t = (ticks - ticks[0]) * 1e-7
+    return _finish(path, t, KINECT2_JOINTS, pos, conf, "kinect2",
+                   {"time_unit": "100 ns sensor ticks", "first_tick": int(ticks[0]),
+                    "confidence": "tracking state 2 -> 1.0, 1 (inferred) -> 0.5, 0 -> NaN"})
+
+
+def read_msrc12(path: str | os.PathLike[str]) -> Skeleton:
+    """MSRC-12 Kinect v1 sequence (space-separated, µs timestamp, 20 joints × x y z w)."""
+    path = Path(path)
+    what = "MSRC-12 Kinect v1 file"
+    data = _numbers(path, _text(path, _read_bytes(path), what), None, what)
+    if data.shape[1] != 1 + 4 * 20:
+        raise InputError(path, f"{data.shape[1]} numbers per row, a {what} has 81")
+    us = data[:, 0]
+    block = data[:, 1:].reshape(-1, 20, 4)
+    empty = np.all(block == 0.0, axis=(1, 2))          # no skeleton yet: the whole row is 0
+    pos = block[:, :, :3].copy()
+    zero_joint = np.all(pos == 0.0, axis=2)
+    pos[zero_joint] = np.nan
+    conf = np.where(zero_joint, 0.0, np.clip(block[:, :, 3], 0.0, 1.0))
+    t = (us - us[0]) * 1e-6
+    return _finish(path, t, KINECT1_JOINTS, pos, conf, "msrc12",
+                   {"time_unit": "microseconds", "first_timestamp": int(us[0]),
+                    "empty_frames": int(empty.sum())})
+
+
+def read_msr3d(path: str | os.PathLike[str], rate_hz: float = MSR3D_RATE_HZ) -> Skeleton:
+    """MSR Action3D ``skeleton3D.txt`` (20 lines of ``x y z c`` per frame, no timestamps)."""
+    path = Path(path)
+    what = "MSR Action3D skeleton3D file"
+    data = _numbers(path, _text(path, _read_bytes(path), what), None, what)
+    if data.shape[1] != 4:
+        raise InputError(path, f"{data.shape[1]} numbers per line, a {what} has 4")
+    if data.shape[0] % 20:
+        raise InputError(path, f"{data.shape[0]} lines is not a whole number of 20-joint frames "
+                               "(truncated?)")
+    block = data.reshape(-1, 20, 4)
+    pos = block[:, :, :3].copy()
+    zero_joint = np.all(pos == 0.0, axis=2)
+    pos[zero_joint] = np.nan
+    # the 4th value is undocumented (0, 1 and fractions occur on plausible positions), so it
+    # is kept as confidence but does not blank positions
+    conf = np.where(zero_joint, 0.0, np.clip(block[:, :, 3], 0.0, 1.0))
+    t = np.arange(block.shape[0]) / rate_hz
+    return _finish(path, t, MSR3D_JOINTS, pos, conf, "msr3d",
+                   {"assumed_rate_hz": rate_hz,
+                    "time_note": "no timestamps in MSR Action3D; times assume a constant rate"})
+
+
+def read_utkinect(path: str | os.PathLike[str], clock_hz: float = UTKINECT_CLOCK_HZ) -> Skeleton:
+    """UTKinect ``joints_*.txt`` (frame number + 20 joints × xyz); repeated frames averaged."""
+    path = Path(path)
+    what = "UTKinect joints file"
+    data = _numbers(path, _text(path, _read_bytes(path), what), None, what)
+    if data.shape[1] != 1 + 3 * 20:
+        raise InputError(path, f"{data.shape[1]} numbers per row, a {what} has 61")
+    frames = data[:, 0]
+    if np.any(np.diff(frames) < 0):
+        raise InputError(path, "frame numbers are not sorted")
+    pos_rows = data[:, 1:].reshape(-1, 20, 3)
+    uniq, first, counts = np.unique(frames, return_index=True, return_counts=True)
+    sums = np.add.reduceat(pos_rows, first, axis=0)
+    pos = sums / counts[:, None, None]
+    zero_joint = np.all(pos == 0.0, axis=2)
+    pos[zero_joint] = np.nan
+    conf = np.where(zero_joint, 0.0, 1.0)
+    t = (uniq - uniq[0]) / clock_hz
+    return _finish(path, t, KINECT1_JOINTS, pos, conf, "utkinect",
+                   {"frame_clock_hz": clock_hz, "first_frame_number": int(uniq[0]),
+                    "frame_numbers": uniq.astype(int).tolist(), "rows": int(data.shape[0]),
+                    "duplicate_rows_averaged": int((counts - 1).sum())})
+
+
+def read_generic(path: str | os.PathLike[str]) -> Skeleton:
+    """The generic skeleton CSV of SPEC §2 (``time_s,joint,x,y,z,confidence``, long format)."""
+    import pandas as pd  # deferred: pandas' C parser keeps this fast, but it is slow to import
+
+    path = Path(path)
+    what = "generic skeleton CSV"
+    text = _text(path, _read_bytes(path), what)
+    header = tuple(c.strip() for c in _first_data_line(text).split(","))
+    if header != GENERIC_HEADER:
+        raise InputError(path, f"header must be {','.join(GENERIC_HEADER)}; found "
+                               f"{','.join(header)[:80]!r}")
+    try:
+        df = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False,
+                         skip_blank_lines=True, skipinitialspace=True, engine="c")
+    except (ValueError, pd.errors.ParserError) as exc:
+        msg = str(exc).strip().splitlines()[-1][:120]
+        raise InputError(path, f"not a {what} ({msg}; truncated?)") from None
+    if len(df) == 0:
+        raise InputError(path, "no data rows")
+    df.columns = [c.strip() for c in df.columns]
+    raw = df.to_numpy(dtype=object)
+    numeric = np.empty((len(df), 5))
+    for k, col in enumerate((0, 2, 3, 4, 5)):
+        cells = pd.Series(raw[:, col]).str.strip()
+        vals = pd.to_numeric(cells, errors="coerce").to_numpy(dtype=float)
+        bad = np.isnan(vals) & ~cells.str.lower().isin(("", "nan")).to_numpy()
+        if col == 0:
+            bad |= np.isnan(vals)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InputError(path, f"line {i + 2}, column {GENERIC_HEADER[col]}: not a number: "
+                                   f"{str(raw[i, col])[:30]!r}")
+        numeric[:, k] = vals
+    if np.isinf(numeric).any():
+        i = int(np.argmax(np.isinf(numeric).any(axis=1)))
+        raise InputError(path, f"line {i + 2}: infinite value")
+    t_rows = numeric[:, 0]
+    if np.any(np.diff(t_rows) < 0):
+        i = int(np.argmax(np.diff(t_rows) < 0)) + 1
+        raise InputError(path, f"line {i + 2}: time_s goes backwards")
+    c = numeric[:, 4]
+    out = ~np.isnan(c) & ((c < 0.0) | (c > 1.0))
+    if out.any():
+        i = int(np.argmax(out))
+        raise InputError(path, f"line {i + 2}: confidence {c[i]} is outside [0, 1]")
+    names = pd.Series(raw[:, 1]).str.strip()
+    good = names.str.fullmatch(_JOINT_NAME.pattern).to_numpy(dtype=bool)
+    if not good.all():
+        i = int(np.argmin(good))
+        raise InputError(path, f"line {i + 2}: bad joint name {names[i][:30]!r} "
+                               "(lower snake case)")
+    times, fi = np.unique(t_rows, return_inverse=True)
+    joint_names, first = np.unique(names.to_numpy(dtype=str), return_index=True)
+    order = np.argsort(first)                           # joints in order of first appearance
+    joints = tuple(str(j) for j in joint_names[order])
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    ji = rank[np.searchsorted(joint_names, names.to_numpy(dtype=str))]
+    key = fi * len(joints) + ji
+    if np.unique(key).size != key.size:
+        i = int(np.argmax(np.bincount(key)[key] > 1))
+        raise InputError(path, f"line {i + 2}: joint {names[i]!r} appears twice in one frame")
+    pos = np.full((times.size, len(joints), 3), np.nan)
+    conf = np.zeros((times.size, len(joints)))
+    pos[fi, ji] = numeric[:, 1:4]
+    conf[fi, ji] = np.where(np.isnan(c), 1.0, c)
+    bad = np.isnan(pos).any(axis=2)
+    pos[bad] = np.nan
+    conf[bad] = 0.0
+    meta: dict[str, Any] = {}
+    meta_file = _meta_path(path)
+    if meta_file.is_file():
+        import json
+
+        try:
+            loaded = json.loads(meta_file.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            loaded = None
+        if isinstance(loaded, dict):
+            meta = {k: v for k, v in loaded.items() if k not in ("source", "format", "frames")}
+            meta["recorded_from"] = {k: loaded.get(k) for k in ("source", "format")}
+        else:
+            meta = {"meta_error": f"unreadable {meta_file.name}"}
+    return _finish(path, times, joints, pos, conf, "generic", meta)
+
+
+def _finish(path: Path, t: np.ndarray, joints: tuple[str, ...], pos: np.ndarray,
+            conf: np.ndarray, fmt: str, extra: dict[str, Any]) -> Skeleton:
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        bad = int(np.argmax(np.diff(t) <= 0)) + 2
+        raise InputError(path, f"frame {bad}: time does not increase")
+    missing = [j for j in REQUIRED_JOINTS if j not in joints]
+    if missing:
+        raise InputError(path, f"lacks required joint(s) {', '.join(missing)}")
+    meta = {"source": str(path), "format": fmt, "frames": int(t.size), **extra}
+    return Skeleton(t, joints, pos, conf, meta)
+
+
+READERS = {
+    "kinect2": read_kinect2, "msrc12": read_msrc12, "msr3d": read_msr3d,
+    "utkinect": read_utkinect, "generic": read_generic,
+}
+
+
+def read_skeleton_file(path: str | os.PathLike[str], format: str = "auto") -> Skeleton:
+    """Read a recorded skeleton file in `format` (or detected from content with "auto")."""
+    path = Path(path)
+    fmt = detect_format(path) if format == "auto" else format
+    if fmt not in READERS:
+        if fmt == "video":
+            raise InputError(path, "is a video, not a skeleton file")
+        raise InputError(path, f"unknown skeleton format {fmt!r}; one of {', '.join(READERS)}")
+    return READERS[fmt](path)
+
+
+# -- generic CSV writing ------------------------------------------------------------------------
+def _meta_path(path: Path) -> Path:
+    if path.suffix == ".csv":
+        return path.with_suffix(".meta.json")
+    return Path(str(path) + ".meta.json")
+
+
+def format_skeleton_csv(sk: Skeleton) -> str:
+    """The generic CSV text of SPEC §2: one row per frame and joint, NaN as an empty cell."""
+    for name in sk.joints:
+        if not _JOINT_NAME.match(name):
+            raise ValueError(f"joint name {name!r} is not lower snake case")
+    T, J = sk.positions.shape[:2]
+    t_txt = np.char.mod("%.6f", sk.time_s)
+    p = sk.positions.reshape(-1, 3)
+    p_txt = np.char.mod("%.6f", np.nan_to_num(p, nan=0.0))
+    p_txt[np.isnan(p)] = ""
+    c = np.clip(np.nan_to_num(sk.confidence, nan=0.0), 0.0, 1.0).reshape(-1)
+    c_txt = np.char.mod("%.4g", c)
+    names = np.array(sk.joints, dtype=object)
+    lines = [",".join(GENERIC_HEADER)]
+    tt = np.repeat(t_txt, J)
+    jj = np.tile(names, T)
+    lines.extend(f"{a},{b},{x},{y},{z},{cc}" for a, b, (x, y, z), cc
+                 in zip(tt, jj, p_txt, c_txt, strict=True))
+    return "\n".join(lines) + "\n"
+
+
+def write_skeleton_csv(sk: Skeleton, path: str | os.PathLike[str], *,
+                       write_meta: bool = True) -> None:
+    """Write `sk` as the generic skeleton CSV atomically (+ `<name>.meta.json` with its meta)."""
+    path = Path(path)
+    atomic_write_text(path, format_skeleton_csv(sk))
+    if write_meta and sk.meta:
+        atomic_write_json(_meta_path(path), sk.meta)
