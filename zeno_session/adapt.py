@@ -1,0 +1,378 @@
+"""Adaptation (SPEC §6): propose the next trial's DMP parameters from this trial's score.
+
+Teaching strategy (thesis §1.3, §6.2): first *meet the subject where they are* — when the
+subject's pace or range differs from the robot's by more than a tolerance, re-time (tau)
+and re-scale (amplitude, goal) the robot towards what the subject did; then, while the
+subject keeps up (timing and range matched and the per-step cost at most `good_cost`),
+*step back towards the trainer's ideal* (tau 1, amplitude 1, the demonstrated goal) by a
+fraction of the remaining distance per trial. Every proposal is rolled out and checked
+against the robot's joint and speed limits: an unsafe change is clamped (the largest safe
+fraction of the step, found by bisection) or refused, with the reason in words.
+All thresholds and step sizes are fields of `AdaptConfig` (documented in docs/session.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+from zeno_session.trajectory import AngleTrajectory, arm_columns
+
+
+# -- parameters ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RolloutParams:
+    """User-facing DMP rollout parameters (SPEC §4): tau factor, amplitude, goal overrides.
+
+    `goal` holds absolute goal angles (degrees) for the joints whose goal is moved; a joint
+    not named keeps the demonstrated goal. The ideal is `RolloutParams()`.
+    """
+
+    tau: float = 1.0
+    amplitude: float = 1.0
+    goal: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"tau": float(self.tau), "amplitude": float(self.amplitude),
+                "goal": {k: float(v) for k, v in self.goal.items()}}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> RolloutParams:
+        d = d or {}
+        return cls(tau=float(d.get("tau", 1.0)), amplitude=float(d.get("amplitude", 1.0)),
+                   goal={str(k): float(v) for k, v in (d.get("goal") or {}).items()})
+
+    def is_ideal(self, model: Any = None, *, tol: float = 1e-9, goal_tol_deg: float = 1e-6,
+                 ) -> bool:
+        """True when tau and amplitude are 1 and no goal differs from the demonstrated one."""
+        if abs(self.tau - 1.0) > tol or abs(self.amplitude - 1.0) > tol:
+            return False
+        if not self.goal:
+            return True
+        if model is None:
+            return False
+        return all(abs(v - model.goal[k]) <= goal_tol_deg for k, v in self.goal.items())
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """Thresholds and step sizes of the strategy (all documented in docs/session.md)."""
+
+    timing_tol: float = 0.15        # |duration_ratio - 1| above this: re-time (meet)
+    amplitude_tol: float = 0.15     # |amplitude_ratio - 1| above this: re-scale (meet)
+    goal_tol_deg: float = 10.0      # subject's end pose this far from the robot's: move goal
+    adapt_goal: bool = True         # propose goal changes at all
+    meet_fraction: float = 1.0      # how much of the mismatch to meet in one trial (0..1)
+    step_back: float = 0.5          # fraction of the distance to the ideal per good trial
+    good_cost: float | None = None  # weighted per-step DTW cost at most this = good (None: any)
+    max_tau_factor: float = 1.5     # one proposal changes tau by at most this factor
+    max_amplitude_factor: float = 1.5
+    max_goal_step_deg: float = 20.0
+    tau_min: float = 0.5
+    tau_max: float = 3.0
+    amplitude_min: float = 0.3
+    amplitude_max: float = 1.5
+    snap_tau: float = 0.02          # this close to the ideal: snap to it
+    snap_amplitude: float = 0.02
+    snap_goal_deg: float = 1.0
+    min_clamp_fraction: float = 0.05  # a safe fraction below this: refuse instead of clamp
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> AdaptConfig:
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in (d or {}).items() if k in names})
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """A proposed next-trial parameter set, why, its safety check and a preview rollout.
+
+    status: "ok" (safe as proposed), "clamped" (reduced to a safe step; see reasons) or
+    "refused" (no safe step; cannot be accepted). phase: "meet", "step_back", "ideal" or
+    "hold".
+    """
+
+    trial: int
+    status: str
+    phase: str
+    params: RolloutParams
+    previous: RolloutParams
+    reasons: list[str]
+    violations: list[str] = field(default_factory=list)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    preview: AngleTrajectory | None = None
+    id: str = ""
+
+    @property
+    def reason(self) -> str:
+        """The reasons as one paragraph."""
+        return " ".join(self.reasons)
+
+    def with_id(self, pid: str) -> Proposal:
+        return replace(self, id=pid)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {"id": self.id, "trial": self.trial, "status": self.status, "phase": self.phase,
+             "params": self.params.to_dict(), "previous": self.previous.to_dict(),
+             "reasons": list(self.reasons), "reason": self.reason,
+             "violations": list(self.violations), "metrics": dict(self.metrics),
+             "config": dict(self.config)}
+        if self.preview is not None:
+            d["preview"] = {"duration_s": self.preview.duration, "samples": len(self.preview),
+                            "columns": list(self.preview.columns)}
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Proposal:
+        return cls(trial=int(d["trial"]), status=str(d["status"]), phase=str(d["phase"]),
+                   params=RolloutParams.from_dict(d["params"]),
+                   previous=RolloutParams.from_dict(d.get("previous")),
+                   reasons=list(d.get("reasons", [])), violations=list(d.get("violations", [])),
+                   metrics=dict(d.get("metrics", {})), config=dict(d.get("config", {})),
+                   id=str(d.get("id", "")))
+
+
+# -- rollout + limit check -----------------------------------------------------------------
+def rollout_params(model: Any, params: RolloutParams) -> AngleTrajectory:
+    """The DMP rolled out with `params` (goal overrides for joints the model has)."""
+    goal = {k: v for k, v in params.goal.items() if k in model.columns}
+    r = model.rollout(tau=float(params.tau), amplitude=float(params.amplitude),
+                      goal=goal or None)
+    return r.trajectory.with_meta(settled_s=r.settled_s)
+
+
+def _param_problems(params: RolloutParams) -> list[str]:
+    out = []
+    if not (math.isfinite(params.tau) and params.tau > 0):
+        out.append(f"tau {params.tau} is not a positive number")
+    if not math.isfinite(params.amplitude):
+        out.append(f"amplitude {params.amplitude} is not a number")
+    for k, v in params.goal.items():
+        if not math.isfinite(v):
+            out.append(f"goal {k} = {v} is not a number")
+    return out
+
+
+def check_params(model: Any, params: RolloutParams, robot_config: Any, *,
+                 arm: str | None = None) -> tuple[list[str], AngleTrajectory | None]:
+    """Roll out `params` and check the result against the robot's joint and speed limits.
+
+    Returns (violations in words, the trajectory); an empty list means it may run.
+    """
+    from zeno_session.robot import check_trajectory
+
+    problems = _param_problems(params)
+    if problems:
+        return problems, None
+    unknown = [k for k in params.goal if k not in model.columns]
+    if unknown:
+        return [f"goal for {', '.join(unknown)}: not a joint of this gesture"], None
+    traj = rollout_params(model, params)
+    return list(check_trajectory(traj, robot_config)), traj
+
+
+def _peak_speed_ratio(traj: AngleTrajectory, robot_config: Any) -> float:
+    """max over joints of (peak |dθ/dt|) / (the joint's max_speed_dps)."""
+    worst = 0.0
+    if len(traj) < 2:
+        return worst
+    dt = np.diff(traj.time_s)
+    for j, col in enumerate(traj.columns):
+        jc = robot_config.joints.get(col)
+        if jc is None:
+            continue
+        v = np.abs(np.diff(traj.values[:, j])) / dt
+        v = v[np.isfinite(v)]
+        if v.size:
+            worst = max(worst, float(v.max()) / float(jc.max_speed_dps))
+    return worst
+
+
+def stretch_for_speed(model: Any, params: RolloutParams, robot_config: Any, *,
+                      arm: str | None = None, margin: float = 1.02) -> RolloutParams | None:
+    """The same params with tau enlarged just enough for the speed limits, else None.
+
+    DMP time scaling is exact (SPEC §4): speeds scale by 1/tau, positions do not change, so
+    this fixes speed violations only; None when a position limit is broken too.
+    """
+    violations, traj = check_params(model, params, robot_config, arm=arm)
+    if not violations:
+        return params
+    if traj is None:
+        return None
+    ratio = _peak_speed_ratio(traj, robot_config)
+    if ratio <= 1.0:
+        return None
+    stretched = replace(params, tau=params.tau * ratio * margin)
+    v2, _ = check_params(model, stretched, robot_config, arm=arm)
+    return stretched if not v2 else None
+
+
+# -- the strategy ---------------------------------------------------------------------------
+def score_metrics(score: Any, arm: str) -> dict[str, Any]:
+    """Range-weighted amplitude ratio and per-step cost, timing, from a `Score` (SPEC §5)."""
+    cols = [c for c in score.selected_joints if c in score.joints] or \
+        [c for c in arm_columns(arm) if c in score.joints]
+    w = np.array([max(float(score.joints[c].range), 0.0) for c in cols])
+    if not np.isfinite(w).all() or w.sum() <= 0:
+        w = np.ones(len(cols))
+    ratios = np.array([float(score.joints[c].amplitude_ratio) for c in cols])
+    costs = np.array([float(score.joints[c].dtw_per_step) for c in cols])
+    ok = np.isfinite(ratios)
+    amp = float(np.sum(w[ok] * ratios[ok]) / np.sum(w[ok])) if ok.any() and w[ok].sum() > 0 \
+        else math.nan
+    okc = np.isfinite(costs)
+    cost = float(np.sum(w[okc] * costs[okc]) / np.sum(w[okc])) if okc.any() and w[okc].sum() > 0 \
+        else math.nan
+    timing = dict(score.timing or {})
+    return {"amplitude_ratio": amp, "cost_per_step": cost,
+            "duration_ratio": float(timing.get("duration_ratio", math.nan)),
+            "lag_s": float(timing.get("lag_s", math.nan)), "weighted": float(score.weighted),
+            "joints": cols}
+
+
+def _limit(value: float, current: float, factor: float, lo: float, hi: float) -> float:
+    value = min(max(value, current / factor), current * factor)
+    return min(max(value, lo), hi)
+
+
+def propose(score: Any, current: RolloutParams, model: Any, robot_config: Any, *,
+            config: AdaptConfig | None = None, arm: str = "right",
+            history: list[Any] | None = None, trial: int = 0,
+            subject_end: dict[str, float] | None = None,
+            robot_end: dict[str, float] | None = None) -> Proposal:
+    """SPEC §6: the next trial's (tau, amplitude, goal) from this trial's score, checked.
+
+    `current` are the params the robot ran with; `subject_end`/`robot_end` (degrees per
+    joint, optional) are the final poses used for goal adaptation. `history` (earlier scores
+    of the same gesture) is only reported in the metrics.
+    """
+    cfg = config or AdaptConfig()
+    m = score_metrics(score, arm)
+    m["history_weighted"] = [float(s.weighted) for s in (history or [])]
+    dr, ar, cost = m["duration_ratio"], m["amplitude_ratio"], m["cost_per_step"]
+    reasons: list[str] = []
+    timing_off = math.isfinite(dr) and abs(dr - 1.0) > cfg.timing_tol
+    range_off = math.isfinite(ar) and abs(ar - 1.0) > cfg.amplitude_tol
+    goal_moves: dict[str, float] = {}
+    if cfg.adapt_goal and subject_end and robot_end:
+        for c in m["joints"]:
+            if c in subject_end and c in robot_end and math.isfinite(subject_end[c]):
+                d = subject_end[c] - robot_end[c]
+                if abs(d) > cfg.goal_tol_deg:
+                    goal_moves[c] = d
+    tau, amp, goal = current.tau, current.amplitude, dict(current.goal)
+    if timing_off or range_off or goal_moves:
+        phase = "meet"
+        if timing_off:
+            want = current.tau * (1.0 + cfg.meet_fraction * (dr - 1.0))
+            tau = _limit(want, current.tau, cfg.max_tau_factor, cfg.tau_min, cfg.tau_max)
+            pace = "slower" if dr > 1 else "faster"
+            reasons.append(f"The subject moved {pace} than the robot (duration ratio "
+                           f"{dr:.2f}, tolerance ±{cfg.timing_tol:.2f}): tau "
+                           f"{current.tau:.2f} → {tau:.2f} to match their pace.")
+        if range_off:
+            want = current.amplitude * (1.0 + cfg.meet_fraction * (ar - 1.0))
+            amp = _limit(want, current.amplitude, cfg.max_amplitude_factor, cfg.amplitude_min,
+                         cfg.amplitude_max)
+            size = "smaller" if ar < 1 else "larger"
+            reasons.append(f"The subject's range was {size} than the robot's (amplitude ratio "
+                           f"{ar:.2f}, tolerance ±{cfg.amplitude_tol:.2f}): amplitude "
+                           f"{current.amplitude:.2f} → {amp:.2f} to match their range.")
+        for c, d in goal_moves.items():
+            base = goal.get(c, model.goal[c])
+            step = max(-cfg.max_goal_step_deg, min(cfg.max_goal_step_deg,
+                                                   cfg.meet_fraction * d))
+            goal[c] = base + step
+            reasons.append(f"The subject ended {c} {abs(d):.0f}° {'above' if d > 0 else 'below'}"
+                           f" the robot: goal {base:.1f}° → {goal[c]:.1f}°.")
+    else:
+        good = cfg.good_cost is None or (math.isfinite(cost) and cost <= cfg.good_cost)
+        matched = ("The subject matched the robot's pace and range"
+                   + (f" (duration ratio {dr:.2f}, amplitude ratio {ar:.2f})"
+                      if math.isfinite(dr) and math.isfinite(ar) else ""))
+        if not good:
+            phase = "hold"
+            reasons.append(f"{matched}, but the per-step cost {cost:.2f} is above the good "
+                           f"threshold {cfg.good_cost}: keep the same parameters.")
+        elif current.is_ideal(model, goal_tol_deg=cfg.snap_goal_deg):
+            phase = "ideal"
+            reasons.append(f"{matched} at the trainer's ideal parameters: keep them.")
+        else:
+            phase = "step_back"
+            tau = current.tau + cfg.step_back * (1.0 - current.tau)
+            amp = current.amplitude + cfg.step_back * (1.0 - current.amplitude)
+            if abs(tau - 1.0) <= cfg.snap_tau:
+                tau = 1.0
+            if abs(amp - 1.0) <= cfg.snap_amplitude:
+                amp = 1.0
+            for c, v in list(goal.items()):
+                ideal = model.goal.get(c, v)
+                nv = v + cfg.step_back * (ideal - v)
+                if abs(nv - ideal) <= cfg.snap_goal_deg:
+                    goal.pop(c)
+                else:
+                    goal[c] = nv
+            reasons.append(f"{matched}: step back {cfg.step_back:.0%} of the way towards the "
+                           f"trainer's ideal (tau {current.tau:.2f} → {tau:.2f}, amplitude "
+                           f"{current.amplitude:.2f} → {amp:.2f}).")
+    candidate = RolloutParams(tau=tau, amplitude=amp, goal=goal)
+    status, params, violations, preview = _checked(model, current, candidate, robot_config,
+                                                   cfg, arm, reasons)
+    return Proposal(trial=trial, status=status, phase=phase, params=params, previous=current,
+                    reasons=reasons, violations=violations, metrics=m, config=cfg.to_dict(),
+                    preview=preview)
+
+
+def _blend(a: RolloutParams, b: RolloutParams, f: float, model: Any) -> RolloutParams:
+    keys = set(a.goal) | set(b.goal)
+    goal = {}
+    for k in keys:
+        ga = a.goal.get(k, model.goal[k])
+        gb = b.goal.get(k, model.goal[k])
+        goal[k] = ga + f * (gb - ga)
+    return RolloutParams(tau=a.tau + f * (b.tau - a.tau),
+                         amplitude=a.amplitude + f * (b.amplitude - a.amplitude), goal=goal)
+
+
+def _checked(model: Any, current: RolloutParams, candidate: RolloutParams, robot_config: Any,
+             cfg: AdaptConfig, arm: str, reasons: list[str],
+             ) -> tuple[str, RolloutParams, list[str], AngleTrajectory | None]:
+    """Check the candidate; clamp to the largest safe fraction of the step or refuse."""
+    violations, preview = check_params(model, candidate, robot_config, arm=arm)
+    if not violations:
+        return "ok", candidate, [], preview
+    stretched = stretch_for_speed(model, candidate, robot_config, arm=arm)
+    if stretched is not None and stretched.tau <= cfg.tau_max:
+        _, prev2 = check_params(model, stretched, robot_config, arm=arm)
+        reasons.append(f"Clamped: as proposed it breaks the robot limits "
+                       f"({'; '.join(violations)}); tau raised to {stretched.tau:.2f} so every "
+                       "joint stays within its speed limit.")
+        return "clamped", stretched, violations, prev2
+    cur_violations, _ = check_params(model, current, robot_config, arm=arm)
+    if not cur_violations:
+        lo, hi = 0.0, 1.0
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            v, _ = check_params(model, _blend(current, candidate, mid, model), robot_config,
+                                arm=arm)
+            if v:
+                hi = mid
+            else:
+                lo = mid
+        if lo >= cfg.min_clamp_fraction:
+            safe = _blend(current, candidate, lo, model)
+            _, prev2 = check_params(model, safe, robot_config, arm=arm)
+            reasons.append(f"Clamped to {lo:.0%} of the proposed change: the full change breaks "
+                           f"the robot limits ({'; '.join(violations)}).")
+            return "clamped", safe, violations, prev2
+    reasons.append(f"Refused: the adapted trajectory breaks the robot limits "
+                   f"({'; '.join(violations)}) and no safe part of the change was found.")
+    return "refused", candidate, violations, preview

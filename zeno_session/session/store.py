@@ -1,0 +1,188 @@
+"""Session folder layout on disk (SPEC §8): atomic files, numbered takes, append-only events.
+
+    <session>/session.json            subject code, operator, created, app version, robot, capture
+    <session>/events.jsonl            append-only log of operator actions (one JSON per line)
+    <session>/scores.csv              one row per scored subject take (rebuilt after each score)
+    <session>/session.xlsx            workbook (rebuilt by export)
+    <session>/trial_001/trial.json    gesture, hand, loads, library gesture, which takes are used
+    <session>/trial_001/<step>/take_01/take.json + data files, step in STEPS
+
+A take folder is complete only once its `take.json` exists; it is written last (atomically),
+so a crash mid-step leaves an incomplete folder that is ignored on reopen and whose number
+is never reused. Nothing here deletes data; only stale temporary files are removed.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from zeno_session.atomic import append_line, atomic_write_json
+from zeno_session.errors import InputError
+
+#: the steps of a trial, in SPEC §1 order; each has its own numbered takes
+STEPS: tuple[str, ...] = ("trainer", "dmp", "robot", "subject", "score")
+SESSION_FILE = "session.json"
+EVENTS_FILE = "events.jsonl"
+TRIAL_FILE = "trial.json"
+TAKE_FILE = "take.json"
+FORMAT_VERSION = 1
+
+_TRIAL_RE = re.compile(r"trial_(\d{3,})")
+_TAKE_RE = re.compile(r"take_(\d{2,})")
+
+
+def now_iso() -> str:
+    """UTC timestamp with milliseconds, e.g. 2026-12-14T16:05:01.123Z."""
+    return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+
+
+def read_json(path: Path) -> dict[str, Any]:
+    """A JSON object from `path`, or `InputError` naming the file."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(path, f"unreadable JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise InputError(path, "expected a JSON object")
+    return data
+
+
+@dataclass(frozen=True)
+class TakeRecord:
+    """One complete take on disk: its step, number, folder and manifest."""
+
+    step: str
+    number: int
+    folder: Path
+    manifest: dict[str, Any] = field(default_factory=dict)
+
+    def file(self, name: str) -> Path:
+        return self.folder / name
+
+
+def list_takes(trial_dir: Path, step: str) -> list[TakeRecord]:
+    """Complete takes of one step, oldest first (folders without take.json are skipped)."""
+    out: list[TakeRecord] = []
+    step_dir = trial_dir / step
+    if not step_dir.is_dir():
+        return out
+    for child in step_dir.iterdir():
+        m = _TAKE_RE.fullmatch(child.name)
+        if not m or not child.is_dir() or not (child / TAKE_FILE).is_file():
+            continue
+        try:
+            manifest = read_json(child / TAKE_FILE)
+        except InputError:
+            continue  # cannot happen with atomic writes; a foreign file is not a take
+        out.append(TakeRecord(step, int(m.group(1)), child, manifest))
+    return sorted(out, key=lambda t: t.number)
+
+
+def incomplete_takes(trial_dir: Path, step: str) -> list[Path]:
+    """Take folders left without a manifest (a step interrupted by a crash)."""
+    step_dir = trial_dir / step
+    if not step_dir.is_dir():
+        return []
+    return sorted(c for c in step_dir.iterdir()
+                  if _TAKE_RE.fullmatch(c.name) and c.is_dir() and not (c / TAKE_FILE).is_file())
+
+
+def new_take_dir(trial_dir: Path, step: str) -> tuple[int, Path]:
+    """Reserve the next take number of `step` (never reusing one, complete or not)."""
+    if step not in STEPS:
+        raise ValueError(f"unknown step {step!r}")
+    step_dir = trial_dir / step
+    step_dir.mkdir(parents=True, exist_ok=True)
+    used = [int(m.group(1)) for c in step_dir.iterdir() if (m := _TAKE_RE.fullmatch(c.name))]
+    n = max(used, default=0) + 1
+    while True:
+        folder = step_dir / f"take_{n:02d}"
+        try:
+            folder.mkdir()
+            return n, folder
+        except FileExistsError:
+            n += 1
+
+
+def complete_take(folder: Path, manifest: dict[str, Any]) -> dict[str, Any]:
+    """Mark a take complete by writing its manifest last (atomic + fsync)."""
+    manifest = {"format_version": FORMAT_VERSION, **manifest}
+    manifest.setdefault("completed", now_iso())
+    atomic_write_json(folder / TAKE_FILE, manifest)
+    return manifest
+
+
+def trial_dirs(session_dir: Path) -> list[tuple[int, Path]]:
+    """Trial folders that have a trial.json, in order."""
+    out = []
+    for child in session_dir.iterdir():
+        m = _TRIAL_RE.fullmatch(child.name)
+        if m and child.is_dir() and (child / TRIAL_FILE).is_file():
+            out.append((int(m.group(1)), child))
+    return sorted(out)
+
+
+def new_trial_dir(session_dir: Path) -> tuple[int, Path]:
+    """Reserve the next trial number (never reusing a folder, even a broken one)."""
+    used = [int(m.group(1)) for c in session_dir.iterdir() if (m := _TRIAL_RE.fullmatch(c.name))]
+    n = max(used, default=0) + 1
+    while True:
+        folder = session_dir / f"trial_{n:03d}"
+        try:
+            folder.mkdir()
+            return n, folder
+        except FileExistsError:
+            n += 1
+
+
+def append_event(session_dir: Path, action: str, **data: Any) -> dict[str, Any]:
+    """Append one timestamped operator/engine action to events.jsonl (fsync'ed)."""
+    event = {"time": now_iso(), "action": action, **data}
+    from zeno_session.atomic import _nan_to_none
+
+    append_line(session_dir / EVENTS_FILE,
+                json.dumps(_nan_to_none(event), ensure_ascii=False, allow_nan=False))
+    return event
+
+
+def read_events(session_dir: Path) -> list[dict[str, Any]]:
+    """All events; a torn last line (crash mid-append) or a corrupt line is skipped."""
+    path = session_dir / EVENTS_FILE
+    if not path.is_file():
+        return []
+    out = []
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+        try:
+            ev = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(ev, dict):
+            out.append(ev)
+    return out
+
+
+def remove_stale_temp_files(session_dir: Path) -> list[Path]:
+    """Delete leftover `.<name>.*.tmp` files of interrupted atomic writes (never data)."""
+    removed = []
+    for dirpath, _dirs, files in os.walk(session_dir):
+        for name in files:
+            if name.startswith(".") and name.endswith(".tmp"):
+                p = Path(dirpath) / name
+                try:
+                    p.unlink()
+                    removed.append(p)
+                except OSError:
+                    pass
+    return removed
+
+
+def is_session_dir(folder: Path) -> bool:
+    return (folder / SESSION_FILE).is_file()
