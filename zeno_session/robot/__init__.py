@@ -1,0 +1,35 @@
+"""The robot side (SPEC §7): config, Dynamixel Protocol 1.0 bus, simulated and serial robots,
+and the safe trajectory player.
+
+Importing this package is cheap: pyserial is only imported when a serial port is opened.
+"""
+
+from __future__ import annotations
+
+from zeno_session.robot.base import Clock, EmergencyStopped, Robot, ServoState, VirtualClock
+from zeno_session.robot.config import (
+    BusConfig,
+    JointConfig,
+    RobotConfig,
+    load_robot_config,
+    parse_robot_config,
+)
+from zeno_session.robot.player import (
+    PlaybackPlan,
+    PlaybackResult,
+    TimingStats,
+    check_trajectory,
+    plan_playback,
+    play_trajectory,
+)
+from zeno_session.robot.protocol import BusError, BusTimeout, CorruptPacket, PortLost, ServoAlarm
+from zeno_session.robot.serial_robot import SerialRobot
+from zeno_session.robot.sim import SimulatedRobot
+
+__all__ = [
+    "BusConfig", "BusError", "BusTimeout", "Clock", "CorruptPacket", "EmergencyStopped",
+    "JointConfig", "PlaybackPlan", "PlaybackResult", "PortLost", "Robot", "RobotConfig",
+    "SerialRobot", "ServoAlarm", "ServoState", "SimulatedRobot", "TimingStats", "VirtualClock",
+    "check_trajectory", "load_robot_config", "parse_robot_config", "plan_playback",
+    "play_trajectory",
+]

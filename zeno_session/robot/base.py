@@ -1,0 +1,160 @@
+"""The `Robot` interface both the simulated and the serial robot implement (SPEC §7).
+
+Angles are SPEC §3 joint angles in degrees; each implementation maps them to servos through
+the `RobotConfig`. A robot also tells the player its bus budget (how long one command frame
+and one position read take) so the player can pace itself within what the baud rate carries.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+from zeno_session.errors import RobotError
+from zeno_session.robot import protocol as p
+from zeno_session.robot.config import RobotConfig
+from zeno_session.robot.control_table import GOAL_BLOCK
+
+
+class Clock:
+    """Wall-clock time for pacing (monotonic, immune to NTP steps)."""
+
+    virtual = False
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep_until(self, t: float) -> None:
+        """Block (not spin) until monotonic time `t`."""
+        dt = t - time.monotonic()
+        if dt > 0:
+            time.sleep(dt)
+
+
+class VirtualClock(Clock):
+    """Simulated time: `sleep_until` just jumps ahead, so a replay runs as fast as possible."""
+
+    virtual = True
+
+    def __init__(self, start: float = 0.0) -> None:
+        self._t = start
+        self._lock = threading.Lock()
+
+    def now(self) -> float:
+        with self._lock:
+            return self._t
+
+    def sleep_until(self, t: float) -> None:
+        with self._lock:
+            self._t = max(self._t, t)
+
+    def advance(self, dt: float) -> None:
+        with self._lock:
+            self._t += max(0.0, dt)
+
+
+@dataclass(frozen=True)
+class ServoState:
+    """A snapshot of one joint's servo (joint degrees, deg/s, %, V, °C, error names)."""
+
+    position_deg: float
+    speed_dps: float
+    load_pct: float
+    voltage_v: float
+    temperature_c: float
+    moving: bool
+    torque_on: bool | None
+    errors: tuple[str, ...]
+
+
+class EmergencyStopped(RobotError):
+    """Commands are refused until torque is switched on again after an emergency stop."""
+
+
+class Robot(ABC):
+    """A Zeno robot: connect, command joint goals, read present positions, stop."""
+
+    def __init__(self, config: RobotConfig) -> None:
+        self.config = config
+        self._estop = threading.Event()
+
+    # -- lifecycle ------------------------------------------------------------------
+    @abstractmethod
+    def connect(self) -> None:
+        """Open the link and check every configured servo answers."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Release the link (torque is left as it is)."""
+
+    def __enter__(self) -> Robot:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- commands -------------------------------------------------------------------
+    @abstractmethod
+    def torque(self, on: bool, joints: Iterable[str] | None = None) -> None:
+        """Switch torque on or off (all joints by default); on also clears an emergency stop."""
+
+    @abstractmethod
+    def write_goals(self, goals_deg: Mapping[str, float],
+                    speeds_dps: Mapping[str, float] | None = None) -> None:
+        """Send goal angles (clamped to the joint limits) and moving speeds in one frame."""
+
+    @abstractmethod
+    def read_present(self, joints: Iterable[str] | None = None) -> dict[str, float]:
+        """Present joint angles; a joint whose read failed is left out (never a fake value)."""
+
+    @abstractmethod
+    def emergency_stop(self) -> None:
+        """Torque off on every servo, at once, callable from any thread at any moment."""
+
+    @abstractmethod
+    def ping(self) -> dict[str, bool]:
+        """Which configured joints' servos answer."""
+
+    @abstractmethod
+    def status(self, joints: Iterable[str] | None = None) -> dict[str, ServoState]:
+        """Full state snapshot per joint (position, speed, load, voltage, temperature, errors)."""
+
+    # -- shared behaviour -----------------------------------------------------------
+    @property
+    def estopped(self) -> bool:
+        """True after `emergency_stop()` until torque is switched on again."""
+        return self._estop.is_set()
+
+    def use_clock(self, clock: Clock) -> bool:
+        """Adopt a (virtual) clock for fast replays; False if this robot runs in real time only."""
+        return False
+
+    @property
+    def baud(self) -> int:
+        return self.config.bus.baud
+
+    def command_time_s(self, n_joints: int) -> float:
+        """Wire time of one goal+speed SYNC_WRITE frame for `n_joints` servos."""
+        length = sum(r.size for r in GOAL_BLOCK)
+        return p.wire_time_s(p.sync_write_size(n_joints, length), self.baud)
+
+    def read_time_s(self) -> float:
+        """Expected time of one present-position READ round trip."""
+        b = self.config.bus
+        return p.read_roundtrip_s(b.baud, 2, b.return_delay_us, b.latency_ms)
+
+    def _joints(self, joints: Iterable[str] | None) -> list[str]:
+        names = list(self.config.joints) if joints is None else list(joints)
+        unknown = [n for n in names if n not in self.config.joints]
+        if unknown:
+            raise KeyError(f"unknown joint(s) {', '.join(unknown)}")
+        return names
+
+    def _check_armed(self) -> None:
+        if self._estop.is_set():
+            raise EmergencyStopped("emergency stop is active: torque is off; switch torque on "
+                                   "to command the robot again")

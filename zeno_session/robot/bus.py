@@ -1,0 +1,291 @@
+"""A Dynamixel Protocol 1.0 bus on pyserial: bounded time on every operation, resync, retries.
+
+Every transaction waits with a deadline (`select` on the port, no busy loop), checks the
+reply's ID, length and checksum, skips stray bytes, retries a limited number of times, and
+turns any port failure (unplugged adapter, closed device) into `PortLost`; `reopen()` brings
+the port back. Transmission is paced against a model of the wire so the kernel and adapter
+buffers never hold a backlog: a frame is written only when the previous one has left the line.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import select
+import termios
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from zeno_session.robot import protocol as p
+
+_PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
+
+
+def _serial_errors() -> tuple[type[BaseException], ...]:
+    import serial
+
+    return (serial.SerialException, *_PORT_ERRORS)
+
+
+@dataclass
+class BusStats:
+    """Counters a replay reports (how healthy the bus was)."""
+
+    transactions: int = 0
+    timeouts: int = 0
+    retries: int = 0
+    corrupt: int = 0
+    stray_packets: int = 0
+    discarded_bytes: int = 0
+    frames_sent: int = 0
+    bytes_sent: int = 0
+    pacing_wait_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class DynamixelBus:
+    """One RS-485 bus behind a serial port (or a pty in the tests)."""
+
+    def __init__(self, port: str, baud: int, *, timeout_s: float | None = None, retries: int = 2,
+                 return_delay_us: float = 500.0, latency_ms: float = 1.0,
+                 status_return_level: int = 2,
+                 serial_factory: Callable[..., Any] | None = None) -> None:
+        self.port = port
+        self.baud = int(baud)
+        self.retries = int(retries)
+        self.return_delay_us = float(return_delay_us)
+        self.latency_ms = float(latency_ms)
+        self.status_return_level = int(status_return_level)
+        self._timeout_override = timeout_s
+        self._factory = serial_factory
+        self._ser: Any = None
+        self._lock = threading.RLock()
+        self._parser = p.StatusParser()
+        self._busy_until = 0.0
+        self.stats = BusStats()
+
+    # -- port lifecycle --------------------------------------------------------------
+    @property
+    def is_open(self) -> bool:
+        return self._ser is not None
+
+    def open(self) -> None:
+        """Open the port (8N1, no flow control); a missing device is a `PortLost`."""
+        with self._lock:
+            if self._ser is not None:
+                return
+            try:
+                if self._factory is not None:
+                    ser = self._factory(self.port, self.baud)
+                else:
+                    import serial
+
+                    ser = serial.Serial(self.port, self.baud, timeout=0, write_timeout=0.5)
+                ser.timeout = 0
+            except _serial_errors() as exc:
+                raise p.PortLost(f"cannot open {self.port} at {self.baud} bps: {exc}") from None
+            self._ser = ser
+            self._parser.clear()
+            self._busy_until = 0.0
+
+    def close(self) -> None:
+        """Close the port (idempotent, never raises)."""
+        with self._lock:
+            ser, self._ser = self._ser, None
+            if ser is not None:
+                with contextlib.suppress(Exception):
+                    ser.close()
+
+    def reopen(self, port: str | None = None) -> None:
+        """Close and open again (optionally on another device path), e.g. after `PortLost`."""
+        with self._lock:
+            self.close()
+            if port is not None:
+                self.port = port
+            self.open()
+
+    def __enter__(self) -> DynamixelBus:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- timing ----------------------------------------------------------------------
+    def reply_timeout_s(self, reply_params: int) -> float:
+        """How long to wait for a status packet once the instruction is on the wire."""
+        if self._timeout_override is not None:
+            return self._timeout_override
+        return (p.wire_time_s(p.STATUS_OVERHEAD + reply_params, self.baud)
+                + self.return_delay_us * 1e-6 + self.latency_ms * 1e-3 + 0.004)
+
+    def read_time_s(self, nbytes: int = 2) -> float:
+        """Expected duration of one READ round trip (for budgeting, not a timeout)."""
+        return p.read_roundtrip_s(self.baud, nbytes, self.return_delay_us, self.latency_ms)
+
+    def _fail(self, exc: BaseException) -> p.PortLost:
+        self.close()
+        return p.PortLost(f"serial port {self.port} failed: {exc}")
+
+    def _transmit(self, packet: bytes, *, pace: bool) -> float:
+        """Write one packet; returns when it will have left the wire (monotonic seconds)."""
+        ser = self._ser
+        if ser is None:
+            raise p.PortLost(f"serial port {self.port} is not open")
+        now = time.monotonic()
+        if pace and self._busy_until > now:
+            # never queue behind bytes still on the line: wait for the wire (bounded: one frame)
+            wait = self._busy_until - now
+            self.stats.pacing_wait_s += wait
+            time.sleep(wait)
+            now = time.monotonic()
+        try:
+            ser.write(packet)
+        except _serial_errors() as exc:
+            raise self._fail(exc) from None
+        self.stats.bytes_sent += len(packet)
+        self._busy_until = max(now, self._busy_until) + p.wire_time_s(len(packet), self.baud)
+        return self._busy_until
+
+    def _receive(self, servo_id: int, expect_params: int | None, deadline: float,
+                 ) -> p.StatusPacket:
+        """Wait for `servo_id`'s status packet until `deadline`; stray packets are skipped."""
+        ser = self._ser
+        fd = _fileno(ser)
+        parser = self._parser
+        while True:
+            pkt = parser.next_packet()
+            while pkt is not None:
+                if pkt.servo_id == servo_id and (expect_params is None
+                                                 or len(pkt.params) == expect_params):
+                    return pkt
+                self.stats.stray_packets += 1
+                pkt = parser.next_packet()
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                if parser.bad_checksums or parser.discarded:
+                    raise p.CorruptPacket(f"servo {servo_id}: corrupt reply "
+                                          f"({parser.bad_checksums} bad checksum(s), "
+                                          f"{parser.discarded} stray byte(s))")
+                raise p.BusTimeout(f"servo {servo_id}: no reply within "
+                                   f"{self.reply_timeout_s(expect_params or 0) * 1e3:.1f} ms")
+            try:
+                if fd is not None:
+                    ready, _, _ = select.select([fd], [], [], remaining)
+                    if not ready:
+                        continue
+                    n = max(1, ser.in_waiting)
+                    data = ser.read(n)
+                    if not data:
+                        raise OSError("port reports data but returned none (device gone?)")
+                else:  # pragma: no cover - platforms without select on serial ports
+                    ser.timeout = remaining
+                    data = ser.read(parser.needed())
+                    ser.timeout = 0
+            except _serial_errors() as exc:
+                raise self._fail(exc) from None
+            parser.feed(data)
+
+    def _transaction(self, servo_id: int, packet: bytes, expect_params: int | None,
+                     ) -> p.StatusPacket:
+        """Send `packet` and return its status packet, retrying timeouts and corrupt replies."""
+        with self._lock:
+            last: p.BusError | None = None
+            for attempt in range(self.retries + 1):
+                if self._ser is None:
+                    raise p.PortLost(f"serial port {self.port} is not open")
+                self.stats.transactions += 1
+                if attempt:
+                    self.stats.retries += 1
+                try:
+                    self._ser.reset_input_buffer()
+                except _serial_errors() as exc:
+                    raise self._fail(exc) from None
+                self._parser = p.StatusParser()
+                done = self._transmit(packet, pace=True)
+                deadline = done + self.reply_timeout_s(expect_params or 0)
+                try:
+                    pkt = self._receive(servo_id, expect_params, deadline)
+                except p.BusTimeout as exc:
+                    self.stats.timeouts += 1
+                    last = exc
+                    continue
+                except p.CorruptPacket as exc:
+                    self.stats.corrupt += 1
+                    last = exc
+                    continue
+                finally:
+                    self.stats.discarded_bytes += self._parser.discarded
+                if "checksum" in pkt.errors:  # the servo saw our packet corrupted: resend
+                    self.stats.corrupt += 1
+                    last = p.CorruptPacket(f"servo {servo_id} received a corrupt instruction")
+                    continue
+                return pkt
+            assert last is not None
+            if self.retries:
+                raise type(last)(f"{last} (after {self.retries + 1} attempts)")
+            raise last
+
+    # -- instructions ---------------------------------------------------------------
+    def ping(self, servo_id: int) -> p.StatusPacket:
+        """PING one servo; its status packet (error bits included)."""
+        return self._transaction(servo_id, p.ping_packet(servo_id), 0)
+
+    def read(self, servo_id: int, address: int, length: int) -> p.StatusPacket:
+        """READ_DATA; the status packet carries exactly `length` data bytes."""
+        if self.status_return_level == 0:
+            raise p.BusError("status return level 0: servos do not answer READ")
+        return self._transaction(servo_id, p.read_packet(servo_id, address, length), length)
+
+    def write(self, servo_id: int, address: int, data: bytes, *,
+              expect_status: bool | None = None) -> p.StatusPacket | None:
+        """WRITE_DATA; waits for the status packet when the servo answers writes (level 2).
+
+        `expect_status` overrides the bus-wide status return level for this servo.
+        """
+        packet = p.write_packet(servo_id, address, data)
+        answers = self.status_return_level >= 2 if expect_status is None else expect_status
+        if servo_id == p.BROADCAST_ID or not answers:
+            with self._lock:
+                self._transmit(packet, pace=True)
+            return None
+        return self._transaction(servo_id, packet, 0)
+
+    def sync_write(self, address: int, length: int, data: Mapping[int, bytes]) -> float:
+        """SYNC_WRITE to many servos (never answered); returns when it leaves the wire."""
+        packet = p.sync_write_packet(address, length, data)
+        with self._lock:
+            done = self._transmit(packet, pace=True)
+            self.stats.frames_sent += 1
+            return done
+
+    def emergency_write(self, address: int, data: bytes, *, lock_timeout_s: float = 0.25) -> None:
+        """Broadcast WRITE from any thread, at once (e.g. torque off).
+
+        Waits at most `lock_timeout_s` for a transaction in progress (each is bounded), then
+        writes anyway: a stop must never wait on a stuck bus.
+        """
+        packet = p.write_packet(p.BROADCAST_ID, address, data)
+        got = self._lock.acquire(timeout=lock_timeout_s)
+        try:
+            ser = self._ser
+            if ser is None:
+                raise p.PortLost(f"serial port {self.port} is not open")
+            try:
+                ser.write(packet)
+            except _serial_errors() as exc:
+                raise self._fail(exc) from None
+            self._busy_until = max(time.monotonic(), self._busy_until) + p.wire_time_s(
+                len(packet), self.baud)
+        finally:
+            if got:
+                self._lock.release()
+
+
+def _fileno(ser: Any) -> int | None:
+    try:
+        return int(ser.fileno())
+    except Exception:
+        return None

@@ -1,0 +1,213 @@
+"""`SerialRobot`: the Zeno robot on a real Dynamixel bus (Protocol 1.0 over pyserial).
+
+Commands go out as one SYNC_WRITE per frame (goal position + moving speed for every joint);
+present positions come back one READ per servo, because the RX-28 has no SYNC_READ. Status
+error bits are checked on every reply: an alarm (overload, overheating, voltage) raises
+`ServoAlarm`; a lost port raises `PortLost`. EEPROM is never written here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+from zeno_session.errors import RobotError
+from zeno_session.robot import protocol as p
+from zeno_session.robot.base import Robot, ServoState
+from zeno_session.robot.bus import DynamixelBus
+from zeno_session.robot.config import RobotConfig
+from zeno_session.robot.control_table import (
+    REG,
+    RX28_MODEL_NUMBER,
+    deg_to_ticks,
+    dps_to_speed_units,
+    ticks_to_deg,
+)
+
+_EEPROM_BLOCK = 19  # addresses 0..18: model .. alarm shutdown
+_RAM_START = REG["torque_enable"].address
+_RAM_SIZE = REG["moving"].address + 1 - _RAM_START  # 24..46
+
+
+class SerialRobot(Robot):
+    """The `Robot` interface over a `DynamixelBus` (port and baud default to the config's)."""
+
+    def __init__(self, config: RobotConfig, port: str | None = None, baud: int | None = None, *,
+                 timeout_s: float | None = None, bus: DynamixelBus | None = None) -> None:
+        super().__init__(config)
+        b = config.bus
+        if timeout_s is None and b.timeout_ms is not None:
+            timeout_s = b.timeout_ms / 1000.0
+        self.bus = bus or DynamixelBus(port or b.port, baud or b.baud, timeout_s=timeout_s,
+                                       retries=b.retries, return_delay_us=b.return_delay_us,
+                                       latency_ms=b.latency_ms,
+                                       status_return_level=b.status_return_level)
+        self._srl: dict[int, int] = {}
+        self.warnings: list[str] = []
+        self.read_failures: dict[str, int] = {}
+        self.last_errors: dict[str, tuple[str, ...]] = {}
+        self.stop_error: str | None = None
+
+    @property
+    def baud(self) -> int:
+        return self.bus.baud
+
+    def read_time_s(self) -> float:
+        return self.bus.read_time_s(2)
+
+    # -- lifecycle ------------------------------------------------------------------
+    def connect(self) -> None:
+        """Open the port, ping every servo, read its EEPROM settings, warn on mismatches."""
+        self.bus.open()
+        missing: list[str] = []
+        self.warnings.clear()
+        delays: list[float] = []
+        for name, j in self.config.joints.items():
+            try:
+                self.bus.ping(j.id)
+            except (p.BusTimeout, p.CorruptPacket):
+                missing.append(f"{j.id} ({name})")
+                continue
+            try:
+                pkt = self.bus.read(j.id, 0, _EEPROM_BLOCK)
+            except (p.BusTimeout, p.CorruptPacket) as exc:
+                self.warnings.append(f"{name}: could not read its settings: {exc}")
+                continue
+            self._inspect(name, pkt.params)
+            delays.append(REG["return_delay_time"].to_unit(pkt.params[5]))
+        if missing:
+            self.bus.close()
+            raise RobotError(f"no answer from servo id(s) {', '.join(missing)} on "
+                             f"{self.bus.port} at {self.bus.baud} bps (wiring, power, baud "
+                             "or id?)")
+        if delays:
+            self.bus.return_delay_us = max(delays)
+
+    def _inspect(self, name: str, eeprom: bytes) -> None:
+        j = self.config.joints[name]
+        model = REG["model_number"].decode(eeprom)
+        if model != RX28_MODEL_NUMBER:
+            self.warnings.append(f"{name}: servo id {j.id} is model {model}, not an RX-28 (28)")
+        self._srl[j.id] = REG["status_return_level"].decode(eeprom)
+        cw = ticks_to_deg(REG["cw_angle_limit"].decode(eeprom))
+        ccw = ticks_to_deg(REG["ccw_angle_limit"].decode(eeprom))
+        lo, hi = sorted((j.to_servo_deg(j.min_deg), j.to_servo_deg(j.max_deg)))
+        if cw == 0 and ccw == 0:
+            self.warnings.append(f"{name}: servo id {j.id} is in wheel mode (both angle limits 0)")
+        elif lo < cw - 0.5 or hi > ccw + 0.5:
+            self.warnings.append(f"{name}: servo angle limits {cw:.1f}..{ccw:.1f}° are narrower "
+                                 f"than the config's {lo:.1f}..{hi:.1f}°")
+
+    def close(self) -> None:
+        self.bus.close()
+
+    # -- helpers --------------------------------------------------------------------
+    def _answers_writes(self, servo_id: int) -> bool:
+        return self._srl.get(servo_id, self.bus.status_return_level) >= 2
+
+    def _check_reply(self, name: str, pkt: p.StatusPacket) -> None:
+        errs = pkt.errors
+        self.last_errors[name] = errs
+        if set(errs) & p.ALARM_ERRORS:
+            raise p.ServoAlarm(pkt.servo_id, errs, name)
+
+    def _write(self, name: str, address: int, data: bytes) -> None:
+        sid = self.config.joints[name].id
+        pkt = self.bus.write(sid, address, data, expect_status=self._answers_writes(sid))
+        if pkt is not None:
+            self._check_reply(name, pkt)
+
+    # -- commands -------------------------------------------------------------------
+    def torque(self, on: bool, joints: Iterable[str] | None = None) -> None:
+        names = self._joints(joints)
+        if on:
+            # hold where each joint is before torque comes on, so nothing jumps
+            present = self._read_positions_ticks(names, strict=True)
+            for n in names:
+                self._write(n, REG["goal_position"].address,
+                            REG["goal_position"].encode(present[n]))
+            for n in names:
+                self._write(n, REG["torque_enable"].address, b"\x01")
+            self._estop.clear()
+        elif joints is None:
+            self.bus.write(p.BROADCAST_ID, REG["torque_enable"].address, b"\x00")
+        else:
+            for n in names:
+                self._write(n, REG["torque_enable"].address, b"\x00")
+
+    def write_goals(self, goals_deg: Mapping[str, float],
+                    speeds_dps: Mapping[str, float] | None = None) -> None:
+        self._check_armed()
+        names = self._joints(goals_deg)
+        with_speed = speeds_dps is not None and all(n in speeds_dps for n in names)
+        data: dict[int, bytes] = {}
+        for n in names:
+            j = self.config.joints[n]
+            ticks = deg_to_ticks(j.to_servo_deg(j.clamp(float(goals_deg[n]))))
+            chunk = ticks.to_bytes(2, "little")
+            if with_speed:
+                assert speeds_dps is not None
+                units = dps_to_speed_units(min(j.max_speed_dps, float(speeds_dps[n])))
+                chunk += units.to_bytes(2, "little")
+            data[j.id] = chunk
+        self.bus.sync_write(REG["goal_position"].address, 4 if with_speed else 2, data)
+
+    def _read_positions_ticks(self, names: list[str], *, strict: bool) -> dict[str, int]:
+        out: dict[str, int] = {}
+        reg = REG["present_position"]
+        for n in names:
+            sid = self.config.joints[n].id
+            try:
+                pkt = self.bus.read(sid, reg.address, reg.size)
+            except (p.BusTimeout, p.CorruptPacket):
+                self.read_failures[n] = self.read_failures.get(n, 0) + 1
+                if strict:
+                    raise
+                continue
+            self._check_reply(n, pkt)
+            out[n] = reg.decode(pkt.params, reg.address)
+        return out
+
+    def read_present(self, joints: Iterable[str] | None = None) -> dict[str, float]:
+        names = self._joints(joints)
+        ticks = self._read_positions_ticks(names, strict=False)
+        return {n: self.config.joints[n].to_joint_deg(ticks_to_deg(t)) for n, t in ticks.items()}
+
+    def emergency_stop(self) -> None:
+        """Broadcast torque off twice (a single corrupted frame must not defeat the stop)."""
+        self._estop.set()
+        self.stop_error = None
+        try:
+            for _ in range(2):
+                self.bus.emergency_write(REG["torque_enable"].address, b"\x00")
+        except p.BusError as exc:
+            self.stop_error = str(exc)
+
+    def ping(self) -> dict[str, bool]:
+        out = {}
+        for n, j in self.config.joints.items():
+            try:
+                self.bus.ping(j.id)
+                out[n] = True
+            except (p.BusTimeout, p.CorruptPacket):
+                out[n] = False
+        return out
+
+    def status(self, joints: Iterable[str] | None = None) -> dict[str, ServoState]:
+        out = {}
+        for n in self._joints(joints):
+            j = self.config.joints[n]
+            pkt = self.bus.read(j.id, _RAM_START, _RAM_SIZE)
+
+            def val(name: str, data: bytes = pkt.params) -> int:
+                return REG[name].decode(data, _RAM_START)
+
+            out[n] = ServoState(
+                position_deg=j.to_joint_deg(ticks_to_deg(val("present_position"))),
+                speed_dps=j.direction * REG["present_speed"].to_unit(val("present_speed")),
+                load_pct=j.direction * REG["present_load"].to_unit(val("present_load")),
+                voltage_v=REG["present_voltage"].to_unit(val("present_voltage")),
+                temperature_c=float(val("present_temperature")),
+                moving=bool(val("moving")),
+                torque_on=bool(val("torque_enable")),
+                errors=pkt.errors)
+        return out
