@@ -1,0 +1,627 @@
+"""Dynamic Movement Primitives in the thesis' modified (Pastor 2009) form — SPEC §4.
+
+The equations are pure functions a test can call one by one, each citing its thesis
+equation; the `DMP` class only holds parameters, weights and the (resampled) demonstration.
+
+Transformation system, thesis eq. (5) in its velocity-scaled form (the thesis' MATLAB code)::
+
+    tau * v' = K (g - x) - D v - K (g - x0) s + K f(s),      tau * x' = v
+
+Forcing term, eq. (2): ``f(s) = sum_i psi_i(s) w_i s / sum_i psi_i(s)`` with
+``psi_i(s) = exp(-h_i (s - c_i)^2)``. Canonical phase, eq. (3): linear ``s = max(0, 1 - alpha
+t / tau)`` (thesis default) or exponential ``tau s' = -alpha s`` (option). Fit target, eq. (6):
+``f = (tau^2 x'' + D tau x') / K - (g - x) + (g - x0) s``, solved for w by least squares.
+
+Units: x in degrees, t in seconds, v = tau * x' in degrees. The demonstration defines
+tau_demo = its duration; a rollout's ``tau`` is a factor on that (2 = twice as slow).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from zeno_session.atomic import atomic_write_json
+from zeno_session.errors import InputError
+from zeno_session.trajectory import AngleTrajectory
+
+FORMAT = "zeno-session.dmp"
+FORMAT_VERSION = 1
+PHASES: tuple[str, ...] = ("linear", "exponential")
+#: fit methods: "forcing" = thesis eq. (6) targets + least squares on eq. (2) (default);
+#: "trajectory" = least squares on the rollout itself (same model, smallest reproduction error)
+METHODS: tuple[str, ...] = ("forcing", "trajectory")
+#: thesis Table 3.1
+DEFAULT_N_BASIS = 25
+DEFAULT_ALPHA = 1.0
+DEFAULT_K = 100.0
+#: alpha for the exponential phase when none is given: s falls to 1 % at t = tau
+DEFAULT_ALPHA_EXPONENTIAL = math.log(100.0)
+#: default basis width as a multiple of 1/spacing^2: neighbouring Gaussians cross at psi = 0.5
+DEFAULT_OVERLAP = 4.0 * math.log(2.0)
+#: a demonstration needs at least this many samples, and each joint this many tracked ones
+MIN_SAMPLES = 5
+#: a joint whose samples are more than this fraction NaN is refused (too little to learn from)
+MAX_NAN_FRACTION = 0.5
+#: RK4 sub-steps are chosen so that omega * h stays below this (omega = sqrt(K) / tau)
+MAX_OMEGA_H = 0.1
+
+
+# -- the equations (pure functions) ----------------------------------------------------------
+def phase(t: np.ndarray | float, tau: float, alpha: float = DEFAULT_ALPHA,
+          kind: str = "linear") -> np.ndarray:
+    """Canonical phase s(t), thesis eq. (3): linear ``max(0, 1 - alpha t / tau)``, or the
+    exponential option ``exp(-alpha t / tau)`` (solution of ``tau s' = -alpha s``, s(0) = 1)."""
+    t = np.asarray(t, dtype=float)
+    if kind == "linear":
+        return np.maximum(0.0, 1.0 - alpha * t / tau)
+    if kind == "exponential":
+        return np.exp(-alpha * t / tau)
+    raise ValueError(f"phase must be one of {PHASES}, not {kind!r}")
+
+
+def phase_end(tau: float, alpha: float, kind: str) -> float:
+    """Time at which the forcing term has stopped acting: s = 0 for the linear phase (t =
+    tau / alpha, eq. 3); for the exponential phase s never reaches 0, so tau is used."""
+    return tau / alpha if kind == "linear" else tau
+
+
+def basis_centers(n_basis: int, alpha: float = DEFAULT_ALPHA, kind: str = "linear") -> np.ndarray:
+    """Centres c_i of eq. (2): the phase values at n equally spaced times over [0, tau]
+    (for the linear phase with alpha = 1: 1, (n-2)/(n-1), ..., 0)."""
+    if n_basis < 1:
+        raise ValueError(f"n_basis must be at least 1, not {n_basis}")
+    return phase(np.linspace(0.0, 1.0, n_basis), 1.0, alpha, kind)
+
+
+def default_width(n_basis: int) -> float:
+    """Default h of eq. (2) for n basis functions on the linear phase: neighbouring Gaussians
+    cross at half height, h = 4 ln 2 (n - 1)^2 (1597 for n = 25)."""
+    return DEFAULT_OVERLAP * max(n_basis - 1, 1) ** 2
+
+
+def basis_widths(centers: np.ndarray, width: float) -> np.ndarray:
+    """Per-basis h_i of eq. (2) from the user's width h.
+
+    ``width`` is the thesis' h for the linear phase with alpha = 1 (centre spacing
+    1/(n-1)); for other spacings each h_i is rescaled by (spacing_lin / spacing_i)^2, so every
+    Gaussian spans the same stretch of time as in the thesis' case.
+    """
+    c = np.asarray(centers, dtype=float)
+    if not width > 0 or not math.isfinite(width):
+        raise ValueError(f"basis width h must be a positive number, not {width}")
+    n = c.size
+    if n < 2:
+        return np.full(n, float(width))
+    gaps = np.abs(np.diff(c))
+    spacing = np.append(gaps, gaps[-1])
+    return width * (1.0 / (n - 1) / spacing) ** 2
+
+
+def basis(s: np.ndarray, centers: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    """Normalised Gaussians psi_i(s) / sum_j psi_j(s) of eq. (2), shape (T, N).
+
+    Computed with the largest exponent subtracted per row, so very narrow Gaussians far
+    from every centre still normalise instead of giving 0/0.
+    """
+    s = np.asarray(s, dtype=float).reshape(-1, 1)
+    logpsi = -np.asarray(widths)[None, :] * (s - np.asarray(centers)[None, :]) ** 2
+    logpsi -= logpsi.max(axis=1, keepdims=True)
+    psi = np.exp(logpsi)
+    return psi / psi.sum(axis=1, keepdims=True)
+
+
+def forcing_term(s: np.ndarray, weights: np.ndarray, centers: np.ndarray,
+                 widths: np.ndarray) -> np.ndarray:
+    """Forcing term f(s) = sum psi_i w_i s / sum psi_i, thesis eq. (2); weights (N, C) ->
+    f (T, C)."""
+    s = np.asarray(s, dtype=float).reshape(-1)
+    return (basis(s, centers, widths) * s[:, None]) @ np.asarray(weights, dtype=float)
+
+
+def forcing_target(x: np.ndarray, xd: np.ndarray, xdd: np.ndarray, s: np.ndarray,
+                   x0: np.ndarray, g: np.ndarray, K: float, D: float, tau: float) -> np.ndarray:
+    """Target forcing term from a demonstration, thesis eq. (6) in the velocity-scaled form:
+    ``f = (tau^2 x'' + D tau x') / K - (g - x) + (g - x0) s`` (x, x', x'' are (T, C))."""
+    s = np.asarray(s, dtype=float).reshape(-1, 1)
+    return (tau * tau * xdd + D * tau * xd) / K - (g - x) + (g - x0) * s
+
+
+def fit_weights(s: np.ndarray, f_target: np.ndarray, centers: np.ndarray,
+                widths: np.ndarray) -> np.ndarray:
+    """Closed-form least-squares weights: minimise sum_t (f_target(t) - f(s_t))^2 with f from
+    eq. (2); one solve for all joints (shared phase). Returns (N, C)."""
+    s = np.asarray(s, dtype=float).reshape(-1)
+    design = basis(s, centers, widths) * s[:, None]
+    w, *_ = np.linalg.lstsq(design, np.asarray(f_target, dtype=float), rcond=None)
+    return w
+
+
+def transformation_derivative(x: np.ndarray, v: np.ndarray, s: np.ndarray | float,
+                              f: np.ndarray, x0: np.ndarray, g: np.ndarray, K: float, D: float,
+                              tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """Right-hand side of thesis eq. (5): returns (x', v') with ``tau v' = K(g - x) - D v -
+    K(g - x0) s + K f`` and ``tau x' = v``."""
+    vdot = (K * (g - x) - D * v - K * (g - x0) * s + K * f) / tau
+    return v / tau, vdot
+
+
+def transformation_step(x: np.ndarray, v: np.ndarray, h: float, s3: tuple, f3: tuple,
+                        g3: tuple, x0: np.ndarray, K: float, D: float,
+                        tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """One classical RK4 step of eq. (5) over [t, t + h]; s3, f3, g3 hold phase, forcing and
+    goal at t, t + h/2 and t + h (they depend on time only, never on the state)."""
+    (s1, s2, s4), (f1, f2, f4), (g1, g2, g4) = s3, f3, g3
+    k1x, k1v = transformation_derivative(x, v, s1, f1, x0, g1, K, D, tau)
+    k2x, k2v = transformation_derivative(x + 0.5 * h * k1x, v + 0.5 * h * k1v, s2, f2, x0, g2,
+                                         K, D, tau)
+    k3x, k3v = transformation_derivative(x + 0.5 * h * k2x, v + 0.5 * h * k2v, s2, f2, x0, g2,
+                                         K, D, tau)
+    k4x, k4v = transformation_derivative(x + h * k3x, v + h * k3v, s4, f4, x0, g4, K, D, tau)
+    return (x + h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x),
+            v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v))
+
+
+def step_map(h: float, K: float, D: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """The RK4 step of eq. (5) as an affine map, tabulated from `transformation_step` itself.
+
+    Eq. (5) is linear in the state and in q = g - (g - x0) s + f (the moving attractor), so
+    one RK4 step is exactly ``[x, v]' = A [x, v] + B [q(t), q(t+h/2), q(t+h)]``. Returns A (2, 2)
+    and B (2, 3); the rollout applies them to all joints at once.
+    """
+    zero, one = np.zeros(1), np.ones(1)
+    z3 = (0.0, 0.0, 0.0)
+    A = np.empty((2, 2))
+    for j, (x, v) in enumerate(((one, zero), (zero, one))):
+        xs, vs = transformation_step(x, v, h, z3, (zero,) * 3, (zero,) * 3, zero, K, D, tau)
+        A[:, j] = xs[0], vs[0]
+    B = np.empty((2, 3))
+    for j in range(3):
+        q = tuple(one if i == j else zero for i in range(3))
+        xs, vs = transformation_step(zero, zero, h, z3, (zero,) * 3, q, zero, K, D, tau)
+        B[:, j] = xs[0], vs[0]
+    return A, B
+
+
+def integrate_affine(A: np.ndarray, B: np.ndarray, z0: np.ndarray,
+                     q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Iterate ``z[k+1] = A z[k] + B (q[2k], q[2k+1], q[2k+2])`` from z0 (2, C) for all joints.
+
+    q (2n+1, C) is the attractor on the half-step grid. Same result as looping
+    `transformation_step` n times (to rounding), but as two second-order IIR filters
+    (Cayley–Hamilton on the 2x2 A) run by scipy's C `lfilter`. Returns x, v of shape (n+1, C).
+    """
+    from scipy.signal import lfilter
+
+    u = B[:, 0, None, None] * q[0:-1:2] + B[:, 1, None, None] * q[1::2] \
+        + B[:, 2, None, None] * q[2::2]                              # (2, n, C)
+    pad = np.zeros_like(z0[:, None, :])
+    ext = np.concatenate([z0[:, None, :], u, pad], axis=1)            # z0 enters as u[-1]
+    den = [1.0, -(A[0, 0] + A[1, 1]), A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]]
+    x = (lfilter([0.0, 1.0, -A[1, 1]], den, ext[0], axis=0)
+         + lfilter([0.0, 0.0, A[0, 1]], den, ext[1], axis=0))
+    v = (lfilter([0.0, 0.0, A[1, 0]], den, ext[0], axis=0)
+         + lfilter([0.0, 1.0, -A[0, 0]], den, ext[1], axis=0))
+    return x[1:], v[1:]
+
+
+# -- demonstration preparation -----------------------------------------------------------------
+def _prepare_demo(traj: AngleTrajectory, source: str) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Fill NaN (interior: linear in time; edges: hold the nearest tracked value) and resample
+    to a uniform grid starting at 0. Returns (times, values, fill report)."""
+    if not isinstance(traj, AngleTrajectory):
+        raise TypeError(f"expected an AngleTrajectory, not {type(traj).__name__}")
+    if len(traj) < MIN_SAMPLES:
+        raise InputError(source, f"demonstration has {len(traj)} samples; a DMP fit needs at "
+                                 f"least {MIN_SAMPLES}")
+    if not traj.columns:
+        raise InputError(source, "demonstration has no joint columns")
+    t = traj.time_s - traj.time_s[0]
+    vals = traj.values.copy()
+    filled: dict[str, int] = {}
+    for j, name in enumerate(traj.columns):
+        col = vals[:, j]
+        ok = np.isfinite(col)
+        n_ok = int(ok.sum())
+        if n_ok == 0:
+            raise InputError(source, f"joint {name} has no tracked samples (all NaN)")
+        if n_ok < MIN_SAMPLES or (1.0 - n_ok / col.size) > MAX_NAN_FRACTION:
+            raise InputError(source, f"joint {name} is tracked in only {n_ok} of {col.size} "
+                                     f"samples; a DMP fit needs at least {MIN_SAMPLES} and "
+                                     f"at most {MAX_NAN_FRACTION:.0%} missing")
+        if n_ok < col.size:
+            filled[name] = col.size - n_ok
+            vals[:, j] = np.interp(t, t[ok], col[ok])  # holds the edge values outside
+    dts = np.diff(t)
+    rate = 1.0 / float(np.median(dts))
+    uniform = bool(np.allclose(dts, 1.0 / rate, rtol=1e-6, atol=1e-12))
+    if not uniform:
+        n = math.floor(t[-1] * rate + 1e-9) + 1
+        t_new = np.arange(n) / rate
+        vals = np.column_stack([np.interp(t_new, t, vals[:, j]) for j in range(vals.shape[1])])
+        t = t_new
+        if n < MIN_SAMPLES:
+            raise InputError(source, f"demonstration resamples to {n} samples; a DMP fit needs "
+                                     f"at least {MIN_SAMPLES}")
+    else:
+        t = np.arange(t.size) / rate
+    report = {"filled_samples": filled, "resampled": not uniform, "rate_hz": rate,
+              "fill": "interior gaps linear in time, edges held at the nearest tracked value"}
+    return t, vals, report
+
+
+def _check_params(n_basis: int, alpha: float, K: float, D: float, phase_kind: str,
+                  width: float) -> None:
+    if not isinstance(n_basis, (int, np.integer)) or isinstance(n_basis, bool) or n_basis < 1:
+        raise ValueError(f"n_basis must be a positive integer, not {n_basis}")
+    for name, val in (("alpha", alpha), ("K", K), ("D", D), ("width", width)):
+        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be a positive finite number, not {val!r}")
+    if phase_kind not in PHASES:
+        raise ValueError(f"phase must be one of {', '.join(PHASES)}, not {phase_kind!r}")
+
+
+# -- the model -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Rollout:
+    """A rollout: the angle trajectory (same columns, t = 0 at the start), when it settled
+    (None if it hit the cap first) and every parameter used."""
+
+    trajectory: AngleTrajectory
+    settled_s: float | None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class DMP:
+    """A learnt multi-joint DMP: parameters, weights (N, C) and the resampled demonstration.
+
+    Build with `DMP.fit` or `DMP.load`; the fields are read-only.
+    """
+
+    columns: tuple[str, ...]
+    params: dict[str, Any]
+    weights: np.ndarray
+    demo_time_s: np.ndarray
+    demo_values: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    # -- derived -------------------------------------------------------------------------------
+    @property
+    def duration(self) -> float:
+        """Demonstration duration in seconds (tau of the fit)."""
+        return float(self.demo_time_s[-1])
+
+    @property
+    def dt(self) -> float:
+        """Sampling step of the stored demonstration (seconds)."""
+        return float(self.demo_time_s[1] - self.demo_time_s[0])
+
+    @property
+    def start(self) -> dict[str, float]:
+        """x0 per joint: the demonstration's first sample."""
+        return {c: float(v) for c, v in zip(self.columns, self.demo_values[0], strict=True)}
+
+    @property
+    def goal(self) -> dict[str, float]:
+        """g per joint: the demonstration's last sample."""
+        return {c: float(v) for c, v in zip(self.columns, self.demo_values[-1], strict=True)}
+
+    @property
+    def centers(self) -> np.ndarray:
+        return basis_centers(self.params["n_basis"], self.params["alpha"], self.params["phase"])
+
+    @property
+    def widths(self) -> np.ndarray:
+        return basis_widths(self.centers, self.params["width"])
+
+    @property
+    def demonstration(self) -> AngleTrajectory:
+        """The stored (gap-filled, resampled) demonstration."""
+        return AngleTrajectory(self.demo_time_s.copy(), self.columns, self.demo_values.copy(),
+                               {"source": "DMP demonstration"})
+
+    @property
+    def fit_rmse_deg(self) -> dict[str, float]:
+        """RMSE (degrees) per joint of the tau = 1 rollout against the stored demonstration."""
+        cached = self._cache.get("fit_rmse_deg")
+        if cached is None:
+            n = len(self.demo_time_s)
+            x = self.rollout(max_time_factor=1.0 + 1e-9, settle_tol_deg=0.0).trajectory.values[:n]
+            err = np.sqrt(np.mean((x - self.demo_values) ** 2, axis=0))
+            cached = {c: float(e) for c, e in zip(self.columns, err, strict=True)}
+            self._cache["fit_rmse_deg"] = cached
+        return dict(cached)
+
+    # -- fitting -------------------------------------------------------------------------------
+    @classmethod
+    def fit(cls, traj: AngleTrajectory, *, n_basis: int = DEFAULT_N_BASIS,
+            alpha: float | None = None, K: float = DEFAULT_K, D: float | None = None,
+            phase: str = "linear", width: float | None = None,
+            method: str = "forcing") -> DMP:
+        """Learn a DMP from a demonstration (closed-form least squares, shared phase).
+
+        NaN: interior gaps are interpolated linearly in time, leading/trailing gaps hold the
+        nearest tracked value (recorded in ``meta["demo"]``); a joint with no tracked samples,
+        fewer than 5, or more than half missing is refused (InputError). Defaults: thesis
+        Table 3.1 (N = 25, alpha = 1, K = 100, D = 2 sqrt K); alpha defaults to ln 100 for the
+        exponential phase; width to `default_width` (n_basis).
+        """
+        source = str(traj.meta.get("source") or "demonstration") if isinstance(
+            traj, AngleTrajectory) else "demonstration"
+        if alpha is None:
+            alpha = DEFAULT_ALPHA if phase == "linear" else DEFAULT_ALPHA_EXPONENTIAL
+        if D is None:
+            D = 2.0 * math.sqrt(K) if isinstance(K, (int, float)) and K > 0 else float("nan")
+        if width is None:
+            width = default_width(int(n_basis)) if isinstance(n_basis, int) else float("nan")
+        _check_params(n_basis, alpha, K, D, phase, width)
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+        t, x, report = _prepare_demo(traj, source)
+        params = {"n_basis": int(n_basis), "alpha": float(alpha), "K": float(K), "D": float(D),
+                  "phase": phase, "width": float(width), "method": method}
+        weights = _fit(t, x, params)
+        meta = {"demo": report, "source": source}
+        return cls(tuple(traj.columns), params, weights, t, x, meta)
+
+    def with_width(self, width: float) -> DMP:
+        """Refit from the stored demonstration with another basis width h (thesis Fig. 5.17–21)."""
+        params = {**self.params, "width": float(width)}
+        _check_params(params["n_basis"], params["alpha"], params["K"], params["D"],
+                      params["phase"], params["width"])
+        weights = _fit(self.demo_time_s, self.demo_values, params)
+        meta = dict(self.meta)
+        return DMP(self.columns, params, weights, self.demo_time_s.copy(),
+                   self.demo_values.copy(), meta)
+
+    # -- rollout -------------------------------------------------------------------------------
+    def rollout(self, *, tau: float = 1.0, start: Mapping[str, float] | None = None,
+                goal: Mapping[str, float] | None = None,
+                amplitude: float | Mapping[str, float] = 1.0,
+                goal_change: tuple[float, Mapping[str, float]] | None = None,
+                dt: float | None = None, settle_tol_deg: float = 0.1,
+                max_time_factor: float = 3.0) -> Rollout:
+        """Integrate eq. (5) (RK4) from rest at `start` towards `goal`.
+
+        tau: time-scale factor on the demonstration (2 = twice as slow); dt defaults to the
+        demonstration's step times tau, which makes tau = k exactly the tau = 1 rollout
+        stretched k times. amplitude: factor on the weights (all joints, or a dict per joint;
+        unnamed joints keep 1). goal_change: (t_s, {joint: new goal}) switches the goal of
+        those joints at rollout time t_s. The run continues past the phase end until every
+        joint has settled — (x - g)^2 + v^2 / K <= tol^2, a bound that can only shrink once
+        the forcing has stopped — or until max_time_factor * tau * duration.
+        """
+        p = self.params
+        K, D, alpha, kind = p["K"], p["D"], p["alpha"], p["phase"]
+        if not (math.isfinite(tau) and tau > 0):
+            raise ValueError(f"tau must be a positive number, not {tau}")
+        if not (math.isfinite(max_time_factor) and max_time_factor >= 1.0):
+            raise ValueError(f"max_time_factor must be at least 1, not {max_time_factor}")
+        if not (math.isfinite(settle_tol_deg) and settle_tol_deg >= 0):
+            raise ValueError(f"settle_tol_deg must be >= 0, not {settle_tol_deg}")
+        tau_s = tau * self.duration
+        if dt is None:
+            dt = self.dt * tau
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, not {dt}")
+        x0 = self._per_joint(start, self.demo_values[0], "start")
+        g0 = self._per_joint(goal, self.demo_values[-1], "goal")
+        amp = self._per_joint(amplitude if isinstance(amplitude, Mapping) else None,
+                              np.full(len(self.columns), 1.0), "amplitude")
+        if not isinstance(amplitude, Mapping):
+            if not math.isfinite(float(amplitude)):
+                raise ValueError(f"amplitude must be a finite number, not {amplitude}")
+            amp = np.full(len(self.columns), float(amplitude))
+        t_change, g1 = math.inf, g0
+        if goal_change is not None:
+            try:
+                t_change, new_goals = goal_change
+                t_change = float(t_change)
+            except (TypeError, ValueError):
+                raise ValueError("goal_change must be (t_s, {joint: goal})") from None
+            if not (math.isfinite(t_change) and t_change >= 0):
+                raise ValueError(f"goal change time must be >= 0 s, not {t_change}")
+            g1 = self._per_joint(new_goals, g0, "goal_change")
+
+        t_end = phase_end(tau_s, alpha, kind)
+        cap = max_time_factor * tau_s
+        n_out = math.floor(cap / dt + 1e-9) + 1
+        m = _substeps(dt, tau_s, K, p["n_basis"], alpha)
+        h = dt / m
+        A, B = step_map(h, K, D, tau_s)
+        # the moving attractor q = g - (g - x0) s + f at every half step (time only)
+        n_steps = (n_out - 1) * m
+        tt = np.arange(2 * n_steps + 1) * (0.5 * h)
+        s = phase(tt, tau_s, alpha, kind)
+        f = np.zeros((tt.size, len(self.columns)))
+        live = s > 0.0  # f = 0 once the linear phase has reached 0
+        f[live] = forcing_term(s[live], self.weights * amp[None, :], self.centers, self.widths)
+        g = np.where((tt >= t_change)[:, None], g1[None, :], g0[None, :])
+        q = g - (g - x0[None, :]) * s[:, None] + f
+        x, v = integrate_affine(A, B, np.stack([x0, np.zeros_like(x0)]), q)  # from rest
+        x, v = x[::m], v[::m]
+        check_from = max(t_end, t_change if math.isfinite(t_change) else 0.0)
+        i_check = max(1, math.ceil(check_from / dt - 1e-9))
+        ok = np.all((x[i_check:] - g1) ** 2 + v[i_check:] ** 2 / K <= settle_tol_deg ** 2, axis=1)
+        hits = np.flatnonzero(ok)
+        settled_i = int(i_check + hits[0]) if hits.size else None
+        out = x
+        last = settled_i if settled_i is not None else n_out - 1
+        times = np.arange(last + 1) * dt
+        settled_s = None if settled_i is None else float(times[settled_i])
+        meta = {"dmp_rollout": {
+            "tau": float(tau), "tau_s": tau_s, "dt": float(dt), "substeps": m,
+            "start": dict(zip(self.columns, x0.tolist(), strict=True)),
+            "goal": dict(zip(self.columns, g0.tolist(), strict=True)),
+            "amplitude": dict(zip(self.columns, amp.tolist(), strict=True)),
+            "goal_change": None if goal_change is None else {
+                "t_s": t_change, "goal": dict(zip(self.columns, g1.tolist(), strict=True))},
+            "phase_end_s": t_end, "cap_s": cap, "settle_tol_deg": float(settle_tol_deg),
+            "settled_s": settled_s, "params": dict(p)}}
+        traj = AngleTrajectory(times, self.columns, out[: last + 1].copy(), meta)
+        return Rollout(traj, settled_s, meta["dmp_rollout"])
+
+    def _per_joint(self, given: Mapping[str, float] | None, default: np.ndarray,
+                   what: str) -> np.ndarray:
+        out = np.array(default, dtype=float)
+        if given is None:
+            return out
+        if not isinstance(given, Mapping):
+            raise ValueError(f"{what} must be a dict of joint -> value")
+        for name, val in given.items():
+            if name not in self.columns:
+                raise ValueError(f"{what}: the model has no joint {name!r} "
+                                 f"(joints: {', '.join(self.columns)})")
+            val = float(val)
+            if not math.isfinite(val):
+                raise ValueError(f"{what}: {name} must be a finite number, not {val}")
+            out[self.columns.index(name)] = val
+        return out
+
+    # -- JSON ----------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form: format + version, parameters, weights, the demonstration."""
+        return {
+            "format": FORMAT, "version": FORMAT_VERSION, "columns": list(self.columns),
+            "params": dict(self.params),
+            "start": self.start, "goal": self.goal, "duration_s": self.duration,
+            "weights": {c: self.weights[:, j].tolist() for j, c in enumerate(self.columns)},
+            "demonstration": {"rate_hz": 1.0 / self.dt, "dt_s": self.dt,
+                              "n_samples": len(self.demo_time_s),
+                              "values": {c: self.demo_values[:, j].tolist()
+                                         for j, c in enumerate(self.columns)}},
+            "meta": dict(self.meta),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any, source: str = "model") -> DMP:
+        """Inverse of `to_dict`; InputError(source, ...) on anything malformed."""
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            got = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise InputError(source, f"not a DMP model (format {got!r}, expected {FORMAT!r})")
+        if d.get("version") != FORMAT_VERSION:
+            raise InputError(source, f"DMP model format version {d.get('version')!r} is not "
+                                     f"supported (this build reads version {FORMAT_VERSION})")
+        try:
+            cols = tuple(d["columns"])
+            if not cols or not all(isinstance(c, str) for c in cols) or len(set(cols)) != len(cols):
+                raise ValueError("columns must be distinct joint names")
+            pr = d["params"]
+            params = {"n_basis": pr["n_basis"], "alpha": float(pr["alpha"]),
+                      "K": float(pr["K"]), "D": float(pr["D"]), "phase": str(pr["phase"]),
+                      "width": float(pr["width"]), "method": str(pr.get("method", "forcing"))}
+            if params["method"] not in METHODS:
+                raise ValueError(f"params.method must be one of {', '.join(METHODS)}")
+            _check_params(params["n_basis"], params["alpha"], params["K"], params["D"],
+                          params["phase"], params["width"])
+            params["n_basis"] = int(params["n_basis"])
+            w = np.array([[float(v) for v in d["weights"][c]] for c in cols]).T
+            if w.shape != (params["n_basis"], len(cols)):
+                raise ValueError(f"weights must have {params['n_basis']} values per joint")
+            demo = d["demonstration"]
+            dt = float(demo["dt_s"])
+            vals = np.array([[float(v) for v in demo["values"][c]] for c in cols]).T
+            if not (dt > 0 and math.isfinite(dt)):
+                raise ValueError("demonstration.dt_s must be positive")
+            if vals.shape[0] < MIN_SAMPLES:
+                raise ValueError(f"demonstration must have at least {MIN_SAMPLES} samples")
+            if not (np.all(np.isfinite(w)) and np.all(np.isfinite(vals))):
+                raise ValueError("weights and demonstration must be finite numbers")
+            meta = d.get("meta") or {}
+            if not isinstance(meta, dict):
+                raise ValueError("meta must be an object")
+        except KeyError as exc:
+            raise InputError(source, f"DMP model is missing {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise InputError(source, f"malformed DMP model: {exc}") from None
+        times = np.arange(vals.shape[0]) * dt
+        return cls(cols, params, w, times, vals, dict(meta))
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the model as JSON atomically (a crash never leaves half a file)."""
+        atomic_write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> DMP:
+        """Read a model written by `save`; InputError naming the file on any problem."""
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise InputError(p, "no such file") from None
+        except IsADirectoryError:
+            raise InputError(p, "is a directory, not a DMP model file") from None
+        except UnicodeDecodeError:
+            raise InputError(p, "not UTF-8 text, not a DMP model (JSON)") from None
+        except OSError as exc:
+            raise InputError(p, f"cannot read: {exc.strerror or exc}") from None
+        try:
+            d = json.loads(text)
+        except ValueError as exc:
+            raise InputError(p, f"not JSON ({exc}), not a DMP model") from None
+        return cls.from_dict(d, str(p))
+
+
+def _fit(t: np.ndarray, x: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
+    """Weights (N, C) for a uniform demonstration (t from 0) under `params`."""
+    if params["method"] == "trajectory":
+        return _fit_trajectory(t, x, params)
+    return _fit_forcing(t, x, params)
+
+
+def _fit_forcing(t: np.ndarray, x: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
+    """The thesis' fit: eq. (6) targets from central-difference derivatives, least squares on
+    eq. (2). With fewer than 4 samples per basis function the target is interpolated linearly
+    onto 4 N points first, so the solve stays overdetermined (else weights blow up between
+    the samples)."""
+    tau, dt = float(t[-1]), float(t[1] - t[0])
+    xd = np.gradient(x, dt, axis=0, edge_order=2)
+    xdd = np.gradient(xd, dt, axis=0, edge_order=2)
+    s = phase(t, tau, params["alpha"], params["phase"])
+    f_t = forcing_target(x, xd, xdd, s, x[0], x[-1], params["K"], params["D"], tau)
+    n_fit = 4 * params["n_basis"]
+    if t.size < n_fit:
+        tf = np.linspace(0.0, tau, n_fit)
+        f_t = np.column_stack([np.interp(tf, t, f_t[:, j]) for j in range(f_t.shape[1])])
+        s = phase(tf, tau, params["alpha"], params["phase"])
+    centers = basis_centers(params["n_basis"], params["alpha"], params["phase"])
+    return fit_weights(s, f_t, centers, basis_widths(centers, params["width"]))
+
+
+def _fit_trajectory(t: np.ndarray, x: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
+    """Least squares on the rollout itself: eq. (5) is linear in the weights, so the tau = 1
+    rollout is x_base + R w (R: the response to each basis function of eq. 2, integrated
+    exactly as `DMP.rollout` does) and w = argmin |R w - (x - x_base)|^2, one solve for all
+    joints. Same model, same equations; it minimises the reproduction error directly."""
+    K, D, alpha, kind = params["K"], params["D"], params["alpha"], params["phase"]
+    tau, dt = float(t[-1]), float(t[1] - t[0])
+    m = _substeps(dt, tau, K, params["n_basis"], alpha)
+    h = dt / m
+    A, B = step_map(h, K, D, tau)
+    tt = np.arange(2 * (t.size - 1) * m + 1) * (0.5 * h)
+    s = phase(tt, tau, alpha, kind)
+    centers = basis_centers(params["n_basis"], alpha, kind)
+    phi = basis(s, centers, basis_widths(centers, params["width"])) * s[:, None]
+    x0, g = x[0], x[-1]
+    q = g[None, :] - (g - x0)[None, :] * s[:, None]
+    x_base, _ = integrate_affine(A, B, np.stack([x0, np.zeros_like(x0)]), q)
+    resp, _ = integrate_affine(A, B, np.zeros((2, phi.shape[1])), phi)
+    w, *_ = np.linalg.lstsq(resp[::m], x - x_base[::m], rcond=None)
+    return w
+
+
+def _substeps(dt: float, tau_s: float, K: float, n_basis: int, alpha: float) -> int:
+    """RK4 sub-steps per output sample: omega h <= MAX_OMEGA_H (omega = sqrt K / tau) and at
+    least 4 steps per basis spacing. Depends on dt / tau only, so time scaling stays exact."""
+    omega_h = math.sqrt(K) * dt / tau_s
+    basis_h = 4.0 * max(n_basis - 1, 1) * alpha * dt / tau_s
+    return max(1, math.ceil(omega_h / MAX_OMEGA_H), math.ceil(basis_h))
