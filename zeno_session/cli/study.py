@@ -1,17 +1,75 @@
-"""`zeno-session study`: the thesis validation study over sessions (SPEC §9)."""
+"""`zeno-session study`: the thesis validation study over sessions or long tables (SPEC §9)."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+
+
+def _loads(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of numbers: {text!r}") from None
+    if not values or any(v < 0 for v in values):
+        raise argparse.ArgumentTypeError(f"loads must be numbers ≥ 0: {text!r}")
+    return values
+
+
+def _alpha(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"alpha must lie strictly between 0 and 1: {text}")
+    return value
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("study", help="the thesis validation study over sessions (SPEC §9) [not built yet]", description="the thesis validation study over sessions (SPEC §9)")
+    p = sub.add_parser(
+        "study", help="the thesis validation study over sessions (SPEC §9)",
+        description="The thesis' validation study (chapter 5): per gesture × hand × joint, "
+                    "subjects × loads tables, IQR cleaning (QUARTILE.EXC positions, 1.5·IQR "
+                    "fences), one-tailed Welch t-tests of each load > 0 lb, Holm column. "
+                    "INPUT: session folders, folders of session folders, or long tables "
+                    "(CSV/XLSX: subject,gesture,hand,weight_lb,joint,dtw).")
+    p.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="session folder, sessions root, or long table CSV/XLSX")
+    p.add_argument("-o", "--output", required=True, metavar="REPORT.xlsx",
+                   help="the study workbook to write")
+    p.add_argument("--json", action="store_true",
+                   help="print the summary as one JSON document (SPEC §10) on stdout")
+    p.add_argument("--alpha", type=_alpha, default=0.05, help="significance level (0.05)")
+    p.add_argument("--csv", metavar="PATH", help="also write the summary as CSV")
+    p.add_argument("--plots", metavar="DIR", help="also write box plots (PNG) into DIR")
+    p.add_argument("--select-by-variance", action="store_true",
+                   help="rebuild the weighted score from the arm joints with the largest "
+                        "DTW variance per gesture × hand (thesis §6.2; see docs/study.md)")
+    p.add_argument("--keep-joints", type=int, default=2, choices=(1, 2, 3, 4),
+                   help="joints kept by --select-by-variance (2, as the thesis' beta+theta)")
+    p.add_argument("--loads", type=_loads, metavar="LB,LB,...",
+                   help="the known loads, e.g. 0,5,10,15; rows at other loads are skipped")
     p.set_defaults(func=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    from zeno_session.cli.main import NotBuiltError
+    from zeno_session.study import run_study, summary_text, write_csv, write_plots, write_xlsx
 
-    raise NotBuiltError("see issue 7")
+    result = run_study(args.inputs, alpha=args.alpha, select_by_variance=args.select_by_variance,
+                       keep_joints=args.keep_joints, loads=args.loads)
+    write_xlsx(result, args.output)
+    if args.csv:
+        write_csv(result, args.csv)
+    plots = write_plots(result, args.plots) if args.plots else []
+    if args.json:
+        from zeno_session.study.report import json_text
+
+        outputs = {"xlsx": args.output, "csv": args.csv, "plots": [str(p) for p in plots]}
+        sys.stdout.write(json_text(result, outputs=outputs) + "\n")
+    else:
+        print(summary_text(result))
+        print(f"wrote {args.output}" + (f", {args.csv}" if args.csv else "")
+              + (f", {len(plots)} plot(s) in {args.plots}" if args.plots else ""))
+    return 0

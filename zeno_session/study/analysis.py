@@ -1,0 +1,371 @@
+"""The thesis' validation study (§5.1.2–5.1.4) over observations: sort, clean, test.
+
+Sorting: per gesture × hand and per joint (the weighted score counts as a joint), a table
+of subjects × loads (Tables 5.2–5.3). Cleaning: the IQR rule per load column (Table 5.4),
+every removed value kept in a list. Testing: each load against 0 lb with a one-tailed
+Welch t-test (Table 5.5), Holm's correction over all the tests of the run as an extra
+column. A step that cannot run (n < 4 to clean, no 0 lb column, < 2 values to test) is
+refused with a message and the rest of the study goes on.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+from zeno_session.study.inputs import ARM_JOINTS, JOINTS, Inputs, Observation, Problem
+from zeno_session.study.stats import Fences, TooFewValues, holm, iqr_fences, welch_greater
+
+_HAND_ORDER = {"right": 0, "left": 1}
+
+
+def subject_key(subject: str) -> tuple[object, ...]:
+    """Natural sort key: `S2` before `S10`."""
+    return tuple(int(p) if p.isdigit() else p.lower() for p in re.split(r"(\d+)", subject))
+
+
+def load_label(weight_lb: float) -> str:
+    """`5` for 5.0 lb, `2.5` for 2.5 lb."""
+    return f"{weight_lb:g}"
+
+
+@dataclass(frozen=True)
+class Removed:
+    """A value the IQR rule took out of a column, with the fences that rejected it."""
+
+    gesture: str
+    hand: str
+    joint: str
+    weight_lb: float
+    subject: str
+    dtw: float
+    fences: Fences
+    sources: tuple[str, ...]
+
+    def to_json(self) -> dict[str, object]:
+        return {"gesture": self.gesture, "hand": self.hand, "joint": self.joint,
+                "weight_lb": self.weight_lb, "subject": self.subject, "dtw": self.dtw,
+                "q1": self.fences.q1, "q3": self.fences.q3, "iqr": self.fences.iqr,
+                "low": self.fences.low, "high": self.fences.high, "n": self.fences.n,
+                "sources": list(self.sources)}
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """A study step that did not run for one table or column, and why."""
+
+    gesture: str
+    hand: str
+    joint: str
+    weight_lb: float | None
+    message: str
+
+    def text(self) -> str:
+        at = "" if self.weight_lb is None else f" at {load_label(self.weight_lb)} lb"
+        return f"{self.gesture} ({self.hand}) {self.joint}{at}: {self.message}"
+
+    def to_json(self) -> dict[str, object]:
+        return {"gesture": self.gesture, "hand": self.hand, "joint": self.joint,
+                "weight_lb": self.weight_lb, "message": self.message, "text": self.text()}
+
+
+@dataclass
+class JointTable:
+    """Subjects × loads for one gesture × hand × joint, sorted and cleaned (Tables 5.2–5.4)."""
+
+    gesture: str
+    hand: str
+    joint: str
+    loads: list[float]
+    subjects: list[str]
+    #: load -> subject -> DTW (the sorted data; a missing cell is absent)
+    values: dict[float, dict[str, float]]
+    #: load -> the column's fences, or None when cleaning was refused (n < 4)
+    fences: dict[float, Fences | None] = field(default_factory=dict)
+    #: load -> subjects whose value the IQR rule removed
+    removed: dict[float, set[str]] = field(default_factory=dict)
+
+    def cleaned(self, load: float) -> list[float] | None:
+        """The column after cleaning, in subject order; None when cleaning was refused."""
+        if self.fences.get(load) is None:
+            return None
+        gone = self.removed.get(load, set())
+        col = self.values[load]
+        return [col[s] for s in self.subjects if s in col and s not in gone]
+
+
+@dataclass(frozen=True)
+class TestRow:
+    """One Table 5.5 cell: load vs 0 lb for a gesture × hand × joint, one-tailed Welch."""
+
+    gesture: str
+    hand: str
+    joint: str
+    weight_lb: float
+    n: int
+    n_0: int
+    mean: float
+    mean_0: float
+    t: float
+    df: float
+    p: float
+    effect_size: float
+    p_holm: float
+    alpha: float
+
+    @property
+    def mean_diff(self) -> float:
+        return self.mean - self.mean_0
+
+    @property
+    def reject(self) -> bool:
+        return self.p < self.alpha
+
+    @property
+    def reject_holm(self) -> bool:
+        return self.p_holm < self.alpha
+
+    @property
+    def verdict(self) -> str:
+        return "Reject H0" if self.reject else "Not significant"
+
+    @property
+    def verdict_holm(self) -> str:
+        return "Reject H0" if self.reject_holm else "Not significant"
+
+    def to_json(self) -> dict[str, object]:
+        return {"gesture": self.gesture, "hand": self.hand, "joint": self.joint,
+                "weight_lb": self.weight_lb, "n": self.n, "n_0": self.n_0,
+                "mean": self.mean, "mean_0": self.mean_0, "mean_diff": self.mean_diff,
+                "t": self.t, "df": self.df, "p": self.p, "effect_size": self.effect_size,
+                "effect_size_kind": "hedges_g", "reject": self.reject,
+                "verdict": self.verdict, "p_holm": self.p_holm,
+                "reject_holm": self.reject_holm, "verdict_holm": self.verdict_holm}
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Joints chosen for a gesture × hand's weighted score by their DTW variance."""
+
+    gesture: str
+    hand: str
+    variances: dict[str, float]
+    selected: tuple[str, ...]
+
+    def to_json(self) -> dict[str, object]:
+        return {"gesture": self.gesture, "hand": self.hand, "variances": self.variances,
+                "selected_joints": list(self.selected)}
+
+
+@dataclass
+class StudyResult:
+    """Everything the study found; the report writers read only this."""
+
+    alpha: float
+    tables: list[JointTable]
+    tests: list[TestRow]
+    removed: list[Removed]
+    refused: list[Refusal]
+    problems: list[Problem]
+    selection: list[Selection]
+    files: list[str]
+
+    def groups(self) -> list[tuple[str, str]]:
+        """The gesture × hand pairs in report order (right hand first, gestures A–Z)."""
+        seen = dict.fromkeys((t.gesture, t.hand) for t in self.tables)
+        return list(seen)
+
+    def to_json(self) -> dict[str, object]:
+        """SPEC §10 `study --json`: tests and removed, plus what was skipped and refused."""
+        return {"alpha": self.alpha,
+                "tests": [t.to_json() for t in self.tests],
+                "removed": [r.to_json() for r in self.removed],
+                "skipped": [p.to_json() for p in self.problems],
+                "refused": [r.to_json() for r in self.refused],
+                "selection": [s.to_json() for s in self.selection],
+                "inputs": list(self.files)}
+
+
+def _cells(observations: Iterable[Observation], problems: list[Problem]
+           ) -> dict[tuple[str, str, str], dict[float, dict[str, float]]]:
+    """(gesture, hand, joint) -> load -> subject -> DTW; duplicates averaged and reported."""
+    raw: dict[tuple[str, str, str], dict[float, dict[str, list[Observation]]]] = {}
+    for o in observations:
+        raw.setdefault((o.gesture, o.hand, o.joint), {}).setdefault(o.weight_lb, {}) \
+            .setdefault(o.subject, []).append(o)
+    cells: dict[tuple[str, str, str], dict[float, dict[str, float]]] = {}
+    for key, by_load in raw.items():
+        out_load: dict[float, dict[str, float]] = {}
+        for load, by_subject in by_load.items():
+            col: dict[str, float] = {}
+            for subject, obs in by_subject.items():
+                if len(obs) == 1:
+                    col[subject] = obs[0].dtw
+                    continue
+                col[subject] = math.fsum(o.dtw for o in obs) / len(obs)
+                where = "; ".join(f"{o.source} row {o.row}" for o in obs)
+                problems.append(Problem(
+                    obs[0].source,
+                    f"subject {subject} has {len(obs)} {key[2]} values for {key[0]} ({key[1]}) "
+                    f"at {load_label(load)} lb ({where}); their mean is used", column=key[2]))
+            out_load[load] = col
+        cells[key] = out_load
+    return cells
+
+
+def select_by_variance(cells: dict[tuple[str, str, str], dict[float, dict[str, float]]],
+                       keep: int = 2) -> list[Selection]:
+    """Rebuild each gesture × hand's weighted score from its `keep` most variable joints.
+
+    Rule (thesis §6.2): for each gesture × hand, the sample variance of each arm joint's
+    DTW over every subject and load; the `keep` joints with the largest variance (ties by
+    the order alpha, beta, gamma, theta) are kept, and the weighted score of a subject at a
+    load becomes the unweighted mean of the kept joints' DTW (the robot's joint ranges of
+    eq. 10 are not part of a study's input). A subject lacking one of the kept joints at a
+    load gets no weighted score there. Replaces `cells[(g, h, "weighted")]` in place.
+    """
+    chosen = []
+    pairs = sorted({(g, h) for g, h, _ in cells}, key=lambda p: (_HAND_ORDER[p[1]], p[0]))
+    for gesture, hand in pairs:
+        variances: dict[str, float] = {}
+        for joint in ARM_JOINTS:
+            by_load = cells.get((gesture, hand, joint))
+            if not by_load:
+                continue
+            vals = [v for col in by_load.values() for v in col.values()]
+            if len(vals) >= 2:
+                m = math.fsum(vals) / len(vals)
+                variances[joint] = math.fsum((v - m) ** 2 for v in vals) / (len(vals) - 1)
+        if not variances:
+            continue
+        ranked = sorted(variances, key=lambda j: (-variances[j], ARM_JOINTS.index(j)))
+        selected = tuple(sorted(ranked[:keep], key=ARM_JOINTS.index))
+        loads = set().union(*(cells[(gesture, hand, j)].keys() for j in selected))
+        weighted: dict[float, dict[str, float]] = {}
+        for load in loads:
+            cols = [cells[(gesture, hand, j)].get(load, {}) for j in selected]
+            subjects = set().union(*(c.keys() for c in cols))
+            col = {s: math.fsum(c[s] for c in cols) / len(cols) for s in subjects
+                   if all(s in c for c in cols)}
+            if col:
+                weighted[load] = col
+        cells[(gesture, hand, "weighted")] = weighted
+        chosen.append(Selection(gesture, hand, variances, selected))
+    return chosen
+
+
+def sort_tables(cells: dict[tuple[str, str, str], dict[float, dict[str, float]]]
+                ) -> list[JointTable]:
+    """Subjects × loads tables (thesis §5.1.2), ordered by hand, gesture, then joint."""
+    tables = []
+    order = sorted(cells, key=lambda k: (_HAND_ORDER[k[1]], k[0], JOINTS.index(k[2])))
+    for gesture, hand, joint in order:
+        by_load = cells[(gesture, hand, joint)]
+        if not by_load:
+            continue
+        subjects = sorted(set().union(*(c.keys() for c in by_load.values())), key=subject_key)
+        tables.append(JointTable(gesture, hand, joint, sorted(by_load), subjects,
+                                 {load: by_load[load] for load in sorted(by_load)}))
+    return tables
+
+
+def clean_table(table: JointTable, refused: list[Refusal], k: float = 1.5) -> list[Removed]:
+    """Apply the IQR rule to each load column of `table` (thesis §5.1.3), in place."""
+    removed = []
+    for load in table.loads:
+        col = table.values[load]
+        try:
+            fences = iqr_fences(list(col.values()), k=k)
+        except TooFewValues as exc:
+            table.fences[load] = None
+            refused.append(Refusal(table.gesture, table.hand, table.joint, load,
+                                   f"not cleaned and not tested: {exc}"))
+            continue
+        table.fences[load] = fences
+        gone = {s for s, v in col.items() if fences.rejects(v)}
+        table.removed[load] = gone
+        for s in sorted(gone, key=subject_key):
+            removed.append(Removed(table.gesture, table.hand, table.joint, load, s, col[s],
+                                   fences, ()))
+    return removed
+
+
+def _missing_cells(table: JointTable, problems: list[Problem]) -> None:
+    for load in table.loads:
+        absent = [s for s in table.subjects if s not in table.values[load]]
+        if absent:
+            shown = ", ".join(absent[:20]) + (f" (+{len(absent) - 20} more)"
+                                              if len(absent) > 20 else "")
+            problems.append(Problem(
+                f"{table.gesture} ({table.hand})",
+                f"no value at {load_label(load)} lb for subject{'s' if len(absent) > 1 else ''} "
+                f"{shown} (missing cell); the column is analysed without them",
+                column=table.joint))
+
+
+def welch_table(table: JointTable, refused: list[Refusal]) -> list[tuple[str, str, str, float,
+                                                                         object]]:
+    """Welch-test every load > 0 against 0 lb (thesis §5.1.4); returns raw results."""
+    out: list[tuple[str, str, str, float, object]] = []
+    others = [w for w in table.loads if w != 0.0]
+    if 0.0 not in table.values:
+        for w in others:
+            refused.append(Refusal(table.gesture, table.hand, table.joint, w,
+                                   "not tested: no 0 lb (baseline) column"))
+        return out
+    base = table.cleaned(0.0)
+    for w in others:
+        if base is None:
+            refused.append(Refusal(table.gesture, table.hand, table.joint, w,
+                                   "not tested: the 0 lb column could not be cleaned"))
+            continue
+        col = table.cleaned(w)
+        if col is None:
+            continue  # refusal already recorded by clean_table
+        try:
+            res = welch_greater(col, base)
+        except TooFewValues as exc:
+            refused.append(Refusal(table.gesture, table.hand, table.joint, w,
+                                   f"not tested: {exc}"))
+            continue
+        out.append((table.gesture, table.hand, table.joint, w, res))
+    return out
+
+
+def analyse(inputs: Inputs, alpha: float = 0.05, *, select_variance: bool = False,
+            keep_joints: int = 2, iqr_k: float = 1.5) -> StudyResult:
+    """Run the study on what `read_inputs` found: sort, clean, test, correct (Holm)."""
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must lie in (0, 1), not {alpha}")
+    problems = list(inputs.problems)
+    cells = _cells(inputs.observations, problems)
+    selection = select_by_variance(cells, keep=keep_joints) if select_variance else []
+    tables = sort_tables(cells)
+    refused: list[Refusal] = []
+    removed: list[Removed] = []
+    raw = []
+    sources = _sources(inputs.observations) if tables else {}
+    for table in tables:
+        _missing_cells(table, problems)
+        for r in clean_table(table, refused, k=iqr_k):
+            removed.append(Removed(r.gesture, r.hand, r.joint, r.weight_lb, r.subject, r.dtw,
+                                   r.fences, sources.get((r.gesture, r.hand, r.joint,
+                                                          r.weight_lb, r.subject), ())))
+        raw.extend(welch_table(table, refused))
+    adjusted = holm([res.p for *_, res in raw])
+    tests = [TestRow(g, h, j, w, res.n, res.n_0, res.mean, res.mean_0, res.t, res.df, res.p,
+                     res.hedges_g, p_adj, alpha)
+             for (g, h, j, w, res), p_adj in zip(raw, adjusted, strict=True)]
+    return StudyResult(alpha, tables, tests, removed, refused, problems, selection,
+                       list(inputs.files))
+
+
+def _sources(observations: Sequence[Observation]
+             ) -> dict[tuple[str, str, str, float, str], tuple[str, ...]]:
+    out: dict[tuple[str, str, str, float, str], list[str]] = {}
+    for o in observations:
+        out.setdefault((o.gesture, o.hand, o.joint, o.weight_lb, o.subject), []).append(
+            f"{o.source}:{o.row}")
+    return {k: tuple(v) for k, v in out.items()}

@@ -1,0 +1,257 @@
+"""Study outputs: the XLSX workbook, the summary CSV, box plots and a text summary.
+
+Every file goes through `zeno_session.atomic` (whole or not at all). The workbook has a
+summary sheet like thesis Table 5.5 (verdict grid, then every test), one sheet per
+gesture × hand with the sorted data (Tables 5.2–5.3) beside the cleaned data (Table 5.4),
+a sheet of removed values and one of everything skipped or refused.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import re
+from pathlib import Path
+
+from zeno_session.atomic import atomic_open, atomic_write_bytes, atomic_write_text
+from zeno_session.study.analysis import JointTable, StudyResult, load_label, subject_key
+
+#: summary CSV / sheet columns, in order
+SUMMARY_COLUMNS: tuple[str, ...] = (
+    "gesture", "hand", "joint", "weight_lb", "n", "n_0", "mean", "mean_0", "mean_diff", "t",
+    "df", "p", "effect_size", "verdict", "p_holm", "verdict_holm")
+
+
+def _summary_values(row: dict[str, object]) -> list[object]:
+    return [row[c] for c in SUMMARY_COLUMNS]
+
+
+def _cell(value: object) -> object:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _finite(obj: object) -> object:
+    """NaN/inf -> None, recursively, so the JSON is standard (no NaN tokens)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def json_text(result: StudyResult, **extra: object) -> str:
+    """The SPEC §10 `study --json` document (one line), with `extra` top-level keys."""
+    doc = result.to_json()
+    doc.update(extra)
+    return json.dumps(_finite(doc), ensure_ascii=False, allow_nan=False)
+
+
+def write_json(result: StudyResult, path: str | os.PathLike[str]) -> None:
+    """The SPEC §10 study document written to `path` atomically."""
+    atomic_write_text(path, json_text(result) + "\n")
+
+
+def write_csv(result: StudyResult, path: str | os.PathLike[str]) -> None:
+    """The summary (one row per test, Table 5.5 detail) as CSV; effect_size is Hedges' g."""
+    with atomic_open(path, "w") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(SUMMARY_COLUMNS)
+        for t in result.tests:
+            w.writerow(["" if v is None else (repr(v) if isinstance(v, float) else v)
+                        for v in map(_cell, _summary_values(t.to_json()))])
+
+
+def _sheet_title(text: str, taken: set[str]) -> str:
+    base = re.sub(r"[\[\]:*?/\\]", "_", text).strip("'")[:31] or "sheet"
+    title, i = base, 2
+    while title.lower() in taken:
+        suffix = f" {i}"
+        title, i = base[:31 - len(suffix)] + suffix, i + 1
+    taken.add(title.lower())
+    return title
+
+
+def _verdict_grid(result: StudyResult) -> list[list[object]]:
+    loads = sorted({t.weight_lb for t in result.tests})
+    rows: list[list[object]] = [["Gesture", "Hand", "Joint",
+                                 *(f"{load_label(w)} lb" for w in loads)]]
+    cells: dict[tuple[str, str, str], dict[float, str]] = {}
+    for t in result.tests:
+        cells.setdefault((t.gesture, t.hand, t.joint), {})[t.weight_lb] = t.verdict
+    for (g, h, j), by_load in cells.items():
+        rows.append([g, h, j, *(by_load.get(w, "—") for w in loads)])
+    return rows
+
+
+def _group_sheet_rows(result: StudyResult, tables: list[JointTable]) -> list[list[object]]:
+    g, h = tables[0].gesture, tables[0].hand
+    subjects = sorted(set().union(*(t.subjects for t in tables)), key=subject_key)
+    title: list[object] = [f"{g} ({h} hand): sorted data (thesis Tables 5.2–5.3) and, to the "
+                           "right, cleaned data (Table 5.4: removed values left blank, "
+                           "listed on the 'removed' sheet)"]
+    blocks: list[object] = [""]
+    heads: list[object] = ["weight lifted (lb)"]
+    for kind in ("sorted", "cleaned"):
+        for t in tables:
+            blocks += [f"{t.joint} — {kind}"] + [""] * (len(t.loads) - 1) + [""]
+            heads += [*t.loads, ""]
+    rows: list[list[object]] = [title, blocks, heads]
+    for s in subjects:
+        row: list[object] = [s]
+        for kind in ("sorted", "cleaned"):
+            for t in tables:
+                for w in t.loads:
+                    v = t.values[w].get(s)
+                    if kind == "cleaned" and (t.fences.get(w) is None
+                                              or s in t.removed.get(w, set())):
+                        v = None
+                    row.append(v)
+                row.append(None)
+        rows.append(row)
+    rows.append([])
+    stats = {"n (cleaned)": lambda t, w: len(t.cleaned(w) or []),
+             "Q1": lambda t, w: t.fences[w].q1 if t.fences.get(w) else None,
+             "Q3": lambda t, w: t.fences[w].q3 if t.fences.get(w) else None,
+             "low fence": lambda t, w: t.fences[w].low if t.fences.get(w) else None,
+             "high fence": lambda t, w: t.fences[w].high if t.fences.get(w) else None,
+             "mean (cleaned)": lambda t, w: (math.fsum(t.cleaned(w)) / len(t.cleaned(w))
+                                             if t.cleaned(w) else None)}
+    for label, fn in stats.items():
+        row = [label]
+        for t in tables:  # under the sorted blocks: nothing
+            row += [None] * (len(t.loads) + 1)
+        for t in tables:
+            row += [fn(t, w) for w in t.loads] + [None]
+        rows.append(row)
+    return rows
+
+
+def workbook_bytes(result: StudyResult) -> bytes:
+    """The study workbook as XLSX bytes (openpyxl, write-only for large studies)."""
+    from openpyxl import Workbook
+
+    wb = Workbook(write_only=True)
+    taken: set[str] = set()
+    ws = wb.create_sheet(_sheet_title("summary", taken))
+    ws.append([f"One-tailed Welch t-tests, H1: mean(load) > mean(0 lb), alpha = "
+               f"{result.alpha:g}; verdicts as in thesis Table 5.5 (uncorrected p; "
+               "Holm-corrected verdicts in the table below)"])
+    for row in _verdict_grid(result):
+        ws.append(row)
+    ws.append([])
+    ws.append([*SUMMARY_COLUMNS[:12], "hedges_g", *SUMMARY_COLUMNS[13:]])
+    for t in result.tests:
+        ws.append([_cell(v) for v in _summary_values(t.to_json())])
+    by_group: dict[tuple[str, str], list[JointTable]] = {}
+    for t in result.tables:
+        by_group.setdefault((t.gesture, t.hand), []).append(t)
+    for (g, h), tables in by_group.items():
+        ws = wb.create_sheet(_sheet_title(f"{g} {h}", taken))
+        for row in _group_sheet_rows(result, tables):
+            ws.append([_cell(v) for v in row])
+    ws = wb.create_sheet(_sheet_title("removed", taken))
+    ws.append(["gesture", "hand", "joint", "weight_lb", "subject", "dtw", "q1", "q3", "iqr",
+               "low fence", "high fence", "n", "sources"])
+    for r in result.removed:
+        d = r.to_json()
+        ws.append([*(_cell(d[k]) for k in ("gesture", "hand", "joint", "weight_lb", "subject",
+                                            "dtw", "q1", "q3", "iqr", "low", "high", "n")),
+                   "; ".join(r.sources)])
+    ws = wb.create_sheet(_sheet_title("skipped", taken))
+    ws.append(["kind", "where", "rows", "column", "message"])
+    for p in result.problems:
+        ws.append(["input", p.source, ", ".join(map(str, p.rows)), p.column, p.message])
+    for f in result.refused:
+        ws.append(["refused", f"{f.gesture} ({f.hand})",
+                   None if f.weight_lb is None else f"{load_label(f.weight_lb)} lb",
+                   f.joint, f.message])
+    buf = io.BytesIO()
+    wb.save(buf)
+    return buf.getvalue()
+
+
+def write_xlsx(result: StudyResult, path: str | os.PathLike[str]) -> None:
+    """Write the study workbook to `path` atomically."""
+    atomic_write_bytes(path, workbook_bytes(result))
+
+
+def _file_stem(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "gesture"
+
+
+def write_plots(result: StudyResult, folder: str | os.PathLike[str]) -> list[Path]:
+    """One PNG per gesture × hand: box plots of cleaned DTW by load, one panel per joint.
+
+    Removed values are drawn as red crosses so nothing disappears from view.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    out_dir = Path(folder)
+    written: list[Path] = []
+    by_group: dict[tuple[str, str], list[JointTable]] = {}
+    for t in result.tables:
+        by_group.setdefault((t.gesture, t.hand), []).append(t)
+    names: set[str] = set()
+    for (g, h), tables in by_group.items():
+        fig = Figure(figsize=(3.2 * len(tables), 3.6), layout="constrained")
+        axes = fig.subplots(1, len(tables), squeeze=False)[0]
+        for ax, t in zip(axes, tables, strict=True):
+            data = [t.cleaned(w) or [] for w in t.loads]
+            positions = list(range(1, len(t.loads) + 1))
+            ax.boxplot(data, positions=positions, widths=0.6, showfliers=False)
+            for pos, w in zip(positions, t.loads, strict=True):
+                gone = [t.values[w][s] for s in t.removed.get(w, ())]
+                if gone:
+                    ax.plot([pos] * len(gone), gone, "x", color="tab:red")
+            ax.set_xticks(positions, [load_label(w) for w in t.loads])
+            ax.set_xlabel("load (lb)")
+            ax.set_title(t.joint)
+        axes[0].set_ylabel("DTW distance")
+        fig.suptitle(f"{g} ({h} hand): DTW by load (× = removed by IQR rule)")
+        stem = _file_stem(f"{g}_{h}")
+        while stem in names:
+            stem += "_"
+        names.add(stem)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=100)
+        path = out_dir / f"{stem}.png"
+        atomic_write_bytes(path, buf.getvalue())
+        written.append(path)
+    return written
+
+
+def summary_text(result: StudyResult) -> str:
+    """A short human summary: the verdict grid, and counts of removed/skipped/refused."""
+    lines = [f"study: {len(result.files)} input file(s), {len(result.tests)} test(s) at "
+             f"alpha = {result.alpha:g}"]
+    grid = _verdict_grid(result)
+    if len(grid) > 1:
+        widths = [max(len(str(r[i])) for r in grid) for i in range(len(grid[0]))]
+        for r in grid:
+            lines.append("  " + "  ".join(str(v).ljust(wd) for v, wd in zip(r, widths,
+                                                                           strict=True)))
+    lines.append(f"removed by the IQR rule: {len(result.removed)} value(s)")
+    if result.problems:
+        lines.append(f"skipped input: {len(result.problems)} problem(s)")
+        lines += [f"  {p.text()}" for p in result.problems[:10]]
+        if len(result.problems) > 10:
+            lines.append(f"  … {len(result.problems) - 10} more (see the 'skipped' sheet)")
+    if result.refused:
+        lines.append(f"refused: {len(result.refused)} step(s)")
+        lines += [f"  {f.text()}" for f in result.refused[:10]]
+        if len(result.refused) > 10:
+            lines.append(f"  … {len(result.refused) - 10} more (see the 'skipped' sheet)")
+    for s in result.selection:
+        lines.append(f"weighted score of {s.gesture} ({s.hand}) from: "
+                     f"{', '.join(s.selected)} (largest DTW variance)")
+    return "\n".join(lines)
