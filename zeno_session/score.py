@@ -305,7 +305,7 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
     cols = arm_columns(arm)
     rob = _prepared(robot, cols, robot_name, rate)
     sub = _prepared(subject, cols, subject_name, rate)
-    max_gap = int(math.floor(opt["max_gap_s"] * rate + 1e-9))
+    max_gap = math.floor(opt["max_gap_s"] * rate + 1e-9)
 
     # per joint: fill short gaps, note what is missing
     series: dict[str, dict[str, Any]] = {}
