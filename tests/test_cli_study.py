@@ -1,0 +1,140 @@
+"""`zeno-session study` (SPEC §10): outputs, `--json` shape, options, and bad input → exit 2."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from zeno_session.cli.main import main
+
+HEADER = ["session", "subject", "trial", "take", "used", "gesture", "hand", "Type of Motion",
+          "Human Weight", "Weight Lifted", "Speed", "Theta", "Gamma", "Beta", "Alpha",
+          "Weighted", "lag_s", "duration_ratio"]
+
+
+def _sessions(root: Path, n: int = 6) -> Path:
+    """n session folders (contract of the session engine), tummy rub, right hand, 0/5/10 lb."""
+    for s in range(1, n + 1):
+        folder = root / f"sess_{s}"
+        folder.mkdir(parents=True)
+        (folder / "session.json").write_text(json.dumps({"subject_code": f"K{s}"}))
+        with open(folder / "scores.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(HEADER)
+            for t, load in enumerate((0, 5, 10), start=1):
+                v = 20 + s + 3 * load + (s % 3)
+                w.writerow([folder.name, f"K{s}", t, 1, 1, "tummy rub", "right", "R Tummy Rub",
+                            140, load, 30, v, v + 1, v * 2, v / 2, v * 1.5, 0.2, 1.1])
+    return root
+
+
+def _long(path: Path, rows: list[list[object]]) -> Path:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["subject", "gesture", "hand", "weight_lb", "joint", "dtw"])
+        w.writerows(rows)
+    return path
+
+
+def test_study_writes_all_outputs_and_json(tmp_path, capsys):
+    root = _sessions(tmp_path / "sessions")
+    out = tmp_path / "report.xlsx"
+    code = main(["study", str(root), "-o", str(out), "--json", "--alpha", "0.01",
+                 "--csv", str(tmp_path / "s.csv"), "--plots", str(tmp_path / "png")])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["alpha"] == 0.01 and doc["removed"] == [] and doc["skipped"] == []
+    assert len(doc["tests"]) == 10  # 5 joints × (5, 10 lb)
+    for t in doc["tests"]:
+        assert set(t) >= {"gesture", "hand", "joint", "weight_lb", "n", "n_0", "mean",
+                          "mean_0", "t", "df", "p", "effect_size", "reject"}
+        assert t["gesture"] == "tummy rub" and t["hand"] == "right" and t["n"] == 6
+        assert t["reject"] is True and t["p"] < 0.01
+    assert out.read_bytes()[:2] == b"PK"
+    assert (tmp_path / "png" / "tummy_rub_right.png").is_file()
+    with open(tmp_path / "s.csv", newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == 10
+
+
+def test_study_text_summary_and_select_by_variance(tmp_path, capsys):
+    root = _sessions(tmp_path / "sessions")
+    code = main(["study", str(root / "sess_1"), *(str(root / f"sess_{i}") for i in range(2, 7)),
+                 "-o", str(tmp_path / "r.xlsx"), "--select-by-variance"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "tummy rub  right  weighted  Reject H0" in text
+    # arm joints: Beta = 2v varies most, Theta = v and Gamma = v + 1 tie (broken by the
+    # order alpha, beta, gamma, theta -> gamma), Alpha = v/2 least
+    assert "weighted score of tummy rub (right) from: beta, gamma" in text
+
+
+def test_bad_cells_are_reported_and_the_rest_runs(tmp_path, capsys):
+    rows = [[f"S{s}", "wave", "left", w, "theta", 10 + s + 2 * w] for s in range(1, 6)
+            for w in (0, 5)]
+    rows.append(["S6", "wave", "left", 5, "theta", "n/a"])
+    path = _long(tmp_path / "t.csv", rows)
+    assert main(["study", str(path), "-o", str(tmp_path / "r.xlsx"), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    [skip] = doc["skipped"]
+    assert skip["rows"] == [12] and skip["column"] == "dtw" and skip["source"] == str(path)
+    assert "not a number: 'n/a'" in skip["message"]
+    assert len(doc["tests"]) == 1
+
+
+@pytest.mark.parametrize("content, message", [
+    ("subject,gesture,hand,joint,dtw\nS1,wave,left,theta,3\n", "missing column weight_lb"),
+    ("subject,gesture,hand,weight_lb,joint,dtw\nS1,wave,left,heavy,theta,3\n",
+     "row 2, column weight_lb: not a number: 'heavy'"),
+    ("subject,gesture,hand,weight_lb,joint,dtw\n", "no data rows"),
+])
+def test_unusable_input_exits_2_without_output(tmp_path, capsys, content, message):
+    path = tmp_path / "t.csv"
+    path.write_text(content)
+    out = tmp_path / "r.xlsx"
+    assert main(["study", str(path), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path}: ") and message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert not out.exists() and list(tmp_path.iterdir()) == [path]
+
+
+def test_missing_input_and_empty_folder_exit_2(tmp_path, capsys):
+    assert main(["study", str(tmp_path / "none"), "-o", str(tmp_path / "r.xlsx")]) == 2
+    assert "no such file or folder" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["study", str(tmp_path / "empty"), "-o", str(tmp_path / "r.xlsx")]) == 2
+    assert "not a session folder" in capsys.readouterr().err
+    assert not (tmp_path / "r.xlsx").exists()
+
+
+def test_unknown_load_with_known_loads_option(tmp_path, capsys):
+    rows = [[f"S{s}", "wave", "left", w, "theta", 10 + s + 2 * w] for s in range(1, 6)
+            for w in (0, 5, 7)]
+    path = _long(tmp_path / "t.csv", rows)
+    assert main(["study", str(path), "-o", str(tmp_path / "r.xlsx"), "--loads", "0,5,10,15",
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [t["weight_lb"] for t in doc["tests"]] == [5.0]
+    assert "unknown load 7 lb" in doc["skipped"][0]["text"]
+
+
+def test_bad_alpha_is_a_usage_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["study", str(tmp_path), "-o", str(tmp_path / "r.xlsx"), "--alpha", "1.5"])
+    assert exc.value.code == 2
+    assert "alpha must lie strictly between 0 and 1" in capsys.readouterr().err
+
+
+def test_console_entry_exit_status(tmp_path):
+    path = _long(tmp_path / "t.csv", [["S1", "wave", "sideways", 0, "theta", 1.0]])
+    proc = subprocess.run([sys.executable, "-m", "zeno_session", "study", str(path), "-o",
+                           str(tmp_path / "r.xlsx")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (f"error: {path}: row 2, column hand: hand must be right or "
+                                   "left, not 'sideways'; row skipped (no usable DTW value in "
+                                   "the input)")
