@@ -1,17 +1,139 @@
-"""`zeno-session replay`: play an angle trajectory on the robot (SPEC §7)."""
+"""`zeno-session replay`: play a SPEC §3 angle trajectory on the robot and log it (SPEC §7).
+
+Writes the command log (goals as sent) and the feedback log (present positions read back,
+empty where not read) as SPEC §3 CSVs, atomically, with a `.meta.json` sidecar holding the
+status and timing figures. `--dry-run` only checks limits, speeds and the bus rate.
+"""
 
 from __future__ import annotations
 
 import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("replay", help="play an angle trajectory on the robot (SPEC §7) [not built yet]", description="play an angle trajectory on the robot (SPEC §7)")
+    p = sub.add_parser(
+        "replay", help="play an angle trajectory on the robot (SPEC §7)",
+        description="Play a SPEC §3 angle trajectory on the robot (simulated by default) and "
+                    "write the command and feedback logs. Ctrl-C is an emergency stop "
+                    "(torque off).")
+    p.add_argument("trajectory", metavar="TRAJ.csv", help="angle trajectory (SPEC §3 CSV)")
+    p.add_argument("--robot", choices=("sim", "serial"), default="sim",
+                   help="simulated robot (default) or the real one on a serial port")
+    p.add_argument("--config", metavar="TOML", help="robot config (default: assets/zeno.toml)")
+    p.add_argument("--port", help="serial port (default: the config's [bus] port)")
+    p.add_argument("--baud", type=int, help="bus baud rate (default: the config's)")
+    p.add_argument("--rate", type=float, metavar="HZ",
+                   help="command rate (default: the trajectory's, capped to the bus limit)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="check limits, speeds and the bus rate only; move nothing")
+    p.add_argument("--fast", action="store_true",
+                   help="simulated robot only: run as fast as possible (same logs)")
+    p.add_argument("--stretch", action="store_true",
+                   help="slow a too-fast trajectory down to the joints' max speeds instead of "
+                        "refusing it")
+    p.add_argument("--start-speed", type=float, default=None, metavar="DPS",
+                   help="speed cap for the move to the start pose (default 30 deg/s)")
+    p.add_argument("-o", "--out", metavar="OUTDIR",
+                   help="write OUTDIR/command.csv and OUTDIR/feedback.csv")
+    p.add_argument("--command-log", metavar="FILE", help="command log path")
+    p.add_argument("--feedback-log", metavar="FILE", help="feedback log path")
     p.set_defaults(func=run)
     return p
 
 
-def run(args: argparse.Namespace) -> int:
-    from zeno_session.cli.main import NotBuiltError
+def _log_paths(args: argparse.Namespace) -> tuple[Path, Path]:
+    traj = Path(args.trajectory)
+    if args.out:
+        out = Path(args.out)
+        cmd, fb = out / "command.csv", out / "feedback.csv"
+    else:
+        cmd = traj.with_name(traj.stem + ".command.csv")
+        fb = traj.with_name(traj.stem + ".feedback.csv")
+    cmd = Path(args.command_log) if args.command_log else cmd
+    fb = Path(args.feedback_log) if args.feedback_log else fb
+    return cmd, fb
 
-    raise NotBuiltError("see issue 4")
+
+def run(args: argparse.Namespace) -> int:
+    from zeno_session.errors import InputError, RobotError
+    from zeno_session.robot.config import load_robot_config
+    from zeno_session.robot.player import (
+        DEFAULT_START_SPEED_DPS,
+        plan_playback,
+        play_trajectory,
+    )
+    from zeno_session.trajectory import read_angles_csv, write_angles_csv
+
+    config = load_robot_config(args.config)
+    traj = read_angles_csv(args.trajectory)
+    if args.fast and args.robot != "sim":
+        raise InputError("--fast", "only with --robot sim (a real robot plays in real time)")
+    if args.baud is not None and not 7343 <= args.baud <= 1_000_000:
+        raise InputError("--baud", f"{args.baud} is outside the RX-28's 7343..1000000 bps")
+    if args.start_speed is not None and not args.start_speed > 0:
+        raise InputError("--start-speed", "must be a positive speed in deg/s")
+    start_speed = args.start_speed or DEFAULT_START_SPEED_DPS
+    baud = args.baud or config.bus.baud
+    cmd_path, fb_path = _log_paths(args)
+
+    if args.dry_run:
+        plan = plan_playback(traj, config, rate_hz=args.rate, stretch=args.stretch, baud=baud)
+        for w in plan.warnings:
+            print(f"warning: {w}")
+        if plan.refused:
+            raise InputError(args.trajectory, "would be refused: "
+                             + "; ".join(p.text for p in plan.problems))
+        print(f"ok: {len(plan.times)} frames over {plan.times[-1]:.2f} s at {plan.rate_hz:.1f} Hz "
+              f"({', '.join(plan.joints)}); bus limit {plan.bus_limit_hz:.1f} Hz at {baud} bps, "
+              f"{plan.reads_per_frame} position read(s) per frame")
+        return 0
+
+    if args.robot == "sim":
+        from zeno_session.robot.sim import SimulatedRobot
+
+        robot = SimulatedRobot(config)
+    else:
+        from zeno_session.robot.serial_robot import SerialRobot
+
+        robot = SerialRobot(config, args.port or config.bus.port, baud)
+    robot.connect()
+    for w in getattr(robot, "warnings", []):
+        print(f"warning: {w}", file=sys.stderr)
+    stop = threading.Event()
+    previous = None
+
+    def on_sigint(signum: int, frame: object) -> None:
+        stop.set()
+        robot.emergency_stop()
+
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        result = play_trajectory(robot, traj, config, rate_hz=args.rate,
+                                 realtime=not args.fast, stop_event=stop, stretch=args.stretch,
+                                 start_speed_dps=start_speed)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+        robot.close()
+    for w in result.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if result.status == "refused":
+        raise InputError(args.trajectory, f"refused: {result.message}")
+    timing = result.timing.to_dict()
+    write_angles_csv(result.command.with_meta(log="command", timing=timing), cmd_path)
+    write_angles_csv(result.feedback.with_meta(log="feedback", timing=timing), fb_path)
+    if result.status == "fault":
+        raise RobotError(f"{result.message} (logs so far: {cmd_path}, {fb_path})")
+    t = result.timing
+    print(f"{result.status}: {result.message}")
+    if not args.fast:
+        print(f"timing: period error median {t.median_period_error_ms:.2f} ms, "
+              f"p99 {t.p99_period_error_ms:.2f} ms; {t.reads_ok} reads ok, "
+              f"{t.reads_failed} failed; CPU {100 * t.cpu_fraction:.1f} % of a core")
+    print(f"wrote {cmd_path} and {fb_path}")
+    return 0 if result.status == "completed" else 1
