@@ -1,0 +1,290 @@
+"""Child process that runs MediaPipe Pose on a video file or camera and streams landmarks back.
+
+Started by `zeno_session.capture.video` as `python -m zeno_session.capture._pose_worker FD` with
+its fd 1 and fd 2 already pointing at a log file, so MediaPipe's native log lines never reach
+the terminal (they would corrupt a Textual screen). Protocol, all messages framed as a 4-byte
+big-endian length + pickle:
+- parent → child on stdin: one job dict, then control bytes: b"s" = stop and finish normally,
+  b"c" or end-of-file = cancel (end-of-file also means the parent died: never orphaned).
+- child → parent on fd FD: ("start", info), ("frames", batch)..., then exactly one of
+  ("done", info), ("cancelled", {}), ("error", kind, message).
+Camera and file share one frame loop; they differ only in what `cv2.VideoCapture` opens and
+where the timestamp comes from (container fps vs the monotonic clock).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import struct
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+N_LANDMARKS = 33
+_BATCH_FRAMES = 10
+_BATCH_SECONDS = 0.2
+
+
+class WorkerError(Exception):
+    """A failure the parent turns into a user-facing error; `kind` says which."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+        self.message = message
+
+
+def send(fd: int, msg: Any) -> None:
+    """Write one framed pickle message to `fd`."""
+    data = pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL)
+    view = memoryview(struct.pack(">I", len(data)) + data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _read_exact(fd: int, n: int) -> bytes | None:
+    chunks, got = [], 0
+    while got < n:
+        b = os.read(fd, n - got)
+        if not b:
+            return None
+        chunks.append(b)
+        got += len(b)
+    return b"".join(chunks)
+
+
+def recv(fd: int) -> Any:
+    """Read one framed pickle message from `fd` (blocking); None at end of file."""
+    head = _read_exact(fd, 4)
+    if head is None:
+        return None
+    body = _read_exact(fd, struct.unpack(">I", head)[0])
+    return None if body is None else pickle.loads(body)
+
+
+class Control:
+    """Reads the parent's control bytes on a daemon thread: stop or cancel flags."""
+
+    def __init__(self, fd: int) -> None:
+        self.stop = threading.Event()
+        self.cancel = threading.Event()
+        threading.Thread(target=self._run, args=(fd,), daemon=True).start()
+
+    def _run(self, fd: int) -> None:
+        while True:
+            try:
+                b = os.read(fd, 1)
+            except OSError:
+                b = b""
+            if b == b"s":
+                self.stop.set()
+            elif b in (b"c", b""):
+                self.cancel.set()
+                return
+
+
+def to_rgb(frame: np.ndarray) -> np.ndarray:
+    """OpenCV frame (BGR, BGRA, greyscale, 8- or 16-bit) → contiguous HxWx3 uint8 RGB."""
+    import cv2
+
+    if frame.dtype == np.uint16:
+        frame = (frame >> 8).astype(np.uint8)
+    elif frame.dtype != np.uint8:
+        frame = np.clip(frame, 0, 255).astype(np.uint8)
+    if frame.ndim == 3 and frame.shape[2] == 1:
+        frame = frame[:, :, 0]
+    if frame.ndim == 2:
+        rgb = cv2.cvtColor(frame, cv2.COLOR_GRAY2RGB)
+    elif frame.shape[2] == 4:
+        rgb = cv2.cvtColor(frame, cv2.COLOR_BGRA2RGB)
+    elif frame.shape[2] == 3:
+        rgb = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+    else:
+        raise WorkerError("decode", f"unsupported frame shape {frame.shape}")
+    return np.ascontiguousarray(rgb)
+
+
+def frames(cap: Any, live: bool, fps: float | None) -> Iterator[tuple[float, np.ndarray]]:
+    """(time s, frame) pairs until the source ends: the one loop for files and cameras.
+
+    Files: t = index / fps (container rate), else the decoder's position when the container
+    has no usable rate. Cameras: seconds on the monotonic clock since the first frame.
+    """
+    import cv2
+
+    i, t0, last = 0, None, -1.0
+    while True:
+        ok, frame = cap.read()
+        if not ok or frame is None:
+            return
+        if live:
+            now = time.monotonic()
+            t0 = now if t0 is None else t0
+            t = now - t0
+        elif fps:
+            t = i / fps
+        else:
+            t = cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+        if t <= last:  # never repeat a time (clock granularity, broken container positions)
+            t = last + 1e-3
+        last = t
+        i += 1
+        yield t, frame
+
+
+def _open(job: dict[str, Any]) -> tuple[Any, float | None, int | None]:
+    import cv2
+
+    target, live = job["target"], job["live"]
+    cap = cv2.VideoCapture(target)
+    if not cap.isOpened():
+        what = f"cannot open camera {target}" if live and isinstance(target, int) else \
+            "cannot open the video (OpenCV/FFmpeg could not read it)"
+        raise WorkerError("open", what)
+    if live:
+        cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)  # newest frame, least latency (if supported)
+    fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+    fps_ok = 0.5 < fps < 1000.0 and not live
+    count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+    return cap, (fps if fps_ok else None), (count if count > 0 and not live else None)
+
+
+def _landmarker(job: dict[str, Any]) -> Any:
+    from mediapipe.tasks.python import BaseOptions, vision
+
+    from zeno_session.capture.pose_model import build_bundle
+
+    if job["model_path"] is not None:
+        with open(job["model_path"], "rb") as fh:
+            base = BaseOptions(model_asset_buffer=fh.read())
+    else:
+        base = BaseOptions(model_asset_buffer=build_bundle())
+    opts = vision.PoseLandmarkerOptions(
+        base_options=base, running_mode=vision.RunningMode.VIDEO, num_poses=1,
+        min_pose_detection_confidence=0.5, min_pose_presence_confidence=0.5,
+        min_tracking_confidence=0.5, output_segmentation_masks=False)
+    try:
+        return vision.PoseLandmarker.create_from_options(opts)
+    except Exception as exc:  # a bad user model: MediaPipe raises RuntimeError/ValueError
+        raise WorkerError("model", f"MediaPipe cannot load the pose model: {exc}") from exc
+
+
+class _Batch:
+    def __init__(self) -> None:
+        self.time: list[float] = []
+        self.found: list[bool] = []
+        self.world: list[np.ndarray] = []
+        self.image: list[np.ndarray] = []
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def add(self, t: float, result: Any) -> None:
+        self.time.append(t)
+        if result.pose_world_landmarks:
+            img, world = result.pose_landmarks[0], result.pose_world_landmarks[0]
+            self.found.append(True)
+            self.world.append(np.array([(p.x, p.y, p.z) for p in world], np.float32))
+            self.image.append(np.array([(p.x, p.y, p.z, p.visibility, p.presence)
+                                        for p in img], np.float32))
+        else:
+            self.found.append(False)
+            self.world.append(np.full((N_LANDMARKS, 3), np.nan, np.float32))
+            self.image.append(np.full((N_LANDMARKS, 5), np.nan, np.float32))
+
+    def pack(self) -> dict[str, np.ndarray]:
+        return {"time_s": np.array(self.time), "found": np.array(self.found, bool),
+                "world": np.stack(self.world), "image": np.stack(self.image)}
+
+
+def run(job: dict[str, Any], out: int, control: Control) -> None:
+    """Open the source, build the landmarker, stream batches; raises WorkerError on failure."""
+    import resource
+
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    cap, fps, count = _open(job)
+    try:
+        import cv2
+        import mediapipe as mp
+
+        timings["import_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        lm = _landmarker(job)
+        timings["create_s"] = time.perf_counter() - t
+        try:
+            size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+            send(out, ("start", {"fps": fps, "frame_count": count, "frame_size": size,
+                                 "mediapipe_version": mp.__version__, "timings": dict(timings)}))
+            max_frames, n, last_ms = job["max_frames"], 0, -1
+            batch, last_send = _Batch(), time.perf_counter()
+            infer = 0.0
+            t_loop = time.perf_counter()
+            for ts, frame in frames(cap, job["live"], fps):
+                if control.cancel.is_set():
+                    send(out, ("cancelled", {}))
+                    return
+                rgb = to_rgb(frame)
+                ms = max(round(ts * 1000.0), last_ms + 1)  # strictly increasing, int ms
+                last_ms = ms
+                t = time.perf_counter()
+                result = lm.detect_for_video(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb),
+                                             ms)
+                infer += time.perf_counter() - t
+                if n == 0:
+                    timings["first_frame_s"] = infer
+                batch.add(ts, result)
+                n += 1
+                if len(batch) >= _BATCH_FRAMES or time.perf_counter() - last_send > _BATCH_SECONDS:
+                    send(out, ("frames", batch.pack()))
+                    batch, last_send = _Batch(), time.perf_counter()
+                if control.stop.is_set() or (max_frames is not None and n >= max_frames):
+                    break
+            if len(batch):
+                send(out, ("frames", batch.pack()))
+            if control.cancel.is_set():
+                send(out, ("cancelled", {}))
+                return
+            if n == 0:
+                raise WorkerError("decode", "no frame could be decoded")
+            timings["loop_s"] = time.perf_counter() - t_loop
+            timings["inference_s"] = infer
+            peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+            send(out, ("done", {"frames": n, "timings": timings, "peak_rss_mb": peak_mb,
+                                "stopped": control.stop.is_set()}))
+        finally:
+            lm.close()
+    finally:
+        cap.release()
+
+
+def main(argv: list[str]) -> int:
+    """Entry point: read the job from stdin, run it, report the outcome on fd argv[1]."""
+    out = int(argv[1])
+    job = recv(0)
+    if job is None:
+        return 1
+    control = Control(0)
+    try:
+        run(job, out, control)
+    except BrokenPipeError:
+        return 0  # the parent closed the channel (cancelled or gone): nothing to report
+    except WorkerError as exc:
+        send(out, ("error", exc.kind, exc.message))
+    except Exception as exc:  # report anything else; the traceback goes to the log file
+        traceback.print_exc()
+        send(out, ("error", "internal", f"{type(exc).__name__}: {exc}"))
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
