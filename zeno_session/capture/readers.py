@@ -109,13 +109,24 @@ def _numbers(path: Path, text: str, delimiter: str | None, what: str) -> np.ndar
     try:
         data = np.loadtxt(io.StringIO(text), delimiter=delimiter, dtype=float, ndmin=2)
     except ValueError as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else "unparsable"
-        raise InputError(path, f"not a {what} ({msg}; a truncated or corrupt file?)") from None
+        raise InputError(path, f"not a {what}: {_parse_error(str(exc))}") from None
     if data.size == 0:
         raise InputError(path, f"no data rows, not a {what}")
     if not np.all(np.isfinite(data)):
         raise InputError(path, f"non-finite numbers in a {what}")
     return data
+
+
+def _parse_error(msg: str) -> str:
+    """numpy's loadtxt message, in the user's terms (1-based line numbers)."""
+    m = re.search(r"number of columns changed from (\d+) to (\d+) at row (\d+)", msg)
+    if m:
+        return (f"line {m.group(3)} has {m.group(2)} values, earlier lines {m.group(1)} "
+                "(truncated or corrupt?)")
+    m = re.search(r"could not convert string '(.{0,30}).*? at row (\d+), column (\d+)", msg, re.S)
+    if m:
+        return f"line {int(m.group(2)) + 1}, field {m.group(3)}: not a number ({m.group(1)!r}…)"
+    return (msg.splitlines()[0] if msg else "unparsable")[:120]
 
 
 def _first_data_line(text: str) -> str:
@@ -306,6 +317,10 @@ def read_generic(path: str | os.PathLike[str]) -> Skeleton:
     if len(df) == 0:
         raise InputError(path, "no data rows")
     df.columns = [c.strip() for c in df.columns]
+    for n, line in enumerate(text.splitlines(), start=1):
+        if line.strip() and line.count(",") != 5:
+            raise InputError(path, f"line {n}: {line.count(',') + 1} fields, expected 6 "
+                                   "(truncated?)")
     raw = df.to_numpy(dtype=object)
     numeric = np.empty((len(df), 5))
     for k, col in enumerate((0, 2, 3, 4, 5)):

@@ -66,3 +66,27 @@ class Skeleton:
     def with_meta(self, **extra: Any) -> Skeleton:
         return Skeleton(self.time_s, self.joints, self.positions, self.confidence,
                         {**self.meta, **extra})
+
+    def frames(self, index: slice | np.ndarray) -> Skeleton:
+        """A skeleton with only the frames selected by `index` (a slice or index/bool array)."""
+        return Skeleton(self.time_s[index], self.joints, self.positions[index],
+                        self.confidence[index], dict(self.meta))
+
+    def tracked(self, name: str) -> np.ndarray:
+        """(T,) bool: frames where joint `name` has a position (not NaN)."""
+        return ~np.isnan(self.joint(name)).any(axis=1)
+
+    def mirrored(self) -> Skeleton:
+        """The mirror image through the body's sagittal plane in sensor coordinates: x → −x and
+        every left_/right_ joint name swapped (turns a right-arm recording into a left-arm one)."""
+        def swap(n: str) -> str:
+            if n.startswith("left_"):
+                return "right_" + n[5:]
+            if n.startswith("right_"):
+                return "left_" + n[6:]
+            return n
+
+        pos = self.positions.copy()
+        pos[..., 0] *= -1.0
+        return Skeleton(self.time_s, tuple(swap(n) for n in self.joints), pos, self.confidence,
+                        {**self.meta, "mirrored": not self.meta.get("mirrored", False)})

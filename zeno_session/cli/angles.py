@@ -1,17 +1,77 @@
-"""`zeno-session angles`: SOURCE -> arm joint angle CSV (SPEC §2-3)."""
+"""`zeno-session angles`: SOURCE -> arm joint angle CSV (SPEC §2-3).
+
+SOURCE is a recorded skeleton file, a video file or a camera ("camera:0"). The angle CSV
+is written atomically with a `<name>.meta.json` sidecar recording every processing step;
+nothing is written when the input is bad.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+import sys
+
+FORMAT_CHOICES = ("auto", "kinect2", "msrc12", "msr3d", "utkinect", "generic", "video", "camera")
+
+
+def _rate(text: str) -> float | None:
+    if text.strip().lower() == "native":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be Hz or 'native', not {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive rate in Hz, not {text!r}")
+    return value
+
+
+def _gap(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be seconds, not {text!r}") from None
+    if not (value >= 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be seconds >= 0, not {text!r}")
+    return value
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("angles", help="SOURCE -> arm joint angle CSV (SPEC §2-3) [not built yet]", description="SOURCE -> arm joint angle CSV (SPEC §2-3)")
+    p = sub.add_parser(
+        "angles", help="SOURCE -> arm joint angle CSV (SPEC §2-3)",
+        description="Read a skeleton source (Kinect v2/v1 file, MSR Action3D, UTKinect, generic "
+                    "skeleton CSV, video file or camera:N), clean it up and write the SPEC §3 "
+                    "arm joint angle CSV (degrees) plus OUT.meta.json.")
+    p.add_argument("source", metavar="SOURCE", help="skeleton file, video file, or camera:N")
+    p.add_argument("--format", choices=FORMAT_CHOICES, default="auto",
+                   help="input format (default: detected from the content)")
+    p.add_argument("--side", choices=("right", "left", "both"), default="both",
+                   help="which arm(s) to write (default both)")
+    p.add_argument("--rate", type=_rate, default=30.0, metavar="HZ|native",
+                   help="resample to HZ, or keep the native frames (default 30)")
+    p.add_argument("--smooth", choices=("none", "savgol", "one-euro"), default="none",
+                   help="position smoothing (default none)")
+    p.add_argument("--max-gap", type=_gap, default=0.3, metavar="S",
+                   help="interpolate tracking gaps up to S seconds; longer stay NaN (default 0.3)")
+    p.add_argument("--skeleton-out", metavar="SKEL.csv",
+                   help="also write the processed skeleton as generic skeleton CSV")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="angle CSV to write")
     p.set_defaults(func=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    from zeno_session.cli.main import NotBuiltError
+    from zeno_session.capture import angles_from_source, write_skeleton_csv
+    from zeno_session.trajectory import write_angles_csv
 
-    raise NotBuiltError("see issue 3")
+    source: str | int = args.source
+    sk, traj = angles_from_source(source, args.format, side=args.side, rate_hz=args.rate,
+                                  smooth=args.smooth, max_gap_s=args.max_gap)
+    write_angles_csv(traj, args.output)
+    if args.skeleton_out:
+        write_skeleton_csv(sk, args.skeleton_out)
+    gaps = sk.meta.get("long_gaps", [])
+    held = sum(len(v) for v in traj.meta.get("singular", {}).values())
+    print(f"{args.output}: {len(traj)} samples, {traj.duration:.2f} s, arms {','.join(traj.arms)}; "
+          f"{len(gaps)} long gap(s), {held} singular sample(s) held", file=sys.stderr)
+    return 0
