@@ -67,12 +67,12 @@ class AdaptConfig:
     adapt_goal: bool = True         # propose goal changes at all
     meet_fraction: float = 1.0      # how much of the mismatch to meet in one trial (0..1)
     step_back: float = 0.5          # fraction of the distance to the ideal per good trial
-    good_cost: float | None = None  # weighted per-step DTW cost at most this = good (None: any)
+    good_cost: float | None = 0.75  # range-weighted per-step DTW at most this = good (None: any)
     max_tau_factor: float = 1.5     # one proposal changes tau by at most this factor
     max_amplitude_factor: float = 1.5
     max_goal_step_deg: float = 20.0
     tau_min: float = 0.5
-    tau_max: float = 3.0
+    tau_max: float = 10.0
     amplitude_min: float = 0.3
     amplitude_max: float = 1.5
     snap_tau: float = 0.02          # this close to the ideal: snap to it
@@ -160,13 +160,31 @@ def _param_problems(params: RolloutParams) -> list[str]:
     return out
 
 
-def check_params(model: Any, params: RolloutParams, robot_config: Any, *,
-                 arm: str | None = None) -> tuple[list[str], AngleTrajectory | None]:
-    """Roll out `params` and check the result against the robot's joint and speed limits.
+def _excess(traj: AngleTrajectory, robot_config: Any) -> dict[str, float]:
+    """Degrees by which each joint goes past its position limits (0 when within)."""
+    out = {}
+    for j, col in enumerate(traj.columns):
+        jc = robot_config.joints.get(col)
+        vals = traj.values[:, j]
+        vals = vals[np.isfinite(vals)]
+        if jc is None or not vals.size:
+            continue
+        out[col] = max(0.0, float(vals.max()) - jc.max_deg, jc.min_deg - float(vals.min()))
+    return out
 
-    Returns (violations in words, the trajectory); an empty list means it may run.
+
+def check_params(model: Any, params: RolloutParams, robot_config: Any, *,
+                 arm: str | None = None, reference: AngleTrajectory | str | None = "ideal",
+                 tol_deg: float = 0.5) -> tuple[list[str], AngleTrajectory | None]:
+    """Roll out `params` and check it against the robot's joint and speed limits.
+
+    Returns (violations in words, the trajectory); an empty list means it may run. Speed
+    above a joint's max speed always counts. A position past a joint limit counts when it
+    goes further past it than `reference` does (default: the gesture at its ideal params,
+    whose own excursions the player clamps on every trial; None = any excursion counts), so
+    adaptation may never push a joint further out than the trainer's gesture already does.
     """
-    from zeno_session.robot import check_trajectory
+    from zeno_session.robot.player import trajectory_problems
 
     problems = _param_problems(params)
     if problems:
@@ -175,11 +193,36 @@ def check_params(model: Any, params: RolloutParams, robot_config: Any, *,
     if unknown:
         return [f"goal for {', '.join(unknown)}: not a joint of this gesture"], None
     traj = rollout_params(model, params)
-    return list(check_trajectory(traj, robot_config)), traj
+    if isinstance(reference, str):
+        reference = ideal_rollout(model)
+    ref_excess = _excess(reference, robot_config) if reference is not None else {}
+    excess = _excess(traj, robot_config)
+    out = []
+    for p in trajectory_problems(traj, robot_config):
+        if p.kind == "limit":
+            ref = ref_excess.get(p.joint, 0.0)
+            if excess.get(p.joint, 0.0) <= ref + tol_deg:
+                continue
+            if ref > 0:
+                out.append(f"{p.text} (the demonstrated gesture goes {ref:.1f}° past it)")
+                continue
+        out.append(p.text)
+    return out, traj
+
+
+def ideal_rollout(model: Any) -> AngleTrajectory:
+    """The gesture at its ideal params (cached on the model)."""
+    cache = getattr(model, "_cache", None)
+    if isinstance(cache, dict) and "adapt_ideal" in cache:
+        return cache["adapt_ideal"]
+    traj = rollout_params(model, RolloutParams())
+    if isinstance(cache, dict):
+        cache["adapt_ideal"] = traj
+    return traj
 
 
 def _peak_speed_ratio(traj: AngleTrajectory, robot_config: Any) -> float:
-    """max over joints of (peak |dθ/dt|) / (the joint's max_speed_dps)."""
+    """max over joints of (peak |dθ/dt| of the clamped trajectory) / (its max_speed_dps)."""
     worst = 0.0
     if len(traj) < 2:
         return worst
@@ -188,7 +231,8 @@ def _peak_speed_ratio(traj: AngleTrajectory, robot_config: Any) -> float:
         jc = robot_config.joints.get(col)
         if jc is None:
             continue
-        v = np.abs(np.diff(traj.values[:, j])) / dt
+        x = np.clip(traj.values[:, j], jc.min_deg, jc.max_deg)
+        v = np.abs(np.diff(x)) / dt
         v = v[np.isfinite(v)]
         if v.size:
             worst = max(worst, float(v.max()) / float(jc.max_speed_dps))
@@ -220,11 +264,11 @@ def score_metrics(score: Any, arm: str) -> dict[str, Any]:
     """Range-weighted amplitude ratio and per-step cost, timing, from a `Score` (SPEC §5)."""
     cols = [c for c in score.selected_joints if c in score.joints] or \
         [c for c in arm_columns(arm) if c in score.joints]
-    w = np.array([max(float(score.joints[c].range), 0.0) for c in cols])
+    w = np.array([max(_num(score.joints[c].range), 0.0) for c in cols])
     if not np.isfinite(w).all() or w.sum() <= 0:
         w = np.ones(len(cols))
-    ratios = np.array([float(score.joints[c].amplitude_ratio) for c in cols])
-    costs = np.array([float(score.joints[c].dtw_per_step) for c in cols])
+    ratios = np.array([_num(score.joints[c].amplitude_ratio) for c in cols])
+    costs = np.array([_num(score.joints[c].dtw_per_step) for c in cols])
     ok = np.isfinite(ratios)
     amp = float(np.sum(w[ok] * ratios[ok]) / np.sum(w[ok])) if ok.any() and w[ok].sum() > 0 \
         else math.nan
@@ -233,9 +277,17 @@ def score_metrics(score: Any, arm: str) -> dict[str, Any]:
         else math.nan
     timing = dict(score.timing or {})
     return {"amplitude_ratio": amp, "cost_per_step": cost,
-            "duration_ratio": float(timing.get("duration_ratio", math.nan)),
-            "lag_s": float(timing.get("lag_s", math.nan)), "weighted": float(score.weighted),
+            "duration_ratio": _num(timing.get("duration_ratio")),
+            "lag_s": _num(timing.get("lag_s")), "weighted": _num(score.weighted),
             "joints": cols}
+
+
+def _num(x: Any) -> float:
+    """float(x), NaN for None or anything non-numeric."""
+    try:
+        return float(x) if x is not None else math.nan
+    except (TypeError, ValueError):
+        return math.nan
 
 
 def _limit(value: float, current: float, factor: float, lo: float, hi: float) -> float:
@@ -256,7 +308,7 @@ def propose(score: Any, current: RolloutParams, model: Any, robot_config: Any, *
     """
     cfg = config or AdaptConfig()
     m = score_metrics(score, arm)
-    m["history_weighted"] = [float(s.weighted) for s in (history or [])]
+    m["history_weighted"] = [_num(s.weighted) for s in (history or [])]
     dr, ar, cost = m["duration_ratio"], m["amplitude_ratio"], m["cost_per_step"]
     reasons: list[str] = []
     timing_off = math.isfinite(dr) and abs(dr - 1.0) > cfg.timing_tol
@@ -376,3 +428,49 @@ def _checked(model: Any, current: RolloutParams, candidate: RolloutParams, robot
     reasons.append(f"Refused: the adapted trajectory breaks the robot limits "
                    f"({'; '.join(violations)}) and no safe part of the change was found.")
     return "refused", candidate, violations, preview
+
+
+# -- the limit policy of a commanded rollout ------------------------------------------------
+def safe_command(model: Any, params: RolloutParams, robot_config: Any, *,
+                 time_stretch: bool = True,
+                 ) -> tuple[AngleTrajectory, RolloutParams, list[str], list[str]]:
+    """The robot command for `params` under the player's policy (SPEC §7).
+
+    Positions past a joint limit are clamped to it (as the player would; listed in the
+    notes). A joint faster than its max speed is refused, or — with `time_stretch` — tau
+    is enlarged just enough (DMP time scaling is exact, so only the pace changes). Returns
+    (command, the params actually used, notes, refusals); refusals non-empty = do not run.
+    """
+    from zeno_session.robot.player import trajectory_problems
+
+    bad = _param_problems(params)
+    if bad:
+        return AngleTrajectory(np.zeros(0), (), np.zeros((0, 0))), params, [], bad
+    traj = rollout_params(model, params)
+    problems = trajectory_problems(traj, robot_config)
+    refusals = [p.text for p in problems if p.kind not in ("limit", "speed")]
+    notes: list[str] = []
+    if refusals:
+        return traj, params, notes, refusals
+    if any(p.kind == "speed" for p in problems):
+        if not time_stretch:
+            return traj, params, notes, [p.text for p in problems if p.kind == "speed"]
+        ratio = _peak_speed_ratio(traj, robot_config)
+        new = replace(params, tau=params.tau * ratio * 1.01)
+        notes.append(f"tau {params.tau:.3f} → {new.tau:.3f} (×{ratio * 1.01:.2f}) so every "
+                     "joint stays within its max speed: "
+                     + "; ".join(p.text for p in problems if p.kind == "speed"))
+        params = new
+        traj = rollout_params(model, params)
+        problems = trajectory_problems(traj, robot_config)
+        left = [p.text for p in problems if p.kind == "speed"]
+        if left:
+            return traj, params, notes, left
+    lo = np.array([robot_config.joints[c].min_deg for c in traj.columns])
+    hi = np.array([robot_config.joints[c].max_deg for c in traj.columns])
+    for p in problems:
+        if p.kind == "limit":
+            notes.append(f"clamped to the joint limit: {p.text}")
+    command = AngleTrajectory(traj.time_s, traj.columns, np.clip(traj.values, lo, hi),
+                              {**traj.meta, "limit_notes": notes})
+    return command, params, notes, []

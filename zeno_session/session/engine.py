@@ -656,50 +656,49 @@ class Trial:
         return traj, violations
 
     def rollout(self, params: RolloutParams | None = None, *,
-                time_stretch: bool = False) -> TakeRecord:
+                time_stretch: bool = True) -> TakeRecord:
         """Roll out the DMP into the robot command (a new robot take, not yet played).
 
-        `params` None = the trial's planned params. The command is checked against the robot
-        config; a command that breaks a joint or speed limit is refused (`InputError`, logged)
-        unless `time_stretch` is set and slowing down alone (a larger tau) makes it safe.
+        `params` None = the trial's planned params. Limit policy (`adapt.safe_command`, the
+        player's): positions past a joint limit are clamped to it and noted; a joint faster
+        than its max speed makes the rollout refused (`InputError`, logged) unless
+        `time_stretch`, which enlarges tau just enough (the params recorded are the ones run).
         """
-        from zeno_session.adapt import check_params, stretch_for_speed
+        from zeno_session.adapt import safe_command
 
-        params = params or self.planned_params
+        requested = params or self.planned_params
         dmp_take = self._need("dmp")
         model = self.model()
-        cfg = self.session.robot_config
-        violations, traj = check_params(model, params, cfg, arm=self.hand)
-        stretched_from = None
-        if violations and time_stretch:
-            fixed = stretch_for_speed(model, params, cfg, arm=self.hand)
-            if fixed is not None:
-                stretched_from, params = params, fixed
-                violations, traj = check_params(model, params, cfg, arm=self.hand)
-        if violations:
-            self.session.log("rollout_refused", trial=self.number, params=params.to_dict(),
-                             violations=violations)
+        command, params, notes, refusals = safe_command(model, requested,
+                                                        self.session.robot_config,
+                                                        time_stretch=time_stretch)
+        if refusals:
+            self.session.log("rollout_refused", trial=self.number, params=requested.to_dict(),
+                             violations=refusals)
             raise InputError(f"trial {self.number} rollout",
-                             "refused, it breaks the robot limits: " + "; ".join(violations))
+                             "refused, it breaks the robot limits: " + "; ".join(refusals))
         n, folder = store.new_take_dir(self.folder, "robot")
-        write_angles_csv(traj, folder / "command.csv")
+        write_angles_csv(command, folder / "command.csv")
         manifest = {"step": "robot", "take": n, "status": "planned", "dmp_take": dmp_take.number,
-                    "params": params.to_dict(), "duration_s": traj.duration,
-                    "settled_s": traj.meta.get("settled_s")}
-        if stretched_from is not None:
-            manifest["time_stretched_from"] = stretched_from.to_dict()
+                    "params": params.to_dict(), "requested_params": requested.to_dict(),
+                    "limit_notes": notes, "duration_s": command.duration,
+                    "settled_s": command.meta.get("settled_s")}
         take = self._finish("robot", folder, n, manifest)
         self.session.log("rollout", trial=self.number, take=n, params=params.to_dict(),
+                         requested_params=requested.to_dict(), limit_notes=notes,
                          dmp_take=dmp_take.number)
         return take
 
     def replay(self, robot: Any = None, *, progress: Progress | None = None,
                stop_event: threading.Event | None = None, realtime: bool = True,
                rate_hz: float | None = None) -> TakeRecord:
-        """Play the robot take in use on `robot` (default: the session's robot).
+        """Play the robot take in use on `robot` (a connected robot; default: the session's).
 
-        Writes feedback.csv (present positions) and playback.json into the take; replaying
-        a take that was already played makes a new robot take with the same command.
+        `progress`, `stop_event` and `realtime` are passed to `robot.play_trajectory`
+        (progress(frame, frames, commanded, present)). Writes sent.csv (frames streamed),
+        feedback.csv (present positions) and playback.json into the take; a take that was
+        already played is replayed as a new robot take with the same command. A playback
+        the player refuses raises `InputError` (logged); a stop or fault is recorded.
         """
         from zeno_session.robot import play_trajectory
 
@@ -718,23 +717,29 @@ class Trial:
         own = robot is None
         if own:
             robot = self.session.make_robot()
+            robot.connect()
         self.session.log("replay_started", trial=self.number, take=take.number,
                          realtime=realtime)
         try:
             result = play_trajectory(robot, command, self.session.robot_config, rate_hz=rate_hz,
                                      realtime=realtime, progress=progress, stop_event=stop_event)
         finally:
-            if own and hasattr(robot, "close"):
+            if own:
                 robot.close()
-        if result.command is not None and len(result.command):
+        playback = {"status": result.status, "message": result.message, "realtime": realtime,
+                    "rate_hz": result.rate_hz, "warnings": list(result.warnings),
+                    "stretch_factor": result.stretch_factor, "timing": result.timing.to_dict(),
+                    "robot": type(robot).__name__, "time": store.now_iso()}
+        if result.status == "refused":
+            self.session.log("replay_refused", trial=self.number, take=take.number,
+                             message=result.message)
+            raise InputError(f"trial {self.number} replay", f"refused: {result.message}")
+        if len(result.command):
             write_angles_csv(result.command, take.folder / "sent.csv")
-        if result.feedback is not None and len(result.feedback):
+        if len(result.feedback):
             write_angles_csv(result.feedback, take.folder / "feedback.csv")
-        status = "played" if result.status in ("ok", "done", "played", "completed") else (
-            "stopped" if result.status in ("stopped", "estop", "cancelled") else "fault")
-        atomic_write_json(take.folder / "playback.json",
-                          {"status": result.status, "message": result.message,
-                           "realtime": realtime, "time": store.now_iso()})
+        atomic_write_json(take.folder / "playback.json", playback)
+        status = {"completed": "played", "stopped": "stopped"}.get(result.status, "fault")
         manifest = {**take.manifest, "status": status, "playback_status": result.status,
                     "playback_message": result.message, "played": store.now_iso(),
                     "realtime": realtime}
