@@ -20,6 +20,8 @@ from typing import Any
 
 from zeno_session.robot import protocol as p
 
+#: error bits with which a servo answers without data (it refused the instruction)
+_REFUSED = p.encode_errors(("checksum", "instruction", "range"))
 _PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
 
 
@@ -159,7 +161,8 @@ class DynamixelBus:
             pkt = parser.next_packet()
             while pkt is not None:
                 if pkt.servo_id == servo_id and (expect_params is None
-                                                 or len(pkt.params) == expect_params):
+                                                 or len(pkt.params) == expect_params
+                                                 or pkt.error & _REFUSED):
                     return pkt
                 self.stats.stray_packets += 1
                 pkt = parser.next_packet()
@@ -237,7 +240,11 @@ class DynamixelBus:
         """READ_DATA; the status packet carries exactly `length` data bytes."""
         if self.status_return_level == 0:
             raise p.BusError("status return level 0: servos do not answer READ")
-        return self._transaction(servo_id, p.read_packet(servo_id, address, length), length)
+        pkt = self._transaction(servo_id, p.read_packet(servo_id, address, length), length)
+        if len(pkt.params) != length:
+            raise p.BusError(f"servo {servo_id} refused READ of {length} byte(s) at {address}: "
+                             f"{', '.join(pkt.errors)}")
+        return pkt
 
     def write(self, servo_id: int, address: int, data: bytes, *,
               expect_status: bool | None = None) -> p.StatusPacket | None:

@@ -7,6 +7,7 @@ package reads addresses and conversions from here, never from literals.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -28,8 +29,9 @@ def ticks_to_deg(ticks: int) -> float:
 
 
 def deg_to_ticks(deg: float) -> int:
-    """Servo degrees to the nearest position tick, clamped to 0..1023."""
-    return max(0, min(POSITION_MAX_TICKS, round(deg / DEG_PER_TICK)))
+    """Servo degrees to the nearest position tick (halves up), clamped to 0..1023."""
+    return max(0, min(POSITION_MAX_TICKS, math.floor(deg * POSITION_MAX_TICKS
+                                                     / POSITION_RANGE_DEG + 0.5)))
 
 
 def speed_units_to_dps(units: int) -> float:
