@@ -225,7 +225,7 @@ def test_window_properties():
         assert dtw_distance(a, b, w) == pytest.approx(dtw_distance(b, a, w), rel=1e-12)
 
 
-@pytest.mark.parametrize(("n", "m"), [(10, 10), (10, 37), (37, 10), (5, 100), (2, 9)])
+@pytest.mark.parametrize(("n", "m"), [(10, 10), (10, 37), (37, 10), (5, 100), (2, 9), (40, 41)])
 def test_band_always_connects_the_corners(n, m):
     lo, hi = band(n, m, 0)
     assert lo[0] == 0 and hi[-1] == m - 1
