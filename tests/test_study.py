@@ -123,13 +123,17 @@ def test_welch_by_hand():
     ref = sps.ttest_ind([1, 2, 3, 4], [0, 0, 1, 1], equal_var=False, alternative="greater")
     assert r.p == pytest.approx(ref.pvalue, rel=1e-10)
     assert 0.01 < r.p < 0.03  # t(4.15) = 2.83 is one-tailed significant at 0.05, not 0.01
+    # equal variances and n = 2 each: df = 2 however tiny the values (no underflow)
+    tiny = welch_greater([0.0, 1e-149], [0.0, 1e-149])
+    assert tiny.df == pytest.approx(2.0) and tiny.t == 0.0 and tiny.p == pytest.approx(0.5)
 
 
 @pytest.mark.filterwarnings("ignore:Precision loss:RuntimeWarning")  # scipy, near-equal data
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.floats(0, 500), min_size=2, max_size=40),
-       st.lists(st.floats(0, 500), min_size=2, max_size=40))
+@given(st.lists(st.floats(0, 500).map(lambda v: round(v, 6)), min_size=2, max_size=40),
+       st.lists(st.floats(0, 500).map(lambda v: round(v, 6)), min_size=2, max_size=40))
 def test_welch_matches_scipy(x, x0):
+    # DTW-like values (6 decimals): at ~1e-149 scipy's df underflows (0/0) while ours holds
     if min(x) == max(x) and min(x0) == max(x0):
         with pytest.raises(TooFewValues):
             welch_greater(x, x0)

@@ -203,7 +203,10 @@ def write_plots(result: StudyResult, folder: str | os.PathLike[str]) -> list[Pat
         by_group.setdefault((t.gesture, t.hand), []).append(t)
     names: set[str] = set()
     for (g, h), tables in by_group.items():
-        fig = Figure(figsize=(3.2 * len(tables), 3.6), layout="constrained")
+        fig = Figure(figsize=(3.2 * len(tables), 3.6))
+        # fixed margins: a layout engine would draw every figure twice (slow for big studies)
+        fig.subplots_adjust(left=0.8 / (3.2 * len(tables)), right=0.98, bottom=0.16,
+                            top=0.82, wspace=0.3)
         axes = fig.subplots(1, len(tables), squeeze=False)[0]
         for ax, t in zip(axes, tables, strict=True):
             data = [t.cleaned(w) or [] for w in t.loads]
