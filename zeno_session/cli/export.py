@@ -1,17 +1,39 @@
-"""`zeno-session export`: rebuild session.xlsx from a session folder (SPEC §8)."""
+"""`zeno-session export`: rebuild session.xlsx (and scores.csv) from a session folder (SPEC §8)."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from zeno_session.errors import InputError
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("export", help="rebuild session.xlsx from a session folder (SPEC §8) [not built yet]", description="rebuild session.xlsx from a session folder (SPEC §8)")
+    p = sub.add_parser("export", help="rebuild session.xlsx from a session folder (SPEC §8)",
+                       description="Rebuild the workbook (Trials, Session, Events and one sheet "
+                                   "per trial) from what is on disk in a session folder.")
+    p.add_argument("session_dir", metavar="SESSION_DIR", help="a session folder")
+    p.add_argument("-o", "--output", metavar="FILE.xlsx",
+                   help="workbook to write (default SESSION_DIR/session.xlsx)")
+    p.add_argument("--scores-csv", action="store_true",
+                   help="also rebuild SESSION_DIR/scores.csv")
     p.set_defaults(func=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    from zeno_session.cli.main import NotBuiltError
+    from zeno_session.session import store
+    from zeno_session.session.export import export_xlsx, write_scores_csv
 
-    raise NotBuiltError("see issue 5")
+    folder = Path(args.session_dir)
+    if not folder.is_dir():
+        raise InputError(folder, "no such session folder")
+    if not store.is_session_dir(folder):
+        raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
+    if args.output and Path(args.output).is_dir():
+        raise InputError(args.output, "is a folder; give a file name ending in .xlsx")
+    if args.scores_csv:
+        write_scores_csv(folder)
+    out = export_xlsx(folder, args.output)
+    print(out)
+    return 0

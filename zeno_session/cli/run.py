@@ -1,17 +1,180 @@
-"""`zeno-session run`: the whole session chain headless, writing a session folder (SPEC §8)."""
+"""`zeno-session run`: the whole session chain headless, writing a session folder (SPEC §8).
+
+One trial per `--subject` (in order): trainer demonstration (a recording, or a library
+gesture) → DMP → robot rollout and replay (simulated by default) → subject → score. With
+`--adapt`, each trial's proposal is accepted automatically (logged as such) and becomes the
+next trial's parameters. Every input is checked before the folder is made; a failure later
+leaves the completed trials in the folder (nothing lost) and exits 2 naming the problem.
+"""
 
 from __future__ import annotations
 
 import argparse
+import re
+import sys
+from pathlib import Path
+
+from zeno_session.errors import InputError
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("run", help="the whole session chain headless, writing a session folder (SPEC §8) [not built yet]", description="the whole session chain headless, writing a session folder (SPEC §8)")
+    p = sub.add_parser(
+        "run", help="the whole session chain headless, writing a session folder (SPEC §8)",
+        description="Run trainer capture → DMP → robot replay → subject capture → score for "
+                    "each --subject, writing a complete session folder.")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--trainer", metavar="SRC",
+                     help="trainer demonstration: a skeleton recording or a video")
+    src.add_argument("--gesture-name", metavar="NAME",
+                     help="use a library gesture (user library, then the bundled one)")
+    p.add_argument("--gesture-version", type=int, metavar="N",
+                   help="library gesture version (default: newest)")
+    p.add_argument("--subject", metavar="SRC", action="append", required=True,
+                   help="subject imitation recording or video; repeat for several trials")
+    p.add_argument("--gesture", metavar="NAME",
+                   help="gesture name for the trials (default: --gesture-name or the trainer "
+                        "file's name)")
+    p.add_argument("--hand", choices=("right", "left"), default="right",
+                   help="the arm that performs the gesture (default right)")
+    p.add_argument("--trainer-arm", choices=("right", "left"),
+                   help="the trainer's arm to learn from (default: --hand, or the library "
+                        "gesture's hand)")
+    p.add_argument("--weight-lb", type=float, default=0.0, help="load lifted, lb (default 0)")
+    p.add_argument("--body-weight-lb", type=float, default=None,
+                   help="the subject's body weight, lb (optional)")
+    p.add_argument("--subject-id", default="S01",
+                   help="pseudonym code, e.g. S01 (letters, digits, - or _; at least one "
+                        "digit; default S01)")
+    p.add_argument("--operator", default="", help="operator label (free text, one line)")
+    p.add_argument("--robot", choices=("sim", "serial"), default="sim",
+                   help="simulated robot (default) or the real one on --port")
+    p.add_argument("--port", help="serial port (default from the robot config)")
+    p.add_argument("--baud", type=int, help="baud rate (default from the robot config)")
+    p.add_argument("--robot-config", metavar="TOML", help="robot config (default assets/zeno.toml)")
+    p.add_argument("--fast", action="store_true",
+                   help="simulated replay on a virtual clock (no real-time wait)")
+    p.add_argument("--adapt", action="store_true",
+                   help="apply each trial's adaptation proposal to the next trial")
+    p.add_argument("--no-stretch", action="store_true",
+                   help="refuse a rollout that is too fast for the robot instead of slowing it")
+    p.add_argument("--format", default="auto", help="recording format (default auto)")
+    p.add_argument("--rate", type=float, default=30.0, help="resample rate Hz (default 30)")
+    p.add_argument("--smooth", default="none", help="smoothing (default none)")
+    p.add_argument("--joints", default="all",
+                   help="scored joints: all, auto or a list such as beta,theta (default all)")
+    p.add_argument("--normalize", choices=("robot", "zscore", "none"), default=None,
+                   help="score normalisation (default: the scorer's, robot)")
+    p.add_argument("--root", metavar="DIR",
+                   help="make the session folder inside DIR (named <time>_<subject-id>)")
+    p.add_argument("--out", metavar="DIR",
+                   help="the session folder to write (must not exist or be empty)")
+    p.add_argument("--quiet", action="store_true", help="print only the session folder")
     p.set_defaults(func=run)
     return p
 
 
-def run(args: argparse.Namespace) -> int:
-    from zeno_session.cli.main import NotBuiltError
+def _default_gesture(args: argparse.Namespace) -> str:
+    if args.gesture:
+        return args.gesture
+    if args.gesture_name:
+        return args.gesture_name
+    stem = Path(args.trainer).stem.lower()
+    return re.sub(r"[^a-z0-9_-]+", "_", stem).strip("_")[:48] or "gesture"
 
-    raise NotBuiltError("see issue 5")
+
+def _check_sources(args: argparse.Namespace) -> None:
+    """Fail before any folder is made when a recording is missing or unreadable."""
+    from zeno_session.capture import detect_format
+
+    paths = ([args.trainer] if args.trainer else []) + list(args.subject)
+    for s in paths:
+        p = Path(s)
+        if not p.exists():
+            raise InputError(p, "no such file")
+        if args.format == "auto":
+            detect_format(p)
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    if not args.quiet:
+        print(text, flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    from zeno_session.session import CaptureSettings, ScoreParams, Session, validate_subject_code
+    from zeno_session.session.codes import validate_operator
+
+    validate_subject_code(args.subject_id, source="--subject-id")
+    validate_operator(args.operator, source="--operator")
+    if args.out and args.root:
+        raise InputError("--out", "give --out or --root, not both")
+    if not args.rate > 0:
+        raise InputError("--rate", f"must be positive, not {args.rate}")
+    joints: str | tuple[str, ...] = args.joints
+    if args.joints not in ("all", "auto"):
+        joints = tuple(j.strip() for j in args.joints.split(",") if j.strip())
+    _check_sources(args)
+    if args.gesture_name:
+        from zeno_session.session.library import find_gesture
+
+        find_gesture(args.gesture_name, version=args.gesture_version)
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise InputError(out, "exists and is not an empty folder (a session is never "
+                              "written over another)")
+    capture = CaptureSettings(format=args.format, rate_hz=args.rate, smooth=args.smooth)
+    score = ScoreParams(joints=joints, normalize=args.normalize)
+    session = Session.create(args.root, args.subject_id, operator=args.operator,
+                             robot=args.robot, port=args.port, baud=args.baud,
+                             robot_config=args.robot_config, capture=capture, score=score,
+                             folder=out)
+    session.log("headless_run", argv=sys.argv[1:], adapt=args.adapt, fast=args.fast)
+    _say(args, f"session {session.folder}")
+    gesture = _default_gesture(args)
+    first = None
+    try:
+        for i, subject in enumerate(args.subject, start=1):
+            trial = session.new_trial(gesture, args.hand, args.weight_lb, args.body_weight_lb)
+            if first is None:
+                if args.gesture_name:
+                    trial.capture_trainer(gesture_name=args.gesture_name,
+                                          version=args.gesture_version, arm=args.trainer_arm)
+                else:
+                    trial.capture_trainer(args.trainer, arm=args.trainer_arm)
+                    trial.fit()
+                first = trial
+            else:
+                trial.reuse_trainer(first)
+            robot_take = trial.rollout(time_stretch=not args.no_stretch)
+            trial.replay(realtime=not args.fast)
+            trial.capture_subject(subject)
+            trial.score()
+            sc = trial.score_result()
+            tau = robot_take.manifest["params"]["tau"]
+            amp = robot_take.manifest["params"]["amplitude"]
+            per = " ".join(f"{c.split('_', 1)[1]}={j.dtw:.1f}" for c, j in sc.joints.items()
+                           if j.dtw is not None)
+            _say(args, f"trial {i}: {Path(subject).name}: weighted {sc.weighted:.2f} "
+                       f"({per}); tau {tau:.2f}, amplitude {amp:.2f}; lag "
+                       f"{sc.timing.get('lag_s', float('nan')):.2f} s, duration ratio "
+                       f"{sc.timing.get('duration_ratio', float('nan')):.2f}")
+            if args.adapt and i < len(args.subject):
+                proposal = trial.propose()
+                if proposal.status == "refused":
+                    session.decide(proposal, "reject", note="auto (--adapt): refused proposal")
+                    _say(args, f"  proposal refused, parameters kept: {proposal.reason}")
+                else:
+                    session.decide(proposal, "accept", note="auto (--adapt)")
+                    _say(args, f"  next: tau {proposal.params.tau:.2f}, amplitude "
+                               f"{proposal.params.amplitude:.2f} ({proposal.phase}): "
+                               f"{proposal.reason}")
+    except InputError as exc:
+        session.log("headless_run_failed", error=str(exc))
+        raise InputError(exc.source, f"{exc.message} (completed steps are kept in "
+                                     f"{session.folder})") from None
+    path = session.export_xlsx()
+    session.log("headless_run_finished", trials=len(args.subject))
+    _say(args, f"wrote {session.folder / 'scores.csv'} and {path}")
+    if args.quiet:
+        print(session.folder)
+    return 0

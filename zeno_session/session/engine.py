@@ -156,11 +156,13 @@ class Session:
                robot: str = "sim", port: str | None = None, baud: int | None = None,
                robot_config: str | os.PathLike[str] | None = None,
                capture: CaptureSettings | None = None, score: ScoreParams | None = None,
-               adapt: AdaptConfig | None = None, note: str = "") -> Session:
+               adapt: AdaptConfig | None = None, note: str = "",
+               folder: str | os.PathLike[str] | None = None) -> Session:
         """Make a new session folder `<root>/<YYYYmmdd-HHMMSS>_<code>` and write session.json.
 
-        `root` None means `paths.sessions_dir()`. The robot config is loaded and validated now
-        and stored whole in session.json, so the folder records what limits were in force.
+        `root` None means `paths.sessions_dir()`; `folder` names the exact folder instead
+        (it must not exist, or be empty). The robot config is loaded and validated now and
+        stored whole in session.json, so the folder records what limits were in force.
         """
         from zeno_session.paths import sessions_dir
 
@@ -172,17 +174,23 @@ class Session:
         cfg = _load_robot_config(robot_config)
         created = store.now_iso()
         stamp = created[:19].replace("-", "").replace(":", "").replace("T", "-")
-        root_path.mkdir(parents=True, exist_ok=True)
-        base = f"{stamp}_{code}"
-        folder = root_path / base
-        k = 1
-        while True:
-            try:
-                folder.mkdir()
-                break
-            except FileExistsError:
-                k += 1
-                folder = root_path / f"{base}-{k}"
+        if folder is not None:
+            folder = Path(folder)
+            if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
+                raise InputError(folder, "exists and is not an empty folder")
+            folder.mkdir(parents=True, exist_ok=True)
+        else:
+            root_path.mkdir(parents=True, exist_ok=True)
+            base = f"{stamp}_{code}"
+            folder = root_path / base
+            k = 1
+            while True:
+                try:
+                    folder.mkdir()
+                    break
+                except FileExistsError:
+                    k += 1
+                    folder = root_path / f"{base}-{k}"
         info = {
             "format_version": store.FORMAT_VERSION,
             "session_id": folder.name,
