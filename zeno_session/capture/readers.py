@@ -95,6 +95,15 @@ def is_video_bytes(head: bytes) -> bool:
     return head[:4] == b"\x1a\x45\xdf\xa3"
 
 
+def _video_module_says_video(path: Path) -> bool:
+    """The video module's wider container check (MPEG-PS/TS, FLV, Ogg, …) when it is present."""
+    try:
+        from zeno_session.capture.video import is_video_file
+    except ImportError:
+        return False
+    return bool(is_video_file(path))
+
+
 def _text(path: Path, raw: bytes, what: str) -> str:
     if b"\x00" in raw[:65536]:
         raise InputError(path, f"binary data, not a {what}")
@@ -154,7 +163,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
     if not head.strip():
         raise InputError(path, "empty file")
-    if is_video_bytes(head):
+    if is_video_bytes(head) or _video_module_says_video(path):
         return "video"
     if b"\x00" in head:
         raise InputError(path, "binary data: not a known skeleton format nor a video "

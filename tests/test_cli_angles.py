@@ -1,0 +1,139 @@
+"""`zeno-session angles`: SPEC §3 CSV out, options recorded, bad input → exit 2, no output."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from zeno_session.capture import load_skeleton
+from zeno_session.cli.main import main
+from zeno_session.kinematics import arm_angles
+from zeno_session.trajectory import COLUMNS, read_angles_csv
+
+SPEC_HEADER = "time_s," + ",".join(COLUMNS)
+
+
+def run(argv: list[str], capsys) -> tuple[int, str]:
+    code = main(["angles", *argv])
+    return code, capsys.readouterr().err
+
+
+def test_wave_to_angle_csv_with_meta_and_skeleton(tmp_path, shared_data, capsys):
+    src = shared_data / "labanotation-kinect-v2" / "Ges01_wavehand.csv"
+    out, skel = tmp_path / "wave.csv", tmp_path / "wave_skel.csv"
+    code, err = run([str(src), "-o", str(out), "--skeleton-out", str(skel), "--smooth", "savgol"],
+                    capsys)
+    assert code == 0, err
+    assert out.read_text().splitlines()[0] == SPEC_HEADER
+    traj = read_angles_csv(out)
+    assert traj.rate_hz == pytest.approx(30.0, rel=1e-4)
+    assert traj.duration == pytest.approx(5.17, abs=0.04)
+    meta = json.loads((tmp_path / "wave.meta.json").read_text())
+    assert meta["skeleton"]["format"] == "kinect2"
+    assert meta["skeleton"]["preprocess"]["smooth"]["method"] == "savgol"
+    assert meta["skeleton"]["preprocess"]["rate_hz"] == 30.0
+    assert set(meta["singular"]) == {"right_alpha", "right_gamma", "left_alpha", "left_gamma"}
+    sk = load_skeleton(skel)
+    assert len(sk) == len(traj) and sk.has("right_wrist") and sk.has("head")
+    np.testing.assert_allclose(sk.time_s, traj.time_s, atol=1e-6)
+    # the written skeleton gives back the same angles
+    again = arm_angles(sk)
+    np.testing.assert_allclose(again.values, traj.values, atol=1e-3)
+
+
+def test_native_none_gives_the_raw_frames(tmp_path, shared_data, capsys):
+    src = shared_data / "msr-action3d" / "a01_s01_e01_skeleton3D.txt"
+    out = tmp_path / "raw.csv"
+    code, err = run([str(src), "--rate", "native", "--smooth", "none", "--side", "right",
+                     "-o", str(out)], capsys)
+    assert code == 0, err
+    traj = read_angles_csv(out)
+    raw = load_skeleton(src)
+    assert traj.columns == ("right_alpha", "right_beta", "right_gamma", "right_theta")
+    np.testing.assert_allclose(traj.time_s, raw.time_s, atol=1e-6)
+    np.testing.assert_allclose(traj.values, arm_angles(raw, "right").values, atol=1e-5)
+
+
+def test_explicit_format_and_left_side(tmp_path, shared_data, capsys):
+    src = shared_data / "utkinect-action3d" / "joints_s02_e02.txt"
+    out = tmp_path / "utk.csv"
+    code, err = run([str(src), "--format", "utkinect", "--side", "left", "--rate", "15",
+                     "--max-gap", "0.5", "-o", str(out)], capsys)
+    assert code == 0, err
+    traj = read_angles_csv(out)
+    assert traj.arms == ("left",) and traj.rate_hz == pytest.approx(15.0, rel=1e-4)
+    assert traj.meta["skeleton"]["preprocess"]["max_gap_s"] == 0.5
+    assert traj.meta["skeleton"]["frame_clock_hz"] == 30.0
+
+
+def bad_inputs(tmp_path: Path, shared_data: Path) -> dict[str, tuple[list[str], str]]:
+    laban = (shared_data / "labanotation-kinect-v2" / "Ges01_wavehand.csv").read_bytes()
+    files = {
+        "empty.csv": b"",
+        "binary.dat": bytes(range(256)) * 16,
+        "truncated.csv": laban[:5000],
+        "text.txt": b"not a skeleton at all\n",
+    }
+    cases = {}
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+        cases[name] = ([str(tmp_path / name)], str(tmp_path / name))
+    cases["directory"] = ([str(shared_data)], str(shared_data))
+    cases["missing"] = ([str(tmp_path / "nope.csv")], str(tmp_path / "nope.csv"))
+    msrc = str(shared_data / "msrc-12" / "P1_1_1_p06.csv")
+    cases["wrong format"] = ([msrc, "--format", "kinect2"], msrc)
+    cases["wrong format msr"] = ([msrc, "--format", "msr3d"], msrc)
+    return cases
+
+
+def test_bad_input_exit_2_one_line_no_output(tmp_path, shared_data, capsys):
+    for label, (argv, named) in bad_inputs(tmp_path, shared_data).items():
+        out = tmp_path / "out" / f"{label.replace(' ', '_')}.csv"
+        code, err = run([*argv, "-o", str(out), "--skeleton-out", str(out) + ".skel.csv"], capsys)
+        assert code == 2, (label, err)
+        assert err.startswith(f"error: {named}: "), (label, err)
+        assert err.count("\n") == 1 and "Traceback" not in err
+        assert not out.exists() and not Path(str(out) + ".skel.csv").exists()
+        assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_bad_option_values_are_usage_errors(tmp_path, shared_data, capsys):
+    src = str(shared_data / "msrc-12" / "P1_1_1_p06.csv")
+    for extra in (["--rate", "fast"], ["--rate", "-30"], ["--max-gap", "-1"],
+                  ["--smooth", "kalman"], ["--side", "middle"], ["--format", "kinect9"]):
+        with pytest.raises(SystemExit) as info:
+            main(["angles", src, "-o", str(tmp_path / "x.csv"), *extra])
+        assert info.value.code == 2
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_subprocess_prints_no_traceback(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_bytes(b"\x00\x01\x02garbage" * 100)
+    proc = subprocess.run([sys.executable, "-m", "zeno_session", "angles", str(bad), "-o",
+                           str(tmp_path / "o.csv")], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith(f"error: {bad}: binary data")
+    assert "Traceback" not in proc.stderr and not (tmp_path / "o.csv").exists()
+
+
+@pytest.mark.slow
+def test_video_with_no_person_is_input_error(tmp_path, capsys):
+    cv2 = pytest.importorskip("cv2")
+    pytest.importorskip("zeno_session.capture.video")
+    path = tmp_path / "empty_room.mp4"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (320, 240))
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        writer.write(np.full((240, 320, 3), 90, np.uint8) + rng.integers(0, 5, (240, 320, 3),
+                                                                          dtype=np.uint8))
+    writer.release()
+    out = tmp_path / "o.csv"
+    code, err = run([str(path), "-o", str(out)], capsys)
+    assert code == 2 and err.startswith(f"error: {path}: ") and "person" in err
+    assert not out.exists()
