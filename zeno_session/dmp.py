@@ -140,7 +140,7 @@ def fit_weights(s: np.ndarray, f_target: np.ndarray, centers: np.ndarray,
     eq. (2); one solve for all joints (shared phase). Returns (N, C)."""
     s = np.asarray(s, dtype=float).reshape(-1)
     design = basis(s, centers, widths) * s[:, None]
-    w, *_ = np.linalg.lstsq(design, np.asarray(f_target, dtype=float), rcond=None)
+    w, *_ = np.linalg.lstsq(design, np.asarray(f_target, dtype=float), rcond=1e-8)
     return w
 
 
@@ -244,14 +244,14 @@ def _prepare_demo(traj: AngleTrajectory, source: str) -> tuple[np.ndarray, np.nd
     uniform = bool(np.allclose(dts, 1.0 / rate, rtol=1e-6, atol=1e-12))
     if not uniform:
         n = math.floor(t[-1] * rate + 1e-9) + 1
-        t_new = np.arange(n) / rate
+        t_new = np.arange(n) * (1.0 / rate)
         vals = np.column_stack([np.interp(t_new, t, vals[:, j]) for j in range(vals.shape[1])])
         t = t_new
         if n < MIN_SAMPLES:
             raise InputError(source, f"demonstration resamples to {n} samples; a DMP fit needs "
                                      f"at least {MIN_SAMPLES}")
     else:
-        t = np.arange(t.size) / rate
+        t = np.arange(t.size) * (1.0 / rate)
     report = {"filled_samples": filled, "resampled": not uniform, "rate_hz": rate,
               "fill": "interior gaps linear in time, edges held at the nearest tracked value"}
     return t, vals, report
@@ -293,6 +293,12 @@ class DMP:
     demo_values: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
     _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # one memory layout, so a loaded model sums in the same order (bit-identical rollouts)
+        for name in ("weights", "demo_time_s", "demo_values"):
+            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), dtype=float))
+        object.__setattr__(self, "columns", tuple(self.columns))
 
     # -- derived -------------------------------------------------------------------------------
     @property
@@ -615,7 +621,7 @@ def _fit_trajectory(t: np.ndarray, x: np.ndarray, params: Mapping[str, Any]) -> 
     q = g[None, :] - (g - x0)[None, :] * s[:, None]
     x_base, _ = integrate_affine(A, B, np.stack([x0, np.zeros_like(x0)]), q)
     resp, _ = integrate_affine(A, B, np.zeros((2, phi.shape[1])), phi)
-    w, *_ = np.linalg.lstsq(resp[::m], x - x_base[::m], rcond=None)
+    w, *_ = np.linalg.lstsq(resp[::m], x - x_base[::m], rcond=1e-8)
     return w
 
 
