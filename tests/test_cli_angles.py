@@ -43,7 +43,7 @@ def test_wave_to_angle_csv_with_meta_and_skeleton(tmp_path, shared_data, capsys)
     np.testing.assert_allclose(sk.time_s, traj.time_s, atol=1e-6)
     # the written skeleton gives back the same angles
     again = arm_angles(sk)
-    np.testing.assert_allclose(again.values, traj.values, atol=1e-3)
+    np.testing.assert_allclose(again.values, traj.values, atol=0.01)  # µm rounding
 
 
 def test_native_none_gives_the_raw_frames(tmp_path, shared_data, capsys):
