@@ -385,3 +385,20 @@ def test_all_skeleton_files_have_finite_times_and_required_joints(shared_data):
         assert (sk.confidence[~tracked] == 0).all()
         assert not math.isnan(np.nanmedian(sk.joint("right_wrist")[:, 2]))
     assert n == 4 + 98 + 12 + 2
+
+
+def test_bundled_recordings_load_and_are_the_documented_copies(assets):
+    import hashlib
+
+    readme = (assets / "README.md").read_text()
+    rec = assets / "recordings"
+    files = sorted(p for p in rec.rglob("*") if p.is_file())
+    assert len(files) == 6
+    for p in files:
+        digest = hashlib.sha1(p.read_bytes()).hexdigest()
+        assert f"`{p.name}`" in readme and digest in readme, p.name
+        fmt = detect_format(p)
+        assert fmt == ("video" if p.suffix == ".mp4" else
+                       "msr3d" if "skeleton3D" in p.name else "kinect2")
+        if fmt != "video":
+            assert len(load_skeleton(p)) > 50
