@@ -1,0 +1,210 @@
+"""Adaptation (SPEC §6): meet the subject where they are, step back to the ideal, stay safe.
+
+Scores come from the real scorer (`score_trial`) on subject trajectories made from the
+robot's own rollout by a known transformation (slowed ×1.5, range ×0.6, ...), so the
+expected proposal follows from the documented rule, not from the code under test.
+"""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from zeno_session.adapt import (
+    AdaptConfig,
+    RolloutParams,
+    check_params,
+    propose,
+    rollout_params,
+    safe_command,
+)
+from zeno_session.dmp import DMP
+from zeno_session.robot.config import parse_robot_config
+from zeno_session.score import score_trial
+from zeno_session.trajectory import AngleTrajectory, arm_columns
+
+COLS = arm_columns("right")
+
+
+def _gesture() -> DMP:
+    """A smooth right-arm gesture (start = goal): alpha 0→90→0 etc. over 4 s at 30 Hz."""
+    t = np.arange(121) / 30.0
+    bump = np.sin(np.pi * t / t[-1]) ** 2
+    vals = np.column_stack([90 * bump, 10 + 30 * bump, 10 * bump, 20 + 40 * bump])
+    return DMP.fit(AngleTrajectory(t, COLS, vals))
+
+
+@pytest.fixture(scope="module")
+def model() -> DMP:
+    return _gesture()
+
+
+def _config(**joint_changes: dict) -> object:
+    with open("assets/zeno.toml", "rb") as fh:
+        data = tomllib.load(fh)
+    for name, change in joint_changes.items():
+        data["joints"][name].update(change)
+    return parse_robot_config(data, "test.toml")
+
+
+@pytest.fixture(scope="module")
+def config() -> object:
+    return _config()
+
+
+def _about_start(traj: AngleTrajectory, factor: float) -> AngleTrajectory:
+    start = traj.values[0]
+    return AngleTrajectory(traj.time_s, traj.columns, start + factor * (traj.values - start))
+
+
+def test_slower_subject_yields_larger_tau(model, config):
+    robot = rollout_params(model, RolloutParams())
+    slow = AngleTrajectory(robot.time_s * 1.5, robot.columns, robot.values)
+    sc = score_trial(robot, slow, arm="right")
+    assert sc.timing["duration_ratio"] == pytest.approx(1.5, abs=0.1)
+    p = propose(sc, RolloutParams(), model, config, arm="right")
+    assert p.phase == "meet"
+    assert p.status == "ok"
+    # documented rule: tau' = tau * (1 + meet_fraction * (duration_ratio - 1)), capped x1.5
+    assert p.params.tau == pytest.approx(min(1.5, sc.timing["duration_ratio"]), rel=1e-9)
+    assert p.params.tau > 1.3
+    assert p.params.amplitude == 1.0
+    assert "slower" in p.reason
+    # the preview is the adapted robot trajectory: the same gesture, ~1.5x as long
+    assert p.preview is not None
+    assert p.preview.duration == pytest.approx(robot.duration * p.params.tau, rel=0.02)
+
+
+def test_faster_subject_yields_smaller_tau(model, config):
+    robot = rollout_params(model, RolloutParams(tau=2.0))
+    fast = AngleTrajectory(robot.time_s * 0.8, robot.columns, robot.values)
+    sc = score_trial(robot, fast, arm="right")
+    p = propose(sc, RolloutParams(tau=2.0), model, config, arm="right")
+    assert p.params.tau < 2.0
+    assert p.params.tau == pytest.approx(2.0 * sc.timing["duration_ratio"], rel=1e-9)
+
+
+def test_smaller_range_yields_documented_amplitude_change(model, config):
+    robot = rollout_params(model, RolloutParams())
+    small = _about_start(robot, 0.7)
+    sc = score_trial(robot, small, arm="right")
+    p = propose(sc, RolloutParams(), model, config, arm="right")
+    assert p.phase == "meet"
+    # amplitude' = amplitude * (1 + meet_fraction * (ratio - 1)) with the range-weighted ratio
+    assert p.metrics["amplitude_ratio"] == pytest.approx(0.7, abs=0.01)
+    assert p.params.amplitude == pytest.approx(p.metrics["amplitude_ratio"], rel=1e-9)
+    assert p.params.tau == 1.0  # pace matched: left alone
+    assert "smaller" in p.reason
+    # the preview really is smaller: its alpha excursion shrinks with the amplitude
+    ex = np.ptp(p.preview.column("right_alpha")) / np.ptp(robot.column("right_alpha"))
+    assert ex == pytest.approx(0.7, abs=0.05)
+
+
+def test_meet_fraction_and_step_caps_are_honoured(model, config):
+    robot = rollout_params(model, RolloutParams())
+    sc = score_trial(robot, _about_start(robot, 0.2), arm="right")
+    half = propose(sc, RolloutParams(), model, config, arm="right",
+                   config=AdaptConfig(meet_fraction=0.5))
+    r = half.metrics["amplitude_ratio"]
+    assert half.params.amplitude == pytest.approx(max(1 + 0.5 * (r - 1), 1 / 1.5), abs=1e-9)
+    capped = propose(sc, RolloutParams(), model, config, arm="right")
+    assert capped.params.amplitude == pytest.approx(1 / 1.5, abs=1e-9)  # max factor 1.5 a trial
+
+
+def test_limit_break_is_refused(model):
+    # alpha may reach 90.5°: the ideal peaks at ~90°, a 1.4x larger range cannot be made safe
+    tight = _config(right_alpha={"max_deg": 90.5})
+    ideal = rollout_params(model, RolloutParams())
+    assert ideal.column("right_alpha").max() < 90.5
+    big = _about_start(ideal, 1.4)
+    sc = score_trial(ideal, big, arm="right")
+    p = propose(sc, RolloutParams(), model, tight, arm="right")
+    assert p.status == "refused"
+    assert p.violations and "right_alpha" in p.violations[0] and "above the limit" in p.violations[0]
+    assert "Refused" in p.reason
+    violations, _ = check_params(model, p.params, tight)
+    assert violations
+
+
+def test_limit_break_is_clamped_to_the_largest_safe_step(model):
+    roomy = _config(right_alpha={"max_deg": 110.0})
+    ideal = rollout_params(model, RolloutParams())
+    sc = score_trial(ideal, _about_start(ideal, 1.4), arm="right")
+    p = propose(sc, RolloutParams(), model, roomy, arm="right")
+    assert p.status == "clamped"
+    assert 1.0 < p.params.amplitude < 1.4
+    assert check_params(model, p.params, roomy)[0] == []
+    peak = p.preview.column("right_alpha").max()
+    assert 105.0 < peak <= 110.5  # close to the limit (bisection), never past it + tolerance
+
+
+def test_speed_limit_is_met_by_slowing_down(model):
+    slow_servo = _config(right_alpha={"max_speed_dps": 40.0})
+    ideal = rollout_params(model, RolloutParams())
+    v = np.abs(np.diff(ideal.column("right_alpha"))) / np.diff(ideal.time_s)
+    assert v.max() > 40  # the ideal is too fast for this servo
+    cmd, used, notes, refusals = safe_command(model, RolloutParams(), slow_servo)
+    assert refusals == []
+    assert used.tau == pytest.approx(v.max() / 40 * 1.01, rel=1e-3)
+    v2 = np.abs(np.diff(cmd.column("right_alpha"))) / np.diff(cmd.time_s)
+    assert v2.max() <= 40.0
+    assert notes and "max speed" in notes[0]
+    _, _, _, refused = safe_command(model, RolloutParams(), slow_servo, time_stretch=False)
+    assert refused and "exceeds its max speed" in refused[0]
+
+
+def test_repeated_good_scores_walk_back_to_the_ideal(model, config):
+    goal_theta = model.goal["right_theta"] + 15.0
+    current = RolloutParams(tau=2.0, amplitude=0.5, goal={"right_theta": goal_theta})
+    taus, phases = [current.tau], []
+    for _ in range(12):
+        robot = rollout_params(model, current)
+        sc = score_trial(robot, robot, arm="right")  # the subject keeps up perfectly
+        p = propose(sc, current, model, config, arm="right")
+        assert p.status == "ok"
+        phases.append(p.phase)
+        current = p.params
+        taus.append(current.tau)
+        if p.phase == "ideal":
+            break
+    assert phases[0] == "step_back"
+    assert phases[-1] == "ideal"
+    assert current == RolloutParams()  # exactly the trainer's ideal
+    # each good trial halves the distance to the ideal (step_back = 0.5), then snaps
+    assert taus[1] == pytest.approx(1.5)
+    assert all(abs(b - 1) <= abs(a - 1) for a, b in zip(taus, taus[1:], strict=False))
+
+
+def test_poor_but_matched_score_holds(model, config):
+    robot = rollout_params(model, RolloutParams(tau=1.5))
+    noisy = AngleTrajectory(robot.time_s, robot.columns,
+                            robot.values + np.random.default_rng(1).normal(0, 25, robot.values.shape))
+    sc = score_trial(robot, noisy, arm="right")
+    p = propose(sc, RolloutParams(tau=1.5), model, config, arm="right",
+                config=AdaptConfig(good_cost=0.05, amplitude_tol=10, timing_tol=10))
+    assert p.phase == "hold"
+    assert p.params == RolloutParams(tau=1.5)
+
+
+def test_goal_moves_towards_where_the_subject_ended(model, config):
+    robot = rollout_params(model, RolloutParams())
+    sc = score_trial(robot, robot, arm="right")
+    g = model.goal
+    p = propose(sc, RolloutParams(), model, config, arm="right",
+                subject_end={**g, "right_theta": g["right_theta"] + 30.0}, robot_end=dict(g))
+    assert p.phase == "meet"
+    # the goal moves at most max_goal_step_deg (20°) towards the subject's end pose
+    assert p.params.goal == {"right_theta": pytest.approx(g["right_theta"] + 20.0)}
+
+
+def test_proposal_round_trips(model, config):
+    robot = rollout_params(model, RolloutParams())
+    sc = score_trial(robot, _about_start(robot, 0.7), arm="right")
+    p = propose(sc, RolloutParams(), model, config, arm="right", trial=3).with_id("3-1")
+    from zeno_session.adapt import Proposal
+
+    q = Proposal.from_dict(p.to_dict())
+    assert (q.id, q.trial, q.status, q.phase, q.params, q.reasons) == \
+        (p.id, p.trial, p.status, p.phase, p.params, p.reasons)
