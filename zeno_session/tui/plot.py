@@ -110,7 +110,8 @@ def _tick(v: float) -> str:
 
 
 def render_plot(series: Sequence[Series], width: int, height: int, title: str = "",
-                bounds: tuple[float, float, float, float] | None = None) -> Text:
+                bounds: tuple[float, float, float, float] | None = None,
+                x_unit: str = "s") -> Text:
     """The whole plot as Rich text: title and legend line, braille body with y ticks, x range."""
     colors = [s.color or PALETTE[i % len(PALETTE)] for i, s in enumerate(series)]
     out = Text(no_wrap=True, overflow="crop")
@@ -151,7 +152,7 @@ def render_plot(series: Sequence[Series], width: int, height: int, title: str = 
             run.append(ch)
         if run:
             out.append("".join(run), style=run_style or None)
-    left, right = f"{x0:.1f}s", f"{x1:.1f}s"
+    left, right = f"{x0:.1f}{x_unit}", f"{x1:.1f}{x_unit}"
     gap = max(body_w - len(left) - len(right), 1)
     out.append("\n" + " " * 9 + left + " " * gap + right, style="dim")
     return out
@@ -164,10 +165,11 @@ class LinePlot(Widget):
     LinePlot { height: 12; min-height: 5; width: 1fr; }
     """
 
-    def __init__(self, title: str = "", *, name: str | None = None, id: str | None = None,
-                 classes: str | None = None) -> None:
+    def __init__(self, title: str = "", *, x_unit: str = "s", name: str | None = None,
+                 id: str | None = None, classes: str | None = None) -> None:
         super().__init__(name=name, id=id, classes=classes)
         self.title = title
+        self.x_unit = x_unit
         self._series: list[Series] = []
         self._bounds: tuple[float, float, float, float] | None = None
 
@@ -188,7 +190,7 @@ class LinePlot(Widget):
     def render(self) -> Text:
         w, h = self.size.width, self.size.height
         try:
-            return render_plot(self._series, w, h, self.title, self._bounds)
+            return render_plot(self._series, w, h, self.title, self._bounds, self.x_unit)
         except (ValueError, IndexError, FloatingPointError) as exc:  # never take the app down
             return Text(f"{self.title}\n  (cannot draw: {exc})")
 

@@ -1,0 +1,339 @@
+"""`ZenoApp`: the operator's session app (SPEC §11) and `run_app()`, what `zeno-session` runs.
+
+The app owns what outlives a screen: the open session (an engine object), the robot, and
+the background jobs. Jobs are plain functions run in thread workers (`run_job`); they end
+in a typed message (`messages.JobFinished`) forwarded to the screen that started them, and
+every failure goes through the one `on_worker_state_changed` handler, which shows a clear
+message and keeps the session. E-stop is an app binding, so it works from every screen.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+from textual.app import App, SystemCommand
+from textual.binding import Binding, BindingType
+from textual.screen import Screen
+from textual.widgets import Input
+from textual.worker import Worker, WorkerState
+
+from zeno_session.tui.dialogs import ErrorScreen, HelpScreen, bindings_markdown
+from zeno_session.tui.driver import Driver
+from zeno_session.tui.messages import JobFailed, JobFinished, JobProgress
+
+#: a job: fn(progress(done, total, text), cancel_event) -> result
+Job = Callable[[Callable[[float, float, str], None], threading.Event], Any]
+
+#: seconds between two progress messages of one job (the last one always goes out)
+PROGRESS_INTERVAL = 0.05
+
+
+@dataclass
+class AppConfig:
+    """What the app is built on; tests inject their own (paths, fake services)."""
+
+    sessions_root: Path | None = None
+    assets_dir: Path | None = None
+    #: robot_factory(session) -> an unconnected robot; None = the engine's (simulated/serial)
+    robot_factory: Callable[..., Any] | None = None
+    #: play the robot trajectory in real time (False = as fast as the simulator allows)
+    realtime: bool = True
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def resolved_sessions_root(self) -> Path:
+        from zeno_session.paths import sessions_dir
+
+        return self.sessions_root or sessions_dir()
+
+    def resolved_assets(self) -> Path:
+        from zeno_session.paths import assets_dir
+
+        return self.assets_dir or assets_dir()
+
+
+def describe_error(error: BaseException) -> tuple[str, str]:
+    """(title, text) for the operator: bad input names its file; robot faults say so."""
+    from zeno_session.errors import InputError, RobotError
+
+    if isinstance(error, InputError):
+        return "Bad input", f"{error.source}: {error.message}"
+    if isinstance(error, RobotError):
+        return "Robot fault", f"{error} — the robot has been stopped."
+    if isinstance(error, (FileNotFoundError, IsADirectoryError, PermissionError)):
+        return "File problem", f"{error.filename or '?'}: {error.strerror or error}"
+    return "Unexpected error", f"{type(error).__name__}: {error}"
+
+
+class ZenoApp(App[int]):
+    """Keyboard-driven operator app over the session engine."""
+
+    CSS_PATH = "app.tcss"
+    TITLE = "zeno-session"
+    SUB_TITLE = "robot-assisted imitation sessions"
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("f1", "help", "Help", tooltip="What this step is for and every key on it"),
+        Binding("f9", "estop", "E-STOP", priority=True, id="estop",
+                tooltip="Emergency stop: torque off at once (works on every screen)"),
+        Binding("x", "estop_key", "E-STOP", priority=True, show=False, id="estop-x",
+                tooltip="Emergency stop (when no text field has focus, or the robot moves)"),
+        Binding("f2", "history", "History", tooltip="All trials of this session"),
+        Binding("ctrl+q", "quit", "Quit", tooltip="Leave the app (the session is saved)"),
+    ]
+
+    def __init__(self, config: AppConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or AppConfig()
+        self.driver = Driver(self.config.resolved_sessions_root(), self.config.resolved_assets(),
+                             self.config.robot_factory, self.config.realtime)
+        self.session: Any = None  # the engine's open Session
+        self.trial: Any = None  # the engine's current Trial
+        self.trainer_source: tuple[str, str] = self.driver.default_trainer("wave")
+        self.subject_source: tuple[str, str] = ("file", "")
+        self.rollout_params: Any = None  # params chosen on the DMP screen for the next replay
+        self.pending_edit: Any = None  # a proposal being edited on the DMP screen
+        self.robot: Any = None
+        self.robot_moving = False
+        self._jobs: dict[str, tuple[Worker[Any], threading.Event, Screen[Any]]] = {}
+        self._replay_stop = threading.Event()
+        self.errors_shown: list[str] = []  # every error message shown (tests read it)
+
+    # -- start -------------------------------------------------------------------
+    def on_mount(self) -> None:
+        from zeno_session.tui.setup import SetupScreen
+
+        self.push_screen(SetupScreen())
+
+    # -- session and navigation --------------------------------------------------------
+    def defaults(self) -> dict[str, str]:
+        """What the setup form starts with: the embedded default session."""
+        from zeno_session.tui.driver import DEFAULT_SUBJECT
+
+        kind, source = self.trainer_source
+        return {"subject_code": DEFAULT_SUBJECT, "operator": "", "source_kind": kind,
+                "source": source}
+
+    def recordings_dir(self) -> Path:
+        return self.driver.recordings_dir()
+
+    def start_session(self, choice: Any) -> None:
+        """Create the session from the setup form, connect the robot, open the first trial."""
+        try:
+            session = self.driver.create_session(choice.subject_code, choice.operator,
+                                                 choice.robot, choice.port, choice.baud)
+        except Exception as exc:
+            self.show_error(*describe_error(exc))
+            return
+        self._adopt(session)
+        self.trainer_source = (choice.source_kind, choice.source)
+        self.subject_source = ("file", self.driver.default_subject(choice.gesture,
+                                                                   choice.source))
+        self.new_trial(choice.gesture, choice.hand, choice.weight_lb)
+
+    def reopen_session(self, folder: Path) -> None:
+        """Reopen an earlier session and go to where its last trial stopped."""
+        try:
+            session = self.driver.open_session(folder)
+        except Exception as exc:
+            self.show_error(*describe_error(exc))
+            return
+        self._adopt(session)
+        trials = session.trials
+        if not trials:
+            self.new_trial("wave", "right", 0.0)
+            return
+        self.trial = trials[-1]
+        self.subject_source = ("file", self.driver.default_subject(self.trial.gesture))
+        self.goto(self.trial.next_step() or "score")
+
+    def _adopt(self, session: Any) -> None:
+        if self.robot is not None and not self.robot_moving:
+            with contextlib.suppress(Exception):
+                self.robot.close()
+        self.session = session
+        self.robot = None
+        self.rollout_params = None
+        self.pending_edit = None
+        self.sub_title = f"{session.subject_code} · {session.session_id}"
+
+    def ensure_robot(self) -> Any:
+        """The connected robot of this session (made on first use)."""
+        if self.robot is None:
+            self.robot = self.driver.make_robot(self.session)
+        return self.robot
+
+    def new_trial(self, gesture: str, hand: str, weight_lb: float, *,
+                  reuse_trainer: bool = False, pending_edit: Any = None) -> None:
+        """Start a new trial; with `reuse_trainer` it reuses the last trial's trainer + DMP.
+
+        `pending_edit` is a proposal whose parameters the DMP screen opens for editing.
+        """
+        previous = self.trial
+        try:
+            trial = self.session.new_trial(gesture, hand=hand, weight_lb=weight_lb)
+            if reuse_trainer and previous is not None and previous.used_take("dmp"):
+                trial.reuse_trainer(previous)
+        except Exception as exc:
+            self.show_error(*describe_error(exc))
+            return
+        self.trial = trial
+        self.rollout_params = None
+        self.pending_edit = pending_edit
+        self.goto("dmp" if reuse_trainer else "trainer")
+
+    def goto(self, step: str) -> None:
+        """Show the screen of a trial step (trainer, dmp, robot/replay, subject, score)."""
+        from zeno_session.tui.demo import DemoScreen
+        from zeno_session.tui.dmp_screen import DmpScreen
+        from zeno_session.tui.imitation import ImitationScreen
+        from zeno_session.tui.replay import ReplayScreen
+        from zeno_session.tui.score_screen import ScoreScreen
+
+        screens = {"trainer": DemoScreen, "dmp": DmpScreen, "robot": ReplayScreen,
+                   "replay": ReplayScreen, "subject": ImitationScreen, "score": ScoreScreen}
+        self.switch_screen(screens[step]())
+
+    # -- jobs --------------------------------------------------------------------
+    def run_job(self, job: str, fn: Job, owner: Screen[Any] | None = None,
+                cancel: threading.Event | None = None) -> threading.Event:
+        """Run `fn` in a thread worker named `job`; its messages go to `owner` (the screen).
+
+        Returns the cancel event (`cancel`, or a new one; also set by `cancel_job(job)`).
+        """
+        owner = owner or self.screen
+        cancel = cancel or threading.Event()
+        last = [0.0]
+
+        def progress(done: float, total: float, text: str = "") -> None:
+            now = time.monotonic()
+            if done < total and now - last[0] < PROGRESS_INTERVAL:
+                return
+            last[0] = now
+            owner.post_message(JobProgress(job, done, total, text))
+
+        def body() -> Any:
+            result = fn(progress, cancel)
+            owner.post_message(JobFinished(job, result, cancelled=cancel.is_set()))
+            return result
+
+        worker = self.run_worker(body, name=job, group=job, description=job, thread=True,
+                                 exclusive=True, exit_on_error=False)
+        self._jobs[job] = (worker, cancel, owner)
+        return cancel
+
+    def job_running(self, job: str) -> bool:
+        entry = self._jobs.get(job)
+        return bool(entry) and entry[0].state in (WorkerState.PENDING, WorkerState.RUNNING)
+
+    def cancel_job(self, job: str) -> bool:
+        """Ask a running job to stop (cooperatively); True if there was one."""
+        entry = self._jobs.get(job)
+        if not entry or entry[0].state not in (WorkerState.PENDING, WorkerState.RUNNING):
+            return False
+        entry[1].set()
+        return True
+
+    def on_worker_state_changed(self, event: Worker.StateChanged) -> None:
+        """The one place worker errors are shown: a clear message, the session is kept."""
+        if event.worker.name == "replay" and event.state in (
+                WorkerState.SUCCESS, WorkerState.ERROR, WorkerState.CANCELLED):
+            self.robot_moving = False
+            self.refresh_bindings()
+        if event.state != WorkerState.ERROR:
+            return
+        error = event.worker.error
+        if error is None:
+            return
+        title, text = describe_error(error)
+        entry = self._jobs.get(event.worker.name)
+        if entry is not None:
+            entry[2].post_message(JobFailed(event.worker.name, text, error))
+        self.show_error(title, text)
+
+    def show_error(self, title: str, text: str) -> None:
+        """Show `text` in a modal (never raises, never leaves the session)."""
+        self.errors_shown.append(text)
+        self.log.error(title, text)
+        self.push_screen(ErrorScreen(title, text))
+
+    # -- robot -------------------------------------------------------------------
+    def replay_stop_event(self) -> threading.Event:
+        """A fresh stop event for the next replay (e-stop sets it)."""
+        self._replay_stop = threading.Event()
+        return self._replay_stop
+
+    def action_estop(self) -> None:
+        """Emergency stop: stop the stream and turn torque off, from any screen, at any time."""
+        self._replay_stop.set()
+        robot = self.robot
+        stopped = False
+        if robot is not None:
+            try:
+                robot.emergency_stop()
+                stopped = True
+            except Exception as exc:  # the stop must never crash the app
+                self.show_error("E-stop", f"the stop request failed: {exc}")
+        if self.session is not None:
+            with contextlib.suppress(Exception):  # logging must not block the stop
+                self.session.log("emergency_stop", screen=type(self.screen).__name__,
+                                 robot_moving=self.robot_moving)
+        self.notify("EMERGENCY STOP — torque off" if stopped else "E-STOP (no robot connected)",
+                    severity="error", timeout=6)
+
+    def action_estop_key(self) -> None:
+        self.action_estop()
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        if action == "estop_key":
+            # `x` types into a text field, unless the robot moves: then it always stops
+            return self.robot_moving or not isinstance(self.focused, Input)
+        return True
+
+    # -- help, history, palette ----------------------------------------------------------
+    def action_help(self) -> None:
+        screen = self.screen
+        if isinstance(screen, HelpScreen):
+            return
+        title = getattr(screen, "HELP_TITLE", type(screen).__name__)
+        text = getattr(screen, "HELP", "") or ""
+        self.push_screen(HelpScreen(title, text, bindings_markdown(screen)))
+
+    def action_history(self) -> None:
+        from zeno_session.tui.history import HistoryScreen
+
+        if isinstance(self.screen, HistoryScreen):
+            return
+        if self.session is None:
+            self.notify("No session is open yet.", severity="warning")
+            return
+        self.push_screen(HistoryScreen())
+
+    def get_system_commands(self, screen: Screen[Any]) -> Any:
+        """The palette offers the current screen's actions first, then the app's own."""
+        seen = set()
+        for active in screen.active_bindings.values():
+            b = active.binding
+            if not b.description or not active.enabled or b.action in seen:
+                continue
+            seen.add(b.action)
+            node = active.node
+
+            def run(action: str = b.action, node: Any = node) -> None:
+                self.call_later(self.run_action, action, node)
+
+            yield SystemCommand(b.description, b.tooltip or b.description, run)
+        for cmd in super().get_system_commands(screen):
+            if cmd.title not in ("Quit",):
+                yield cmd
+
+
+def run_app(config: AppConfig | None = None) -> int:
+    """Run the app in this terminal; returns the exit status."""
+    app = ZenoApp(config)
+    result = app.run()
+    return int(result or 0)

@@ -1,0 +1,238 @@
+"""DMP screen: the demonstration against what the DMP learned, and the rollout parameters.
+
+Editing tau, amplitude, goal or basis width re-plots the rollout live (in a worker, nothing
+saved, nothing moves) and shows any robot-limit violation; F5 takes the parameters to the
+robot replay (a new basis width is then learned as a new DMP take).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+from rich.markup import escape
+from textual import on
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.widgets import Input, Label, Static
+
+from zeno_session.tui.messages import JobFinished
+from zeno_session.tui.step import JOINTS, JointPlots, StepScreen
+
+PREVIEW_DELAY = 0.15  # seconds of quiet typing before the live re-plot
+
+
+class DmpScreen(StepScreen):
+    """Step 2: original vs learned per joint, fit error, parameter edits with live re-plot."""
+
+    HELP_TITLE = "DMP: learned movement and its parameters"
+    HELP = (
+        "Each plot shows the trainer's demonstration (original) and the DMP rollout with the "
+        "parameters on the left (learned). The fit error is the RMSE of the tau = 1 rollout "
+        "against the demonstration, per joint.\n\n"
+        "- **tau**: time scale relative to the demonstration (2 = twice as slow).\n"
+        "- **amplitude**: factor on the learned forcing term (movement size).\n"
+        "- **goal**: end angle per joint, degrees (empty = as demonstrated).\n"
+        "- **width**: basis-function width h (a new value is learned again).\n\n"
+        "Every edit re-plots at once; nothing is saved and nothing moves until **F5**. A "
+        "rollout that would break a joint or speed limit is shown in red and cannot run.\n"
+        "**F7** raises tau just enough for the robot's speed limits (a fast demonstration), "
+        "**F6** resets to the trial's planned parameters, **F4** goes back to the trainer."
+    )
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("f5", "accept", "To robot", tooltip="Use these parameters for the robot replay"),
+        Binding("f6", "reset", "Reset", tooltip="Back to the trial's planned parameters"),
+        Binding("f7", "slow", "Slow to limits",
+                tooltip="Raise tau just enough for the robot's speed limits"),
+        Binding("f4", "back", "Trainer", tooltip="Back to the trainer demonstration"),
+    ]
+
+    def body(self) -> ComposeResult:
+        with Horizontal(id="dmp-body"):
+            with Vertical(id="dmp-params"):
+                yield Label("Rollout parameters", classes="heading")
+                for label, field in (("tau", "tau"), ("amplitude", "amplitude"),
+                                     ("width h", "width")):
+                    yield Horizontal(Label(label, classes="field-label"),
+                                     Input(id=field, type="number", compact=True),
+                                     classes="field")
+                yield Label("goal (deg)", classes="heading")
+                for j in JOINTS:
+                    yield Horizontal(Label(j, classes="field-label"),
+                                     Input(id=f"goal-{j}", type="number", compact=True,
+                                           placeholder="as demonstrated"), classes="field")
+                yield Static("", id="fit-error")
+            yield JointPlots(self.zapp.trial.hand, id="plots")
+
+    def on_mount(self) -> None:
+        self._timer: Any = None
+        self._model: Any = None
+        self._violations: list[str] = []
+        self._learned_width: float | None = None
+        self.load()
+
+    def load(self) -> None:
+        """Fill the fields from the trial (or the proposal being edited) and draw."""
+        app = self.zapp
+        trial = app.trial
+        try:
+            model = trial.model()
+        except Exception as exc:
+            self.status(f"[b red]no DMP yet[/]: {escape(str(exc))} — press F4")
+            return
+        self._model = model
+        self._learned_width = float(model.params["width"])
+        params = app.rollout_params or (app.pending_edit.params if app.pending_edit else None)
+        params = params or trial.planned_params
+        self._fill(params, model)
+        rmse = model.fit_rmse_deg
+        self.query_one("#fit-error", Static).update(
+            "fit error (RMSE):\n" + "\n".join(f"  {c.split('_', 1)[1]:>5}: {v:6.2f}°"
+                                              for c, v in rmse.items()))
+        if app.pending_edit is not None:
+            self.status(f"editing proposal {app.pending_edit.id}: change the values, F5 to use")
+        self.schedule_preview(0.0)
+
+    def _fill(self, params: Any, model: Any) -> None:
+        self.query_one("#tau", Input).value = f"{params.tau:g}"
+        self.query_one("#amplitude", Input).value = f"{params.amplitude:g}"
+        self.query_one("#width", Input).value = f"{float(model.params['width']):g}"
+        hand = self.zapp.trial.hand
+        for j in JOINTS:
+            col = f"{hand}_{j}"
+            g = params.goal.get(col)
+            self.query_one(f"#goal-{j}", Input).value = "" if g is None else f"{g:g}"
+            self.query_one(f"#goal-{j}", Input).placeholder = (
+                f"{model.goal[col]:.1f} (demo)" if col in model.goal else "as demonstrated")
+
+    # -- parameters ----------------------------------------------------------------------
+    def params(self) -> tuple[Any, float]:
+        """(RolloutParams, width) from the fields; ValueError names the bad field."""
+        from zeno_session.adapt import RolloutParams
+
+        def num(field: str, what: str) -> float:
+            text = self.query_one(f"#{field}", Input).value.strip()
+            try:
+                v = float(text)
+            except ValueError:
+                raise ValueError(f"{what}: not a number ({text!r})") from None
+            if not math.isfinite(v):
+                raise ValueError(f"{what}: not a finite number")
+            return v
+
+        tau = num("tau", "tau")
+        if tau <= 0:
+            raise ValueError("tau must be > 0")
+        amplitude = num("amplitude", "amplitude")
+        width = num("width", "basis width")
+        if width <= 0:
+            raise ValueError("basis width must be > 0")
+        hand = self.zapp.trial.hand
+        goal = {}
+        for j in JOINTS:
+            if self.query_one(f"#goal-{j}", Input).value.strip():
+                goal[f"{hand}_{j}"] = num(f"goal-{j}", f"goal {j}")
+        return RolloutParams(tau=tau, amplitude=amplitude, goal=goal), width
+
+    @on(Input.Changed)
+    def _changed(self, event: Input.Changed) -> None:
+        self.schedule_preview(PREVIEW_DELAY)
+
+    def schedule_preview(self, delay: float) -> None:
+        if self._timer is not None:
+            self._timer.stop()
+        self._timer = self.set_timer(delay, self.run_preview) if delay else None
+        if not delay:
+            self.run_preview()
+
+    def run_preview(self) -> None:
+        """Roll out the current fields in a worker; the plots follow when it ends."""
+        from zeno_session.tui.driver import preview
+
+        if self._model is None:
+            return
+        try:
+            params, width = self.params()
+        except ValueError as exc:
+            self.status(f"[b yellow]{escape(str(exc))}[/]")
+            return
+        trial = self.zapp.trial
+        self.zapp.run_job("preview", lambda p, c: (params, width, *preview(trial, params, width)),
+                          self)
+
+    def on_job_finished(self, event: JobFinished) -> None:
+        if event.job == "preview":
+            params, width, model, traj, violations = event.result
+            self._violations = violations
+            demo = model.demonstration
+            self.query_one(JointPlots).show([(demo, "original", "cyan"),
+                                             (traj, "learned", "magenta")])
+            if violations:
+                self.status("[b red]cannot run[/]: " + escape("; ".join(violations)))
+            elif traj is not None:
+                settle = traj.meta.get("settled_s")
+                self.status(f"rollout {traj.duration:.2f} s"
+                            + (f" (settled at {settle:.2f} s)" if settle else "")
+                            + f", tau {params.tau:g}, amplitude {params.amplitude:g}, "
+                            f"width {width:g} — within the robot limits; F5 to use")
+        elif event.job == "refit":
+            self.advance("robot")
+
+    # -- actions -------------------------------------------------------------------------
+    def action_accept(self) -> None:
+        from zeno_session.errors import InputError
+        from zeno_session.session.engine import FitParams
+
+        app = self.zapp
+        try:
+            params, width = self.params()
+        except ValueError as exc:
+            self.status(f"[b red]{escape(str(exc))}[/]")
+            return
+        if self._violations:
+            self.status("[b red]cannot run[/]: " + escape("; ".join(self._violations)))
+            app.bell()
+            return
+        trial = app.trial
+        if app.pending_edit is not None:
+            try:
+                app.session.decide(app.pending_edit, "edit", edited=params)
+            except InputError as exc:
+                app.show_error("Edited parameters refused", f"{exc.source}: {exc.message}")
+                return
+            app.pending_edit = None
+        app.rollout_params = params
+        if self._learned_width is not None and abs(width - self._learned_width) > 1e-12:
+            fit = FitParams.from_dict({**(trial.used_take("dmp").manifest.get("params") or {}),
+                                       "width": width})
+            self.status(f"learning the DMP again with width {width:g} …")
+            app.run_job("refit", lambda p, c: trial.fit(fit, cancel=c), self)
+            return
+        self.advance("robot")
+
+    def action_slow(self) -> None:
+        from zeno_session.tui.driver import slow_to_limits
+
+        try:
+            params, width = self.params()
+        except ValueError as exc:
+            self.status(f"[b red]{escape(str(exc))}[/]")
+            return
+        fixed = slow_to_limits(self.zapp.trial, params, width)
+        if fixed is None:
+            self.status("[b red]slowing down cannot fix this[/]: a joint limit is broken; "
+                        "change amplitude or goal")
+            return
+        self.query_one("#tau", Input).value = f"{fixed.tau:.3g}"
+        self.schedule_preview(0.0)
+
+    def action_reset(self) -> None:
+        app = self.zapp
+        app.rollout_params = None
+        if self._model is not None:
+            self._fill(app.trial.planned_params, self._model)
+        self.schedule_preview(0.0)
+
+    def action_back(self) -> None:
+        self.zapp.goto("trainer")

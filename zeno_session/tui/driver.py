@@ -1,0 +1,202 @@
+"""The app's bridge to the session engine: engine calls wrapped as jobs, and the defaults.
+
+Plain Python (no Textual): each `*_job` returns a function `fn(progress, cancel)` that the
+app runs in a thread worker. Everything here is a call into `zeno_session.session.engine`
+(or the robot it drives); the science lives there. The replay job also hands each frame's
+commanded and present angles (which the player reports with its progress) to a callback,
+so the replay screen can draw them while the robot streams.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from zeno_session.errors import InputError
+
+Progress = Callable[[float, float, str], None]
+Job = Callable[[Progress, threading.Event], Any]
+
+#: file suffixes taken as video by the file picker and the source chooser
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
+#: subject code the embedded default proposes (a pseudonym: letters + digits)
+DEFAULT_SUBJECT = "DEMO01"
+
+
+class Driver:
+    """Engine calls for one app: where sessions and assets are, and how robots are made."""
+
+    def __init__(self, sessions_root: Path, assets: Path,
+                 robot_factory: Callable[..., Any] | None = None, realtime: bool = True) -> None:
+        self.sessions_root = sessions_root
+        self.assets = assets
+        self.robot_factory = robot_factory
+        self.realtime = realtime
+
+    # -- what is bundled ---------------------------------------------------------------
+    def recordings_dir(self) -> Path:
+        d = self.assets / "recordings"
+        return d if d.is_dir() else self.assets
+
+    def recordings(self) -> list[Path]:
+        """Bundled recordings (files under assets/recordings), sorted by name."""
+        d = self.assets / "recordings"
+        if not d.is_dir():
+            return []
+        return sorted(p for p in d.rglob("*") if p.is_file() and not p.name.startswith(".")
+                      and not p.name.endswith((".md", ".json", ".txt.license")))
+
+    def bundled_gestures(self) -> list[str]:
+        """Names of the gestures in the bundled library (assets/gestures/<name>/)."""
+        d = self.assets / "gestures"
+        if not d.is_dir():
+            return []
+        return sorted(p.name for p in d.iterdir() if p.is_dir() and not p.name.startswith("."))
+
+    def _matching(self, gesture: str, role: str, exclude: str = "") -> list[Path]:
+        """Bundled recordings for `gesture` (by name), those naming `role` first."""
+        recs = [p for p in self.recordings() if str(p) != exclude]
+        key = gesture.replace("_", "").lower()[:4]
+        pool = [p for p in recs if key and key in p.name.replace("_", "").lower()] or recs
+        return sorted(pool, key=lambda p: (role not in p.name.lower(), p.name))
+
+    def default_trainer(self, gesture: str = "wave") -> tuple[str, str]:
+        """(kind, source) for the trainer: the bundled gesture, else a bundled recording."""
+        names = self.bundled_gestures()
+        if gesture in names:
+            return "bundled", gesture
+        recs = self._matching(gesture, "trainer")
+        if recs:
+            return "file", str(recs[0])
+        if names:
+            return "bundled", names[0]
+        return "file", ""
+
+    def default_subject(self, gesture: str, trainer_source: str = "") -> str:
+        """A bundled recording to use as the subject's imitation (not the trainer's file)."""
+        recs = self._matching(gesture, "subject", exclude=trainer_source)
+        return str(recs[0]) if recs else ""
+
+    # -- sessions ----------------------------------------------------------------------
+    def list_sessions(self) -> list[dict[str, Any]]:
+        """Earlier sessions under the root, newest first (for the reopen table)."""
+        from zeno_session.session.engine import Session
+
+        rows = [{"name": s.session_id, "path": s.folder, "subject_code": s.subject_code,
+                 "created": s.created, "trials": s.n_trials}
+                for s in Session.list(self.sessions_root)]
+        return rows[::-1]
+
+    def create_session(self, subject_code: str, operator: str, robot: str, port: str | None,
+                       baud: int | None) -> Any:
+        from zeno_session.session.engine import Session
+
+        return Session.create(self.sessions_root, subject_code, operator=operator, robot=robot,
+                              port=port, baud=baud)
+
+    def open_session(self, folder: Path) -> Any:
+        from zeno_session.session.engine import Session
+
+        return Session.open(folder)
+
+    def make_robot(self, session: Any) -> Any:
+        """The robot for `session`: the injected factory's, else the engine's (connected)."""
+        if self.robot_factory is not None:
+            robot = self.robot_factory(session)
+        else:
+            robot = session.make_robot()
+        robot.connect()
+        return robot
+
+    # -- jobs --------------------------------------------------------------------------
+    @staticmethod
+    def _progress(progress: Progress, text: str) -> Callable[..., None]:
+        def cb(done: float, total: float | None = None, *_: Any) -> None:
+            progress(float(done), float(total or 0.0), text)
+        return cb
+
+    def trainer_job(self, trial: Any, kind: str, source: str) -> Job:
+        """Capture the trainer's demonstration from a bundled gesture, a file, video or camera."""
+        def job(progress: Progress, cancel: threading.Event) -> Any:
+            if kind == "bundled":
+                return trial.capture_trainer(gesture_name=source)
+            src = f"camera:{source}" if kind == "camera" else source
+            return trial.capture_trainer(src, progress=self._progress(progress, "trainer"),
+                                         cancel=cancel)
+        return job
+
+    def subject_job(self, trial: Any, kind: str, source: str) -> Job:
+        """Capture the subject's imitation (video runs in the capture child process)."""
+        def job(progress: Progress, cancel: threading.Event) -> Any:
+            src = f"camera:{source}" if kind == "camera" else source
+            try:
+                return trial.capture_subject(src, progress=self._progress(progress, "subject"),
+                                             cancel=cancel)
+            except InputError:
+                if cancel.is_set():
+                    return None  # cancelled by the operator: not an error
+                raise
+        return job
+
+    def replay_job(self, trial: Any, robot: Any,
+                   on_sample: Callable[[float, dict[str, float], dict[str, float]], None],
+                   rollout_params: Any = None) -> Job:
+        """Roll out (when the trial has no command yet) and play it; `cancel` stops the robot."""
+        def job(progress: Progress, cancel: threading.Event) -> Any:
+            if rollout_params is not None or trial.used_take("robot") is None:
+                trial.rollout(rollout_params)
+            duration = max(trial.command().duration, 1e-9)
+
+            def on_frame(done: float, total: float | None = None, goals: Any = None,
+                         present: Any = None, *_: Any) -> None:
+                progress(float(done) + 1, float(total or 0.0), "robot")
+                if goals is not None and total:
+                    on_sample(duration * float(done) / max(float(total) - 1, 1.0),
+                              dict(goals), dict(present or {}))
+
+            return trial.replay(robot, progress=on_frame, stop_event=cancel,
+                                realtime=self.realtime)
+        return job
+
+    def score_job(self, trial: Any) -> Job:
+        """Score the subject against the robot command, then propose the next parameters."""
+        def job(progress: Progress, cancel: threading.Event) -> Any:
+            progress(0, 2, "scoring")
+            take = trial.score()
+            progress(1, 2, "proposal")
+            proposal = trial.propose()
+            progress(2, 2, "done")
+            return take, proposal
+        return job
+
+    def export_job(self, session: Any) -> Job:
+        def job(progress: Progress, cancel: threading.Event) -> Any:
+            return session.export_xlsx(progress=self._progress(progress, "export"), cancel=cancel)
+        return job
+
+
+
+def preview(trial: Any, params: Any, width: float | None = None) -> tuple[Any, Any, list[str]]:
+    """(model, rollout, limit violations) for `params`, with the basis width `width` if given.
+
+    Nothing is saved and nothing moves: the DMP in use (refit in memory with another width
+    when asked, `DMP.with_width`) is rolled out and checked by the engine's limit check.
+    """
+    from zeno_session.adapt import check_params
+
+    model = trial.model()
+    if width is not None and abs(float(width) - float(model.params["width"])) > 1e-12:
+        model = model.with_width(float(width))
+    violations, traj = check_params(model, params, trial.session.robot_config, arm=trial.hand)
+    return model, traj, list(violations)
+
+
+def slow_to_limits(trial: Any, params: Any, width: float | None = None) -> Any:
+    """`params` with tau enlarged just enough for the robot's speed limits (engine's rule),
+    or None when slowing down alone cannot make the rollout safe."""
+    from zeno_session.adapt import stretch_for_speed
+
+    model, _traj, _violations = preview(trial, params, width)
+    return stretch_for_speed(model, params, trial.session.robot_config, arm=trial.hand)

@@ -1,0 +1,83 @@
+"""History screen: every trial of the open session, and the weighted score over trials."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.screen import Screen
+from textual.widgets import DataTable, Footer, Header, Static
+
+from zeno_session.tui.plot import LinePlot, Series
+
+
+def trial_rows(session: Any) -> list[dict[str, Any]]:
+    """One dict per trial: number, gesture, hand, load, takes in use, score, last decision."""
+    from zeno_session.session.store import read_json
+
+    rows = []
+    for t in session.trials:
+        status = t.status()
+        weighted = None
+        take = t.used_take("score")
+        if take is not None:
+            try:
+                weighted = float(read_json(take.file("score.json"))["score"]["weighted"])
+            except Exception:
+                weighted = None
+        decisions = t.decisions()
+        params = t.used_take("robot").manifest.get("params") if t.used_take("robot") else None
+        rows.append({"trial": t.number, "gesture": t.gesture, "hand": t.hand,
+                     "weight_lb": t.weight_lb, "status": status, "weighted": weighted,
+                     "decision": decisions[-1].get("decision") if decisions else None,
+                     "tau": (params or {}).get("tau"),
+                     "amplitude": (params or {}).get("amplitude")})
+    return rows
+
+
+class HistoryScreen(Screen[None]):
+    """All trials of this session (F2 from anywhere; escape goes back)."""
+
+    HELP_TITLE = "Session history"
+    HELP = ("Every trial of this session: gesture, hand, load, the take in use of each step "
+            "(trainer, DMP, robot, subject, score), the weighted score and the decision on its "
+            "proposal. The plot shows the weighted score over trials (lower is better). "
+            "**escape** goes back to where you were.")
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("escape,f2", "close", "Back", tooltip="Back to the step you came from")]
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        yield Static("", id="banner")
+        yield DataTable(id="history", cursor_type="row", zebra_stripes=True)
+        yield LinePlot("weighted score over trials", x_unit="", id="history-plot")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        app: Any = self.app
+        session = app.session
+        self.query_one("#banner", Static).update(
+            f"[b]{session.subject_code}[/b]  session {session.session_id}  ·  {session.folder}")
+        table = self.query_one(DataTable)
+        table.add_columns("trial", "gesture", "hand", "load lb", "takes T/D/R/S/Sc", "tau",
+                          "amplitude", "A_w", "decision")
+        rows = trial_rows(session)
+        for r in rows:
+            takes = "/".join("-" if r["status"][s] is None else str(r["status"][s])
+                             for s in ("trainer", "dmp", "robot", "subject", "score"))
+            table.add_row(str(r["trial"]), r["gesture"], r["hand"], f"{r['weight_lb']:g}", takes,
+                          "" if r["tau"] is None else f"{r['tau']:.3g}",
+                          "" if r["amplitude"] is None else f"{r['amplitude']:.3g}",
+                          "" if r["weighted"] is None else f"{r['weighted']:.2f}",
+                          r["decision"] or "")
+        scored = [r for r in rows if r["weighted"] is not None]
+        plot = self.query_one(LinePlot)
+        if scored:
+            x = np.array([r["trial"] for r in scored], float)
+            y = np.array([r["weighted"] for r in scored], float)
+            plot.set_series([Series("A_w", x, y, "green")])
+
+    def action_close(self) -> None:
+        self.app.pop_screen()

@@ -1,0 +1,254 @@
+"""Score screen: per-joint DTW, weighted score, timing, robot vs subject, and the proposal.
+
+The operator decides on the adaptation proposal here (accept / edit / reject, logged by the
+engine), and chooses what comes next: retake the subject, replay, next trial, another
+gesture or load, export.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from rich.markup import escape
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.screen import ModalScreen
+from textual.widgets import DataTable, Input, Label, Select, Static
+
+from zeno_session.tui.messages import JobFinished
+from zeno_session.tui.setup import GESTURES, LOADS
+from zeno_session.tui.step import JointPlots, StepScreen
+
+
+def _fmt(v: Any, spec: str = ".2f") -> str:
+    return "—" if v is None else format(float(v), spec)
+
+
+class NextTrialScreen(ModalScreen[tuple[str, str, float] | None]):
+    """Ask for the next trial's gesture, hand and load (enter confirms, escape cancels)."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("escape", "cancel", "Cancel"), Binding("f5", "ok", "Start trial")]
+
+    def __init__(self, gesture: str, hand: str, weight: float) -> None:
+        super().__init__()
+        self._g, self._h, self._w = gesture, hand, weight
+
+    def compose(self) -> ComposeResult:
+        known = [v for _, v in GESTURES]
+        loads = [v for _, v in LOADS]
+        with Vertical(id="next-box"):
+            yield Label("Next trial: gesture, hand and load (F5 starts, escape cancels)")
+            yield Select(GESTURES, value=self._g if self._g in known else "custom",
+                         allow_blank=False, id="gesture")
+            yield Input(self._g if self._g not in known else "", placeholder="custom gesture",
+                        id="gesture-custom")
+            yield Select((("Right", "right"), ("Left", "left")), value=self._h,
+                         allow_blank=False, id="hand")
+            w = f"{self._w:g}"
+            yield Select(LOADS, value=w if w in loads else "custom", allow_blank=False, id="load")
+            yield Input("" if w in loads else w, placeholder="weight in lb", id="load-custom")
+            yield Static("", id="next-status")
+
+    def action_ok(self) -> None:
+        gesture = str(self.query_one("#gesture", Select).value)
+        if gesture == "custom":
+            gesture = self.query_one("#gesture-custom", Input).value.strip()
+        load = str(self.query_one("#load", Select).value)
+        if load == "custom":
+            load = self.query_one("#load-custom", Input).value.strip()
+        try:
+            weight = float(load)
+        except ValueError:
+            self.query_one("#next-status", Static).update(f"not a weight: {load!r}")
+            return
+        if not gesture:
+            self.query_one("#next-status", Static).update("type the custom gesture's name")
+            return
+        self.dismiss((gesture, str(self.query_one("#hand", Select).value), weight))
+
+    def action_cancel(self) -> None:
+        self.dismiss(None)
+
+
+class ScoreScreen(StepScreen):
+    """Step 5: how well the subject imitated the robot, and what to do next."""
+
+    HELP_TITLE = "Score and adaptation"
+    HELP = (
+        "The table gives, per joint of the active arm, the thesis DTW distance between the "
+        "robot's commanded trajectory and the subject's, the cost per warping step, the "
+        "robot's range (the joint's weight) and the subject's amplitude ratio; the weighted "
+        "score A_w combines the selected joints (lower is better). Timing: onset lag and "
+        "duration ratio from the warping path.\n\n"
+        "The proposal is the next trial's DMP parameters, with the reason:\n"
+        "- **a** accept · **e** edit (opens the DMP screen with the proposal) · **r** reject.\n\n"
+        "Then: **s** retake the subject · **p** replay the robot · **n** next trial (same "
+        "gesture and load, with the accepted parameters) · **g** another gesture or load · "
+        "**o** export the session workbook · **F2** the session's history."
+    )
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("a", "accept", "Accept", tooltip="Accept the proposal for the next trial"),
+        Binding("e", "edit", "Edit", tooltip="Edit the proposal on the DMP screen"),
+        Binding("r", "reject", "Reject", tooltip="Reject the proposal (keep the parameters)"),
+        Binding("s", "retake", "Retake subject", tooltip="Capture the subject again"),
+        Binding("p", "replay", "Replay", tooltip="Play the robot again"),
+        Binding("n", "next", "Next trial", tooltip="Next trial, same gesture and load"),
+        Binding("g", "other", "Gesture/load", tooltip="Next trial with another gesture or load"),
+        Binding("o", "export", "Export", tooltip="Write session.xlsx (and scores.csv)"),
+    ]
+    JOB = "score"
+
+    def body(self) -> ComposeResult:
+        with Horizontal(id="score-top"):
+            with Vertical(id="score-left"):
+                yield DataTable(id="score-table", cursor_type="row", zebra_stripes=True)
+                yield Static("", id="score-summary")
+            yield Static("", id="proposal")
+        yield JointPlots(self.zapp.trial.hand, id="plots")
+
+    def on_mount(self) -> None:
+        self.proposal: Any = None
+        self.decided: str | None = None
+        trial = self.zapp.trial
+        score = trial.used_take("score")
+        subject = trial.used_take("subject")
+        if subject is None:
+            self.status("no subject take yet: press [b]s[/] to capture the subject")
+            return
+        if score is None or score.manifest.get("subject_take") != subject.number or \
+                score.manifest.get("robot_take") != trial.used_take("robot").number:
+            self.status("scoring …")
+            self.zapp.run_job(self.JOB, self.zapp.driver.score_job(trial), self)
+        else:
+            proposals = trial.proposals()
+            self.proposal = proposals[-1] if proposals else None
+            decisions = trial.decisions()
+            if decisions and self.proposal and decisions[-1].get("proposal_id") == \
+                    self.proposal.id:
+                self.decided = decisions[-1].get("decision")
+            self.show()
+
+    def on_job_finished(self, event: JobFinished) -> None:
+        if event.job == self.JOB:
+            _take, self.proposal = event.result
+            self.decided = None
+            self.show()
+        elif event.job == "export":
+            self.status(f"exported [b]{escape(str(event.result))}[/] (scores.csv is in the "
+                        "session folder too)")
+
+    def show(self) -> None:
+        """Fill the table, summary, proposal and plots from the score take in use."""
+        trial = self.zapp.trial
+        take = trial.used_take("score")
+        if take is None:
+            return
+        from zeno_session.session.store import read_json
+
+        doc = read_json(take.file("score.json"))["score"]
+        table = self.query_one("#score-table", DataTable)
+        table.clear(columns=True)
+        table.add_columns("joint", "DTW", "per step", "robot range", "amp. ratio", "used")
+        for col, j in doc["joints"].items():
+            table.add_row(col, _fmt(j.get("dtw"), ".1f"), _fmt(j.get("dtw_per_step")),
+                          _fmt(j.get("range"), ".1f"), _fmt(j.get("amplitude_ratio")),
+                          "✔" if col in doc.get("selected_joints", []) else "", key=col)
+        timing = doc.get("timing") or {}
+        self.query_one("#score-summary", Static).update(
+            f"weighted score A_w = [b]{_fmt(doc.get('weighted'), '.2f')}[/] over "
+            f"{', '.join(c.split('_', 1)[1] for c in doc.get('selected_joints', []))}\n"
+            f"onset lag {_fmt(timing.get('lag_s'))} s · duration ratio "
+            f"{_fmt(timing.get('duration_ratio'))} (subject / robot)")
+        self.show_proposal()
+        layers = [(trial.command(), "robot", "cyan"), (trial.subject_angles(), "subject", "green")]
+        self.query_one(JointPlots).show(layers)
+        self.status(f"trial {trial.number}: subject take {take.manifest.get('subject_take')} "
+                    f"vs robot take {take.manifest.get('robot_take')} — decide on the proposal "
+                    "(a/e/r), then n next trial")
+
+    def show_proposal(self) -> None:
+        p = self.proposal
+        box = self.query_one("#proposal", Static)
+        if p is None:
+            box.update("no proposal")
+            return
+        goal = ", ".join(f"{k.split('_', 1)[1]} {v:.1f}°" for k, v in p.params.goal.items())
+        text = (f"[b]Proposal {escape(p.id)}[/] ({escape(p.status)}, {escape(p.phase)})\n"
+                f"tau {p.previous.tau:g} → [b]{p.params.tau:.3g}[/] · amplitude "
+                f"{p.previous.amplitude:g} → [b]{p.params.amplitude:.3g}[/]"
+                + (f"\ngoal: {escape(goal)}" if goal else "")
+                + f"\n\n{escape(p.reason)}")
+        if p.violations:
+            text += "\n[b red]limits:[/] " + escape("; ".join(p.violations))
+        if self.decided:
+            text += f"\n\n[b]decision: {self.decided}[/]"
+        else:
+            text += "\n\n[b]a[/] accept · [b]e[/] edit · [b]r[/] reject"
+        box.update(text)
+
+    # -- decisions -------------------------------------------------------------------------
+    def _decide(self, decision: str) -> None:
+        from zeno_session.errors import InputError
+
+        app = self.zapp
+        if self.proposal is None:
+            self.status("no proposal to decide on yet")
+            return
+        try:
+            app.session.decide(self.proposal, decision)
+        except InputError as exc:
+            app.show_error("Decision refused", f"{exc.source}: {exc.message}")
+            return
+        self.decided = decision
+        self.show_proposal()
+        self.status(f"proposal {decision}ed — [b]n[/] next trial · [b]g[/] other gesture/load"
+                    if decision != "reject" else
+                    "proposal rejected — the next trial keeps the current parameters")
+
+    def action_accept(self) -> None:
+        self._decide("accept")
+
+    def action_reject(self) -> None:
+        self._decide("reject")
+
+    def action_edit(self) -> None:
+        if self.proposal is None:
+            self.status("no proposal to edit yet")
+            return
+        app = self.zapp
+        # the edited parameters are for the next trial of this gesture: open it now
+        app.new_trial(app.trial.gesture, app.trial.hand, app.trial.weight_lb,
+                      reuse_trainer=True, pending_edit=self.proposal)
+
+    # -- what next -------------------------------------------------------------------------
+    def action_retake(self) -> None:
+        self.zapp.goto("subject")
+
+    def action_replay(self) -> None:
+        self.zapp.goto("robot")
+
+    def action_next(self) -> None:
+        t = self.zapp.trial
+        self.zapp.new_trial(t.gesture, t.hand, t.weight_lb, reuse_trainer=True)
+
+    def action_other(self) -> None:
+        t = self.zapp.trial
+
+        def chosen(result: tuple[str, str, float] | None) -> None:
+            if result is None:
+                return
+            gesture, hand, weight = result
+            same = gesture == t.gesture
+            if not same:
+                kind, source = self.zapp.driver.default_trainer(gesture)
+                self.zapp.trainer_source = (kind, source)
+                self.zapp.subject_source = ("file", self.zapp.driver.default_subject(gesture))
+            self.zapp.new_trial(gesture, hand, weight, reuse_trainer=same)
+
+        self.app.push_screen(NextTrialScreen(t.gesture, t.hand, t.weight_lb), chosen)
+
+    def action_export(self) -> None:
+        self.status("exporting the session workbook …")
+        self.zapp.run_job("export", self.zapp.driver.export_job(self.zapp.session), self)

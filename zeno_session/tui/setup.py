@@ -1,0 +1,252 @@
+"""Session setup screen: who, which gesture, which robot and capture source; or reopen a session.
+
+The form is prefilled with the embedded defaults (simulated robot, the bundled trainer
+recording), so F5 alone starts a demonstration session.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+from textual import on
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.screen import Screen
+from textual.widget import Widget
+from textual.widgets import DataTable, Footer, Header, Input, Label, Select, Static
+
+from zeno_session.tui.dialogs import FilePicker
+
+GESTURES: tuple[tuple[str, str], ...] = (("Wave", "wave"), ("Tummy rub", "tummy_rub"),
+                                         ("Fist bump", "fist_bump"), ("Custom…", "custom"))
+LOADS: tuple[tuple[str, str], ...] = (("0 lb", "0"), ("5 lb", "5"), ("10 lb", "10"),
+                                      ("15 lb", "15"), ("Custom…", "custom"))
+BAUDS: tuple[int, ...] = (1_000_000, 57_600, 115_200, 500_000)
+SOURCES: tuple[tuple[str, str], ...] = (("Bundled gesture / recording", "bundled"),
+                                        ("Recorded skeleton file", "file"),
+                                        ("Video file", "video"), ("Camera", "camera"))
+
+
+@dataclass(frozen=True)
+class SetupChoice:
+    """Everything the setup form collects (validated)."""
+
+    subject_code: str
+    operator: str
+    gesture: str
+    hand: str
+    weight_lb: float
+    robot: str  # "sim" or "serial"
+    port: str | None
+    baud: int
+    source_kind: str  # bundled | file | video | camera
+    source: str  # a path, a bundled gesture name, or a camera index
+
+
+def serial_ports() -> list[tuple[str, str]]:
+    """(label, device) of the serial ports that exist now (pyserial's list_ports)."""
+    try:
+        from serial.tools import list_ports
+    except ImportError:
+        return []
+    return [(f"{p.device} — {p.description}", p.device) for p in sorted(list_ports.comports())]
+
+
+def _row(label: str, widget: Widget, classes: str = "") -> Horizontal:
+    """One form line: a fixed-width label and its field."""
+    return Horizontal(Label(label, classes="field-label"), widget, classes=f"field {classes}")
+
+
+class SetupScreen(Screen[None]):
+    """Start a session (or reopen one)."""
+
+    HELP_TITLE = "Session setup"
+    HELP = (
+        "Fill in who and what, then press **F5** to start. The defaults run a whole trial on "
+        "the simulated robot with the bundled recordings.\n\n"
+        "- **Subject code**: a pseudonym such as `S01` (letters, digits, `-`, `_`; at least one "
+        "digit; never the subject's name).\n"
+        "- **Gesture / hand / load**: what the trial is about (load is the weight lifted).\n"
+        "- **Robot**: simulated (no hardware) or a serial port that exists now, with its baud.\n"
+        "- **Trainer source**: a bundled gesture, a recorded skeleton file (F3 opens a file "
+        "picker), a video file, or a camera index.\n\n"
+        "The table on the right lists earlier sessions: move to one and press **F4** to reopen it."
+    )
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("f5", "start", "Start session", tooltip="Create the session and go to the trainer"),
+        Binding("f3", "pick_file", "Pick file", tooltip="Choose the trainer recording"),
+        Binding("f4", "reopen", "Reopen", tooltip="Reopen the session selected on the right"),
+    ]
+
+    def compose(self) -> ComposeResult:
+        app: Any = self.app
+        defaults = app.defaults()
+        ports = serial_ports()
+        yield Header()
+        with Horizontal(id="setup-body"):
+            with VerticalScroll(id="setup-form"):
+                yield Label("New session — F5 starts it with these settings", classes="heading")
+                yield _row("Subject code", Input(defaults["subject_code"], placeholder="e.g. S01",
+                                                 id="subject", compact=True))
+                yield _row("Operator", Input(defaults.get("operator", ""), compact=True,
+                                             placeholder="your initials", id="operator"))
+                yield _row("Gesture", Select(GESTURES, value="wave", allow_blank=False,
+                                             id="gesture", compact=True))
+                yield _row("", Input(placeholder="custom gesture name", id="gesture-custom",
+                                     compact=True), classes="custom-gesture")
+                yield _row("Hand", Select((("Right", "right"), ("Left", "left")), value="right",
+                                          allow_blank=False, id="hand", compact=True))
+                yield _row("Load", Select(LOADS, value="0", allow_blank=False, id="load",
+                                          compact=True))
+                yield _row("", Input(placeholder="weight in lb", id="load-custom", compact=True),
+                           classes="custom-load")
+                yield _row("Robot", Select((("Simulated (no hardware)", "sim"),
+                                            ("Serial port", "serial")), value="sim",
+                                           allow_blank=False, id="robot", compact=True))
+                yield _row("Port", Select(ports, prompt="no serial port found" if not ports
+                                          else "port", id="port", compact=True), classes="serial")
+                yield _row("Baud", Select([(f"{b} baud", b) for b in BAUDS], value=BAUDS[0],
+                                          allow_blank=False, id="baud", compact=True),
+                           classes="serial")
+                yield _row("Trainer source", Select(SOURCES, value=defaults["source_kind"],
+                                                    allow_blank=False, id="source-kind",
+                                                    compact=True))
+                yield _row("", Input(defaults["source"], compact=True, id="source",
+                                     placeholder="path, gesture name or camera index"))
+                yield Static("", id="setup-status")
+            with Vertical(id="setup-sessions"):
+                yield Label("Earlier sessions (F4 reopens the selected one)")
+                yield DataTable(id="sessions", cursor_type="row", zebra_stripes=True)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self._kind = str(self._val("#source-kind"))
+        self._sync_visibility()
+        self.refresh_sessions()
+        self.query_one("#subject", Input).focus()
+
+    def refresh_sessions(self) -> None:
+        app: Any = self.app
+        table = self.query_one("#sessions", DataTable)
+        table.clear(columns=True)
+        table.add_columns("session", "subject", "created", "trials")
+        try:
+            rows = app.driver.list_sessions()
+        except Exception as exc:  # a broken folder must not hide the form
+            rows = []
+            self._status(f"cannot list sessions: {exc}")
+        for row in rows:
+            created = str(row.get("created", ""))[:16].replace("T", " ")
+            table.add_row(row["name"], row.get("subject_code", "?"), created,
+                          str(row.get("trials", "")), key=str(row["path"]))
+
+    # -- form --------------------------------------------------------------------
+    @on(Select.Changed)
+    def _select_changed(self, event: Select.Changed) -> None:
+        self._sync_visibility()
+        if event.select.id == "source-kind" and str(event.value) != self._kind:
+            app: Any = self.app
+            kind = self._kind = str(event.value)
+            src = self.query_one("#source", Input)
+            if kind == "bundled":
+                src.value = app.defaults()["source"]
+            elif kind == "camera":
+                src.value = "0"
+            else:
+                src.value = ""
+
+    def _sync_visibility(self) -> None:
+        self.query_one(".custom-gesture").display = self._val("#gesture") == "custom"
+        self.query_one(".custom-load").display = self._val("#load") == "custom"
+        serial = self._val("#robot") == "serial"
+        for w in self.query(".serial"):
+            w.display = serial
+
+    def _val(self, selector: str) -> Any:
+        return self.query_one(selector, Select).value
+
+    def _status(self, text: str) -> None:
+        self.query_one("#setup-status", Static).update(text)
+
+    def choice(self) -> SetupChoice:
+        """The validated form (raises InputError naming the field that is wrong)."""
+        from zeno_session.errors import InputError
+        from zeno_session.session.codes import validate_operator, validate_subject_code
+
+        code = validate_subject_code(self.query_one("#subject", Input).value.strip())
+        operator = validate_operator(self.query_one("#operator", Input).value)
+        gesture = str(self._val("#gesture"))
+        if gesture == "custom":
+            gesture = self.query_one("#gesture-custom", Input).value.strip()
+            if not gesture:
+                raise InputError("gesture", "type a name for the custom gesture")
+        if self._val("#load") == "custom":
+            text = self.query_one("#load-custom", Input).value.strip()
+            try:
+                weight = float(text)
+            except ValueError:
+                raise InputError("load", f"not a weight in lb: {text!r}") from None
+            if not 0 <= weight <= 100:
+                raise InputError("load", f"{weight} lb is outside 0-100 lb")
+        else:
+            weight = float(self._val("#load"))
+        robot = str(self._val("#robot"))
+        port = None
+        if robot == "serial":
+            port_val = self._val("#port")
+            if port_val is Select.BLANK or port_val is None:
+                raise InputError("robot", "no serial port chosen (none found? use Simulated)")
+            port = str(port_val)
+        kind = str(self._val("#source-kind"))
+        source = self.query_one("#source", Input).value.strip()
+        if kind == "camera":
+            if not source.isdigit():
+                raise InputError("trainer source", f"camera index must be a number, not {source!r}")
+        elif not source:
+            raise InputError("trainer source", "choose a file (F3) or a bundled gesture")
+        elif kind in ("file", "video") and not Path(source).expanduser().is_file():
+            raise InputError(source, "no such file")
+        return SetupChoice(code, operator, gesture, str(self._val("#hand")), weight, robot, port,
+                           int(self._val("#baud")), kind, source)
+
+    # -- actions -------------------------------------------------------------------
+    def action_start(self) -> None:
+        from zeno_session.errors import InputError
+
+        try:
+            choice = self.choice()
+        except InputError as exc:
+            self._status(f"[b red]{exc.source}[/]: {exc.message}")
+            self.app.bell()
+            return
+        app: Any = self.app
+        app.start_session(choice)
+
+    def action_pick_file(self) -> None:
+        app: Any = self.app
+
+        def picked(path: Path | None) -> None:
+            if path is None:
+                return
+            kind = self.query_one("#source-kind", Select)
+            video = path.suffix.lower() in (".mp4", ".avi", ".mov", ".mkv", ".webm")
+            kind.value = "video" if video else "file"
+            self.query_one("#source", Input).value = str(path)
+
+        self.app.push_screen(FilePicker(app.recordings_dir(), "Trainer recording"), picked)
+
+    def action_reopen(self) -> None:
+        table = self.query_one("#sessions", DataTable)
+        if not table.row_count:
+            self._status("no earlier session to reopen")
+            return
+        key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
+        app: Any = self.app
+        app.reopen_session(Path(str(key)))
+
+    @on(DataTable.RowSelected, "#sessions")
+    def _row_selected(self, event: DataTable.RowSelected) -> None:
+        self.action_reopen()

@@ -1,0 +1,116 @@
+"""What every step screen shares: header, trial banner, status line, footer, joint plots."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from rich.markup import escape
+from textual.app import ComposeResult
+from textual.containers import Grid
+from textual.screen import Screen
+from textual.widgets import Footer, Header, Static
+
+from zeno_session.tui.messages import JobFailed
+from zeno_session.tui.plot import LinePlot, Series
+
+JOINTS: tuple[str, ...] = ("alpha", "beta", "gamma", "theta")
+JOINT_NAMES = {"alpha": "shoulder flexion", "beta": "shoulder abduction",
+               "gamma": "upper-arm rotation", "theta": "elbow flexion"}
+
+
+def series_of(traj: Any, column: str, label: str, color: str = "") -> Series | None:
+    """One column of an AngleTrajectory as a plot series (None when absent)."""
+    if traj is None or column not in getattr(traj, "columns", ()):
+        return None
+    return Series(label, np.asarray(traj.time_s, float), np.asarray(traj.column(column), float),
+                  color)
+
+
+class JointPlots(Grid):
+    """Four plots, one per joint of one arm, in a 2 x 2 grid."""
+
+    DEFAULT_CSS = """
+    JointPlots { grid-size: 2 2; grid-gutter: 0 1; height: 1fr; min-height: 12; }
+    JointPlots LinePlot { height: 1fr; }
+    """
+
+    def __init__(self, arm: str = "right", *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.arm = arm
+
+    def compose(self) -> ComposeResult:
+        for j in JOINTS:
+            yield LinePlot(f"{self.arm}_{j} ({JOINT_NAMES[j]})", id=f"plot-{j}")
+
+    def show(self, layers: list[tuple[Any, str, str]], arm: str | None = None) -> None:
+        """Draw (trajectory, label, colour) layers on each joint plot of `arm`."""
+        if arm:
+            self.arm = arm
+        for j in JOINTS:
+            col = f"{self.arm}_{j}"
+            series = [s for traj, label, color in layers
+                      if (s := series_of(traj, col, label, color)) is not None]
+            self.query_one(f"#plot-{j}", LinePlot).set_series(
+                series, title=f"{col} ({JOINT_NAMES[j]})")
+
+
+class StepScreen(Screen[None]):
+    """A step of the trial: banner (session, trial, gesture), body, status line, footer."""
+
+    HELP_TITLE = ""
+    HELP = ""
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        yield Static(self.banner(), id="banner")
+        yield from self.body()
+        yield Static("", id="status")
+        yield Footer()
+
+    def body(self) -> ComposeResult:
+        yield from ()
+
+    @property
+    def zapp(self) -> Any:
+        return self.app
+
+    def banner(self) -> str:
+        app = self.zapp
+        s, t = app.session, app.trial
+        if s is None:
+            return "no session"
+        text = f"[b]{s.subject_code}[/b]  session {s.session_id}"
+        if t is not None:
+            try:
+                text += (f"  ·  trial {t.number}: [b]{t.gesture}[/b], {t.hand} hand, "
+                         f"{t.weight_lb:g} lb")
+            except Exception:
+                text += f"  ·  trial {t.number}"
+        robot = (s.info.get("robot") or {}).get("kind", "sim")
+        text += "  ·  robot: " + ("simulated" if robot == "sim" else f"serial {robot}")
+        return text
+
+    def advance(self, step: str) -> None:
+        """Go to `step` now if this screen is on top, else as soon as it is again."""
+        if self.app.screen is self:
+            self.zapp.goto(step)
+        else:
+            self._pending_step = step
+
+    def on_screen_resume(self) -> None:
+        step = getattr(self, "_pending_step", None)
+        if step:
+            self._pending_step = None
+            self.zapp.goto(step)
+
+    def status(self, text: str) -> None:
+        """Show a one-line status (markup allowed)."""
+        self.query_one("#status", Static).update(text)
+
+    def on_job_failed(self, event: JobFailed) -> None:
+        self.status(f"[b red]failed[/]: {escape(event.text)}")
+        self.job_ended(event.job)
+
+    def job_ended(self, job: str) -> None:
+        """Hook: a job of this screen ended (finished, cancelled or failed)."""
