@@ -46,7 +46,7 @@ def test_ping_read_write_round_trip(emu, bus):
 
 
 def test_read_outside_the_table_is_refused_by_the_servo(bus):
-    with pytest.raises(p.BusError, match="servo 1 refused READ of 10 byte.* at 45: range"):
+    with pytest.raises(p.BusError, match=r"servo 1 refused READ of 10 byte.* at 45: range"):
         bus.read(1, 45, 10)
 
 
@@ -84,7 +84,7 @@ def test_missing_servo_times_out_in_bounded_time(emu):
     b = DynamixelBus(emu.port, 1_000_000, timeout_s=FAST, retries=1)
     with b:
         t = time.monotonic()
-        with pytest.raises(p.BusTimeout, match="servo 7: no reply .*after 2 attempts"):
+        with pytest.raises(p.BusTimeout, match=r"servo 7: no reply .*after 2 attempts"):
             b.ping(7)
         assert time.monotonic() - t < 20 * FAST  # bounded: 2 attempts x 30 ms (+ slack)
         assert b.stats.timeouts == 2

@@ -5,6 +5,8 @@ Byte-exact cases come from the ROBOTIS e-Manual examples (notes/dynamixel.md §1
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -80,7 +82,7 @@ def test_parser_finds_a_packet_after_any_noise_in_any_chunking(prefix, data, sid
     parser = p.StatusParser()
     points = sorted({0, len(stream), *(c for c in cuts if c < len(stream))})
     found = []
-    for a, b in zip(points, points[1:], strict=False):
+    for a, b in itertools.pairwise(points):
         parser.feed(stream[a:b])
         pkt = parser.next_packet()
         while pkt is not None:
@@ -107,7 +109,8 @@ def test_control_table_addresses_match_the_emanual():
 def test_unit_conversions():
     assert ct.ticks_to_deg(1023) == 300.0
     assert ct.ticks_to_deg(512) == pytest.approx(150.147, abs=1e-3)
-    assert ct.deg_to_ticks(150.0) == 512 and ct.deg_to_ticks(-5) == 0 and ct.deg_to_ticks(400) == 1023
+    assert ct.deg_to_ticks(150.0) == 512  # 511.5 ticks: halves round up
+    assert ct.deg_to_ticks(-5) == 0 and ct.deg_to_ticks(400) == 1023
     for t in range(0, 1024, 7):
         assert ct.deg_to_ticks(ct.ticks_to_deg(t)) == t
     assert ct.speed_units_to_dps(100) == pytest.approx(66.6)

@@ -131,9 +131,9 @@ def reads_per_frame(rate_hz: float, baud: float, n_joints: int, read_time_s: flo
     return max(0, min(n_joints, math.floor(free / read_time_s + 1e-9)))
 
 
-def _config_read_time(config: RobotConfig) -> float:
+def _config_read_time(config: RobotConfig, baud: float) -> float:
     b = config.bus
-    return read_roundtrip_s(b.baud, 2, b.return_delay_us, b.latency_ms)
+    return read_roundtrip_s(baud, 2, b.return_delay_us, b.latency_ms)
 
 
 # -- checks ----------------------------------------------------------------------------
@@ -212,7 +212,7 @@ def plan_playback(traj: AngleTrajectory, config: RobotConfig, *, rate_hz: float 
     """Frames for `traj` at a rate within the bus limit; `problems` non-empty means refused."""
     joints = tuple(traj.columns)
     baud = float(baud or config.bus.baud)
-    rt = _config_read_time(config) if read_time_s is None else read_time_s
+    rt = _config_read_time(config, baud) if read_time_s is None else read_time_s
     _, limit = bus_budget(baud, max(1, len(joints)), rt)
     warnings: list[str] = []
     empty = PlaybackPlan(joints, np.zeros(0), np.zeros((0, len(joints))),
@@ -484,8 +484,9 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
             check_stop()
             goals = {j: float(plan.goals[k, i]) for i, j in enumerate(joints)}
             speeds = {j: float(plan.speeds[k, i]) for i, j in enumerate(joints)}
-            sent[k] = clock.now()
+            t_send = clock.now()
             robot.write_goals(goals, speeds)
+            sent[k] = t_send
             watchdog.pet()
             cmd[k] = plan.goals[k]
             stats.frames_sent += 1

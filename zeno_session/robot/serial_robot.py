@@ -42,6 +42,7 @@ class SerialRobot(Robot):
                                        latency_ms=b.latency_ms,
                                        status_return_level=b.status_return_level)
         self._srl: dict[int, int] = {}
+        self._max_torque: dict[int, int] = {}
         self.warnings: list[str] = []
         self.read_failures: dict[str, int] = {}
         self.last_errors: dict[str, tuple[str, ...]] = {}
@@ -88,6 +89,7 @@ class SerialRobot(Robot):
         if model != RX28_MODEL_NUMBER:
             self.warnings.append(f"{name}: servo id {j.id} is model {model}, not an RX-28 (28)")
         self._srl[j.id] = REG["status_return_level"].decode(eeprom)
+        self._max_torque[j.id] = REG["max_torque"].decode(eeprom)
         cw = ticks_to_deg(REG["cw_angle_limit"].decode(eeprom))
         ccw = ticks_to_deg(REG["ccw_angle_limit"].decode(eeprom))
         lo, hi = sorted((j.to_servo_deg(j.min_deg), j.to_servo_deg(j.max_deg)))
@@ -122,9 +124,13 @@ class SerialRobot(Robot):
         if on:
             # hold where each joint is before torque comes on, so nothing jumps
             present = self._read_positions_ticks(names, strict=True)
+            limit = REG["torque_limit"]
             for n in names:
+                sid = self.config.joints[n].id
                 self._write(n, REG["goal_position"].address,
                             REG["goal_position"].encode(present[n]))
+                # after an alarm shutdown the servo stays limp until Torque Limit is rewritten
+                self._write(n, limit.address, limit.encode(self._max_torque.get(sid, 1023)))
             for n in names:
                 self._write(n, REG["torque_enable"].address, b"\x01")
             self._estop.clear()
