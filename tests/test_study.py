@@ -299,8 +299,12 @@ def _study_folders(root: Path, n_subjects: int = 12, seed: int = 7) -> dict[tupl
 def test_whole_study_from_session_folders(tmp_path):
     root = tmp_path / "sessions"
     truth = _study_folders(root)
+    (root / "2026-12-15_P99").mkdir()  # a session interrupted before its first score
     result = run_study([root])  # a sessions root: scanned one level down
-    assert len(result.files) == 12 and not result.problems and not result.refused
+    assert len(result.files) == 12 and not result.refused
+    assert [p.text() for p in result.problems] == [
+        f"{root / '2026-12-15_P99'}: no scores.csv (not a session, or no trial scored yet); "
+        "folder skipped"]
     assert all(v < 9999 for t in result.tables for col in t.values.values() for v in col.values())
     # every test equals scipy on the cleaned columns built independently from the truth
     for t in result.tests:

@@ -346,14 +346,16 @@ def analyse(inputs: Inputs, alpha: float = 0.05, *, select_variance: bool = Fals
     refused: list[Refusal] = []
     removed: list[Removed] = []
     raw = []
-    sources = _sources(inputs.observations) if tables else {}
     for table in tables:
         _missing_cells(table, problems)
-        for r in clean_table(table, refused, k=iqr_k):
-            removed.append(Removed(r.gesture, r.hand, r.joint, r.weight_lb, r.subject, r.dtw,
-                                   r.fences, sources.get((r.gesture, r.hand, r.joint,
-                                                          r.weight_lb, r.subject), ())))
+        removed.extend(clean_table(table, refused, k=iqr_k))
         raw.extend(welch_table(table, refused))
+    if removed:  # trace each removed value back to its file and row
+        sources = _sources(inputs.observations,
+                           {(r.gesture, r.hand, r.joint, r.weight_lb, r.subject) for r in removed})
+        removed = [Removed(r.gesture, r.hand, r.joint, r.weight_lb, r.subject, r.dtw, r.fences,
+                           sources.get((r.gesture, r.hand, r.joint, r.weight_lb, r.subject), ()))
+                   for r in removed]
     adjusted = holm([res.p for *_, res in raw])
     tests = [TestRow(g, h, j, w, res.n, res.n_0, res.mean, res.mean_0, res.t, res.df, res.p,
                      res.hedges_g, p_adj, alpha)
@@ -362,10 +364,12 @@ def analyse(inputs: Inputs, alpha: float = 0.05, *, select_variance: bool = Fals
                        list(inputs.files))
 
 
-def _sources(observations: Sequence[Observation]
+def _sources(observations: Sequence[Observation],
+             wanted: set[tuple[str, str, str, float, str]]
              ) -> dict[tuple[str, str, str, float, str], tuple[str, ...]]:
     out: dict[tuple[str, str, str, float, str], list[str]] = {}
     for o in observations:
-        out.setdefault((o.gesture, o.hand, o.joint, o.weight_lb, o.subject), []).append(
-            f"{o.source}:{o.row}")
+        key = (o.gesture, o.hand, o.joint, o.weight_lb, o.subject)
+        if key in wanted:
+            out.setdefault(key, []).append(f"{o.source}:{o.row}")
     return {k: tuple(v) for k, v in out.items()}

@@ -97,7 +97,7 @@ def read_inputs(paths: Iterable[str | os.PathLike[str]],
     for raw in paths:
         path = Path(raw)
         if path.is_dir():
-            for folder in _session_folders(path):
+            for folder in _session_folders(path, out):
                 _read_session(folder, out, known)
         elif path.is_file():
             _read_table_file(path, out, known, session_code=None)
@@ -106,14 +106,19 @@ def read_inputs(paths: Iterable[str | os.PathLike[str]],
     return out
 
 
-def _session_folders(path: Path) -> list[Path]:
+def _session_folders(path: Path, out: Inputs) -> list[Path]:
     if (path / "scores.csv").is_file():
         return [path]
-    subs = sorted((p for p in path.iterdir() if (p / "scores.csv").is_file()),
-                  key=lambda p: p.name)
+    subs, others = [], []
+    for p in sorted(path.iterdir(), key=lambda p: p.name):
+        if p.name.startswith(".") or not p.is_dir():
+            continue
+        (subs if (p / "scores.csv").is_file() else others).append(p)
     if not subs:
         raise InputError(path, "not a session folder (no scores.csv) and no session folder "
                                "with a scores.csv inside it")
+    out.problems.extend(Problem(str(p), "no scores.csv (not a session, or no trial scored "
+                                        "yet); folder skipped") for p in others)
     return subs
 
 
