@@ -266,8 +266,11 @@ def plan_playback(traj: AngleTrajectory, config: RobotConfig, *, rate_hz: float 
     duration = float(t_src[-1]) if len(t_src) else 0.0
     n = math.floor(duration * rate + 1e-9) + 1
     times = np.arange(n) / rate
-    if duration - times[-1] > 1e-6:
+    gap = duration - times[-1]
+    if gap > 0.25 / rate:
         times = np.append(times, duration)  # end exactly on the final pose
+    elif gap > 0:
+        times[-1] = duration  # a rounding remainder: stretch the last step a little
     goals = interp_nan_aware(t_src, values, times) if len(t_src) > 1 else values[:1].copy()
     goals = np.clip(goals, lo, hi)
     speeds = np.zeros_like(goals)

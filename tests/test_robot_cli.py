@@ -1,0 +1,124 @@
+"""`zeno-session replay`: logs written atomically, dry-run, errors as one line with exit 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from servo_emulator import EmulatedServo, ServoEmulator
+
+from zeno_session.cli.main import main
+from zeno_session.robot.config import load_robot_config
+from zeno_session.trajectory import AngleTrajectory, arm_columns, read_angles_csv, write_angles_csv
+
+
+def _traj(path, *, speed=20.0, arm="right", duration=1.0, rate=30.0):
+    t = np.arange(round(duration * rate) + 1) / rate
+    v = np.stack([10 + speed * t, 5 + 0.5 * speed * t, 0 * t, 20 + speed * t], axis=1)
+    write_angles_csv(AngleTrajectory(t, arm_columns(arm), v), path)
+    return path
+
+
+def test_replay_fast_on_the_sim_writes_both_logs(tmp_path, capsys):
+    traj = _traj(tmp_path / "wave.csv", arm="left")
+    out = tmp_path / "out"
+    assert main(["replay", str(traj), "--fast", "-o", str(out)]) == 0
+    stdout = capsys.readouterr().out
+    assert "completed: played 31 frames at 30.0 Hz" in stdout
+    cmd = read_angles_csv(out / "command.csv")
+    fb = read_angles_csv(out / "feedback.csv")
+    src = read_angles_csv(traj)
+    assert cmd.columns == fb.columns == arm_columns("left")
+    assert np.allclose(cmd.values, src.values, atol=1e-6)
+    assert np.allclose(fb.time_s, cmd.time_s)
+    assert not np.isnan(fb.values).any()
+    assert cmd.meta["status"] == "completed" and "timing" in cmd.meta
+    assert sorted(p.name for p in out.iterdir()) == ["command.csv", "command.meta.json",
+                                                    "feedback.csv", "feedback.meta.json"]
+
+
+def test_explicit_log_paths_and_default_paths(tmp_path):
+    traj = _traj(tmp_path / "g.csv")
+    assert main(["replay", str(traj), "--fast", "--command-log", str(tmp_path / "c.csv"),
+                 "--feedback-log", str(tmp_path / "f.csv")]) == 0
+    assert (tmp_path / "c.csv").is_file() and (tmp_path / "f.csv").is_file()
+    assert main(["replay", str(traj), "--fast"]) == 0
+    assert (tmp_path / "g.command.csv").is_file() and (tmp_path / "g.feedback.csv").is_file()
+
+
+def test_dry_run_checks_without_moving(tmp_path, capsys):
+    traj = _traj(tmp_path / "ok.csv")
+    assert main(["replay", str(traj), "--dry-run", "--baud", "57600"]) == 0
+    out = capsys.readouterr().out
+    assert "ok: 31 frames" in out and "at 57600 bps" in out
+    assert not (tmp_path / "ok.command.csv").exists()
+    fast = _traj(tmp_path / "fast.csv", speed=400.0, duration=0.3)
+    assert main(["replay", str(fast), "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: {fast}: would be refused: right_alpha:")
+    assert "exceeds its max speed" in err and "\n" not in err
+    assert main(["replay", str(fast), "--dry-run", "--stretch"]) == 0
+    assert main(["replay", str(traj), "--dry-run", "--rate", "500"]) == 2
+    assert "exceeds the bus limit" in capsys.readouterr().err
+
+
+def test_refused_replay_writes_no_logs(tmp_path, capsys):
+    fast = _traj(tmp_path / "fast.csv", speed=400.0, duration=0.3)
+    assert main(["replay", str(fast), "--fast", "-o", str(tmp_path / "o")]) == 2
+    assert "refused" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--fast", "--robot", "serial"], "error: --fast: only with --robot sim"),
+    (["--baud", "3000000"], "error: --baud: 3000000 is outside"),
+    (["--config", "/nonexistent/zeno.toml"], "error: /nonexistent/zeno.toml: no such robot config"),
+    (["--robot", "serial", "--port", "/dev/no-such-adapter"],
+     "error: robot: cannot open /dev/no-such-adapter"),
+])
+def test_bad_arguments_fail_in_one_line(tmp_path, capsys, args, needle):
+    traj = _traj(tmp_path / "t.csv")
+    assert main(["replay", str(traj), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(needle) and err.count("\n") == 1
+
+
+def test_bad_trajectory_file_is_one_line_exit_2_without_traceback(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,alpha\n0,1\n", encoding="utf-8")
+    r = subprocess.run([sys.executable, "-m", "zeno_session", "replay", str(bad)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.startswith(f"error: {bad}: header must start with 'time_s'")
+    assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_replay_on_the_serial_robot_through_the_emulator(tmp_path, capsys):
+    cfg = load_robot_config()
+    traj = _traj(tmp_path / "s.csv", duration=0.3, rate=50.0)
+    servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
+    with ServoEmulator(servos) as emu:
+        code = main(["replay", str(traj), "--robot", "serial", "--port", emu.port,
+                     "--baud", "1000000", "-o", str(tmp_path / "o")])
+        out = capsys.readouterr().out
+        assert code == 0, out
+        assert "completed: played 16 frames at 50.0 Hz" in out
+        assert len(emu.frames) == 1 + 16
+    fb = read_angles_csv(tmp_path / "o" / "feedback.csv")
+    assert fb.columns == arm_columns("right") and np.isfinite(fb.values).mean() > 0.9
+
+
+def test_serial_fault_keeps_logs_and_exits_2(tmp_path, capsys):
+    cfg = load_robot_config()
+    traj = _traj(tmp_path / "s.csv", duration=0.3, rate=50.0)
+    servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
+    with ServoEmulator(servos) as emu:
+        emu.servo(2).set_alarm(0x20)  # overload on right_beta before the start
+        code = main(["replay", str(traj), "--robot", "serial", "--port", emu.port,
+                     "-o", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("error: robot: servo 2 (right_beta) reports overload")
+    assert (tmp_path / "o" / "feedback.csv").is_file()
