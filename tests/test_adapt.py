@@ -7,6 +7,7 @@ expected proposal follows from the documented rule, not from the code under test
 
 from __future__ import annotations
 
+import itertools
 import tomllib
 
 import numpy as np
@@ -122,7 +123,8 @@ def test_limit_break_is_refused(model):
     sc = score_trial(ideal, big, arm="right")
     p = propose(sc, RolloutParams(), model, tight, arm="right")
     assert p.status == "refused"
-    assert p.violations and "right_alpha" in p.violations[0] and "above the limit" in p.violations[0]
+    assert p.violations
+    assert "right_alpha" in p.violations[0] and "above the limit" in p.violations[0]
     assert "Refused" in p.reason
     violations, _ = check_params(model, p.params, tight)
     assert violations
@@ -174,13 +176,13 @@ def test_repeated_good_scores_walk_back_to_the_ideal(model, config):
     assert current == RolloutParams()  # exactly the trainer's ideal
     # each good trial halves the distance to the ideal (step_back = 0.5), then snaps
     assert taus[1] == pytest.approx(1.5)
-    assert all(abs(b - 1) <= abs(a - 1) for a, b in zip(taus, taus[1:], strict=False))
+    assert all(abs(b - 1) <= abs(a - 1) for a, b in itertools.pairwise(taus))
 
 
 def test_poor_but_matched_score_holds(model, config):
     robot = rollout_params(model, RolloutParams(tau=1.5))
-    noisy = AngleTrajectory(robot.time_s, robot.columns,
-                            robot.values + np.random.default_rng(1).normal(0, 25, robot.values.shape))
+    noise = np.random.default_rng(1).normal(0, 25, robot.values.shape)
+    noisy = AngleTrajectory(robot.time_s, robot.columns, robot.values + noise)
     sc = score_trial(robot, noisy, arm="right")
     p = propose(sc, RolloutParams(tau=1.5), model, config, arm="right",
                 config=AdaptConfig(good_cost=0.05, amplitude_tol=10, timing_tol=10))
