@@ -444,22 +444,40 @@ class DMP:
         m = _substeps(dt, tau_s, K, p["n_basis"], alpha)
         h = dt / m
         A, B = step_map(h, K, D, tau_s)
-        # the moving attractor q = g - (g - x0) s + f at every half step (time only)
-        n_steps = (n_out - 1) * m
-        tt = np.arange(2 * n_steps + 1) * (0.5 * h)
-        s = phase(tt, tau_s, alpha, kind)
-        f = np.zeros((tt.size, len(self.columns)))
-        live = s > 0.0  # f = 0 once the linear phase has reached 0
-        f[live] = forcing_term(s[live], self.weights * amp[None, :], self.centers, self.widths)
-        g = np.where((tt >= t_change)[:, None], g1[None, :], g0[None, :])
-        q = g - (g - x0[None, :]) * s[:, None] + f
-        x, v = integrate_affine(A, B, np.stack([x0, np.zeros_like(x0)]), q)  # from rest
-        x, v = x[::m], v[::m]
+        w_amp = self.weights * amp[None, :]
+        centers, widths = self.centers, self.widths
+
+        def attractor(i0: int, i1: int) -> np.ndarray:
+            """q = g - (g - x0) s + f on the half steps from output sample i0 to i1."""
+            tt = (2 * i0 * m + np.arange(2 * (i1 - i0) * m + 1)) * (0.5 * h)
+            s = phase(tt, tau_s, alpha, kind)
+            f = np.zeros((tt.size, len(self.columns)))
+            live = s > 0.0  # f = 0 once the linear phase has reached 0
+            if live.any():
+                f[live] = forcing_term(s[live], w_amp, centers, widths)
+            g = np.where((tt >= t_change)[:, None], g1[None, :], g0[None, :])
+            return g - (g - x0[None, :]) * s[:, None] + f
+
         check_from = max(t_end, t_change if math.isfinite(t_change) else 0.0)
-        i_check = max(1, math.ceil(check_from / dt - 1e-9))
-        ok = np.all((x[i_check:] - g1) ** 2 + v[i_check:] ** 2 / K <= settle_tol_deg ** 2, axis=1)
-        hits = np.flatnonzero(ok)
-        settled_i = int(i_check + hits[0]) if hits.size else None
+        i_check = min(n_out - 1, max(1, math.ceil(check_from / dt - 1e-9)))
+        chunk = max(1, math.ceil(0.25 * tau_s / dt))  # after the check point, grow by tau/4
+        xs, z = [x0[None, :]], np.stack([x0, np.zeros_like(x0)])  # from rest
+        i0, i1 = 0, min(n_out - 1, i_check + chunk)
+        settled_i: int | None = None
+        while i1 > i0:
+            x, v = integrate_affine(A, B, z, attractor(i0, i1))
+            x, v = x[m::m], v[m::m]  # output samples i0+1 .. i1
+            xs.append(x)
+            z = np.stack([x[-1], v[-1]])
+            first = max(i_check, i0 + 1)
+            ok = np.all((x[first - i0 - 1:] - g1) ** 2 + v[first - i0 - 1:] ** 2 / K
+                        <= settle_tol_deg ** 2, axis=1)
+            hits = np.flatnonzero(ok)
+            if hits.size:
+                settled_i = int(first + hits[0])
+                break
+            i0, i1 = i1, min(n_out - 1, i1 + chunk)
+        x = np.concatenate(xs)
         out = x
         last = settled_i if settled_i is not None else n_out - 1
         times = np.arange(last + 1) * dt

@@ -1,0 +1,169 @@
+"""Benchmark: DMP fit and rollout speed (issue 2: fit 8 joints x 1000 samples <= 5 ms,
+rollout >= 1000x faster than real time).
+
+Run: /work/venv/bin/python benchmarks/bench_dmp.py  -> writes benchmarks/results/dmp.md
+
+Side by side in the same run: our rollout (the RK4 step of eq. 5 tabulated as an affine map and
+run by scipy's C `lfilter`) against a literal Python loop of `transformation_step` (the
+reference the tests compare to), and `movement_primitives` (DMP.imitate / open_loop) when it
+is installed (it is not a project dependency; the row says so when absent). Real-time factor =
+seconds of trajectory produced per second of wall time.
+"""
+
+from __future__ import annotations
+
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+OUT = HERE / "results" / "dmp.md"
+sys.path.insert(0, str(HERE.parent))
+
+from zeno_session import dmp as D  # noqa: E402
+from zeno_session.dmp import DMP  # noqa: E402
+from zeno_session.trajectory import COLUMNS, AngleTrajectory  # noqa: E402
+
+
+def demo(n: int, rate: float, seed: int = 0) -> AngleTrajectory:
+    """8 joints, rest to rest, a few smooth random strokes each."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate
+    u = t / t[-1]
+    mj = 10 * u**3 - 15 * u**4 + 6 * u**5
+    env = np.sin(np.pi * u) ** 2
+    vals = np.column_stack([
+        rng.uniform(-30, 30) + rng.uniform(-40, 40) * mj
+        + env * sum(rng.uniform(-15, 15) * np.sin(k * np.pi * u + rng.uniform(0, 6))
+                    for k in range(1, 5))
+        for _ in range(8)])
+    return AngleTrajectory(t, COLUMNS, vals)
+
+
+def timed(fn, repeats: int) -> tuple[float, float, object]:
+    ts, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.min(ts)), float(np.median(ts)), out
+
+
+def reference_loop(model: DMP, tau: float = 1.0) -> tuple[np.ndarray, float]:
+    """A literal RK4 loop of eq. (5) with the same grid as `DMP.rollout` (to the same length)."""
+    ro = model.rollout(tau=tau)
+    p, m = model.params, ro.meta["substeps"]
+    tau_s = ro.meta["tau_s"]
+    h = ro.meta["dt"] / m
+    c, w = model.centers, model.widths
+    x = np.array(list(model.start.values()))
+    x0, g = x.copy(), np.array(list(model.goal.values()))
+    v = np.zeros_like(x)
+    out = [x.copy()]
+    t0 = time.perf_counter()
+
+    def sf(t):
+        s = D.phase(np.array([t]), tau_s, p["alpha"], p["phase"])
+        return s[0], D.forcing_term(s, model.weights, c, w)[0]
+
+    for k in range(len(ro.trajectory) - 1):
+        for j in range(m):
+            t = (k * m + j) * h
+            (s1, f1), (s2, f2), (s3, f3) = sf(t), sf(t + h / 2), sf(t + h)
+            x, v = D.transformation_step(x, v, h, (s1, s2, s3), (f1, f2, f3), (g, g, g), x0,
+                                         p["K"], p["D"], tau_s)
+        out.append(x.copy())
+    wall = time.perf_counter() - t0
+    return np.max(np.abs(np.array(out) - ro.trajectory.values)), wall
+
+
+def peer_movement_primitives(traj: AngleTrajectory):
+    try:
+        from movement_primitives.dmp import DMP as MPDMP
+    except ImportError:
+        return None
+    T, Y = traj.time_s, traj.values
+    dt = float(T[1] - T[0])
+
+    def fit():
+        d = MPDMP(n_dims=Y.shape[1], execution_time=float(T[-1]), dt=dt, n_weights_per_dim=25,
+                  smooth_scaling=True, alpha_y=20.0, beta_y=5.0)
+        d.imitate(T, Y)
+        return d
+
+    fb, fm, d = timed(fit, 20)
+    d.configure(start_y=Y[0], goal_y=Y[-1])
+    rb, rm, (tt, _y) = timed(lambda: d.open_loop(), 5)
+    return fb, fm, rb, rm, float(tt[-1])
+
+
+def cold_start() -> float:
+    code = ("import time; t=time.perf_counter(); import numpy as np; "
+            "from zeno_session.dmp import DMP; from zeno_session.trajectory import "
+            "AngleTrajectory as A; t1=np.arange(300)/30; "
+            "m=DMP.fit(A(t1,('a',),np.sin(t1)[:,None])); m.rollout(); "
+            "print(time.perf_counter()-t)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=HERE.parent)
+    return float(out.stdout.strip())
+
+
+def main() -> int:
+    rows = []
+    checks = []
+    for n, rate in ((1000, 30.0), (1000, 100.0), (300, 30.0)):
+        traj = demo(n, rate)
+        DMP.fit(traj).rollout()  # warm up imports (scipy.signal)
+        for method in ("forcing", "trajectory"):
+            fb, fm, model = timed(lambda m=method, tr=traj: DMP.fit(tr, method=m), 30)
+            rows.append((f"fit 8 joints x {n} samples @ {rate:g} Hz ({method})", fb, fm, None))
+        model = DMP.fit(traj)
+        for label, kw in (("rollout tau=1", {}), ("rollout tau=2", {"tau": 2.0}),
+                          ("rollout goal change at 1/5", {"goal_change": (
+                              0.2 * model.duration, {"right_alpha": 50.0})})):
+            rb, rm, ro = timed(lambda kw=kw, md=model: md.rollout(**kw), 20)
+            produced = ro.trajectory.duration
+            rows.append((f"{label}, 8 joints, demo {n} @ {rate:g} Hz -> {produced:.1f} s",
+                         rb, rm, produced / rm))
+        if n == 300:
+            err, wall = reference_loop(model)
+            ro = model.rollout()
+            rows.append((f"reference: literal Python RK4 loop of eq. (5) (max diff {err:.1e} deg)",
+                         wall, wall, ro.trajectory.duration / wall))
+            checks.append(err)
+            peer = peer_movement_primitives(traj)
+            if peer is None:
+                rows.append(("peer movement_primitives: not installed (not a dependency)",
+                             float("nan"), float("nan"), None))
+            else:
+                fb, fm, rb, rm, dur = peer
+                rows.append(("peer movement_primitives fit (imitate, 25 weights)", fb, fm, None))
+                rows.append(("peer movement_primitives open_loop", rb, rm, dur / rm))
+    cold = cold_start()
+    lines = [
+        "# DMP benchmark",
+        "",
+        f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
+        f"`{platform.processor() or platform.platform()}`; best and median of repeated runs.",
+        "Targets (issue 2): fit 8 joints x 1000 samples <= 5 ms; rollout >= 1000x real time.",
+        "",
+        "| what | best (ms) | median (ms) | x real time (median) |",
+        "|---|---:|---:|---:|",
+    ]
+    for label, b, m, rt in rows:
+        rt_s = "" if rt is None else f"{rt:,.0f}"
+        lines.append(f"| {label} | {b * 1e3:.2f} | {m * 1e3:.2f} | {rt_s} |")
+    lines += ["", f"Cold start (fresh interpreter: import + first fit + rollout of a 10 s demo): "
+                  f"{cold * 1e3:.0f} ms (mostly numpy/scipy imports).", ""]
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0 if all(c < 1e-9 for c in checks) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
