@@ -49,13 +49,14 @@ BUNDLED: tuple[BundledSource, ...] = (
                   "Right arm up above the head, waves side to side, comes down.",
                   "Microsoft Labanotation Suite, Kinect v2 (KinectReader)", "MIT"),
     BundledSource("come_here", "Ges04_comehere.csv", "left",
-                  "Beckoning with the left hand.",
+                  "Right arm held out sideways, the left forearm beckons "
+                  "(learnt from the left arm).",
                   "Microsoft Labanotation Suite, Kinect v2 (KinectReader)", "MIT"),
     BundledSource("draw_lines", "Ges03_drawlines.csv", "right",
                   "The right arm draws straight strokes in several directions.",
                   "Microsoft Labanotation Suite, Kinect v2 (KinectReader)", "MIT"),
     BundledSource("chicken_wing", "Ges06_chickenwing.csv", "right",
-                  "Elbows out and in (chicken wing), learnt from the right arm.",
+                  "Both arms flap with the elbows out (learnt from the right arm).",
                   "Microsoft Labanotation Suite, Kinect v2 (KinectReader)", "MIT"),
 )
 
@@ -292,7 +293,7 @@ def build_bundled_gestures(recordings: str | os.PathLike[str] | None = None,
                       "sha256": file_sha256(path), "dataset": src.dataset,
                       "license": src.license, "format": sk.meta.get("format")}
         built.append(save_gesture(src.name, arm, model, hand=src.hand, provenance=provenance,
-                                  fit_params=fit.to_dict(), capture=settings.to_dict(),
+                                  fit_params=dict(model.params), capture=settings.to_dict(),
                                   skeleton=sk, description=src.description, library=dest,
                                   created=created))
     return built
