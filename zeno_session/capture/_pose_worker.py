@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import os
 import pickle
+import queue
 import struct
 import sys
 import threading
 import time
 import traceback
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from typing import Any
 
 import numpy as np
@@ -138,6 +139,54 @@ def frames(cap: Any, live: bool, fps: float | None) -> Iterator[tuple[float, np.
         yield t, frame
 
 
+class _Raised:
+    def __init__(self, exc: BaseException) -> None:
+        self.exc = exc
+
+
+def prefetch(items: Iterator[Any], depth: int = 4) -> Generator[Any, None, None]:
+    """Run `items` (frame decoding) on a thread, `depth` ahead, so decoding overlaps inference.
+
+    OpenCV releases the GIL while decoding; the thread is joined when the consumer stops,
+    so the capture is never released while a read is in flight.
+    """
+    q: queue.Queue[Any] = queue.Queue(depth)
+    done = threading.Event()
+    end = object()
+
+    def put(item: Any) -> bool:
+        while not done.is_set():
+            try:
+                q.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def fill() -> None:
+        try:
+            for item in items:
+                if not put(item):
+                    return
+        except BaseException as exc:  # handed to the consumer, raised there
+            put(_Raised(exc))
+        put(end)
+
+    thread = threading.Thread(target=fill, daemon=True)
+    thread.start()
+    try:
+        while True:
+            item = q.get()
+            if item is end:
+                return
+            if isinstance(item, _Raised):
+                raise item.exc
+            yield item
+    finally:
+        done.set()
+        thread.join()
+
+
 def _open(job: dict[str, Any]) -> tuple[Any, float | None, int | None]:
     import cv2
 
@@ -210,6 +259,7 @@ def run(job: dict[str, Any], out: int, control: Control) -> None:
     timings: dict[str, float] = {}
     t = time.perf_counter()
     cap, fps, count = _open(job)
+    stream = prefetch(frames(cap, job["live"], fps))  # decoding starts while MediaPipe loads
     try:
         import cv2
         import mediapipe as mp
@@ -222,46 +272,51 @@ def run(job: dict[str, Any], out: int, control: Control) -> None:
             size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
             send(out, ("start", {"fps": fps, "frame_count": count, "frame_size": size,
                                  "mediapipe_version": mp.__version__, "timings": dict(timings)}))
-            max_frames, n, last_ms = job["max_frames"], 0, -1
-            batch, last_send = _Batch(), time.perf_counter()
-            infer = 0.0
-            t_loop = time.perf_counter()
-            for ts, frame in frames(cap, job["live"], fps):
-                if control.cancel.is_set():
-                    send(out, ("cancelled", {}))
-                    return
-                rgb = to_rgb(frame)
-                ms = max(round(ts * 1000.0), last_ms + 1)  # strictly increasing, int ms
-                last_ms = ms
-                t = time.perf_counter()
-                result = lm.detect_for_video(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb),
-                                             ms)
-                infer += time.perf_counter() - t
-                if n == 0:
-                    timings["first_frame_s"] = infer
-                batch.add(ts, result)
-                n += 1
-                if len(batch) >= _BATCH_FRAMES or time.perf_counter() - last_send > _BATCH_SECONDS:
-                    send(out, ("frames", batch.pack()))
-                    batch, last_send = _Batch(), time.perf_counter()
-                if control.stop.is_set() or (max_frames is not None and n >= max_frames):
-                    break
-            if len(batch):
-                send(out, ("frames", batch.pack()))
-            if control.cancel.is_set():
-                send(out, ("cancelled", {}))
-                return
-            if n == 0:
-                raise WorkerError("decode", "no frame could be decoded")
-            timings["loop_s"] = time.perf_counter() - t_loop
-            timings["inference_s"] = infer
-            peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-            send(out, ("done", {"frames": n, "timings": timings, "peak_rss_mb": peak_mb,
-                                "stopped": control.stop.is_set()}))
+            t = time.perf_counter()
+            n = _loop(lm, mp, stream, out, control, job["max_frames"], timings)
+            timings["loop_s"] = time.perf_counter() - t
         finally:
             lm.close()
     finally:
+        stream.close()  # joins the decoding thread before the capture is released
         cap.release()
+    if control.cancel.is_set():
+        send(out, ("cancelled", {}))
+        return
+    if n == 0:
+        raise WorkerError("decode", "no frame could be decoded")
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    send(out, ("done", {"frames": n, "timings": timings, "peak_rss_mb": peak_mb,
+                        "stopped": control.stop.is_set()}))
+
+
+def _loop(lm: Any, mp: Any, stream: Iterator[tuple[float, np.ndarray]], out: int,
+          control: Control, max_frames: int | None, timings: dict[str, float]) -> int:
+    """The frame loop shared by files and cameras: RGB, pose, batch, send; frames done."""
+    n, last_ms, infer = 0, -1, 0.0
+    batch, last_send = _Batch(), time.perf_counter()
+    for ts, frame in stream:
+        if control.cancel.is_set():
+            return n
+        rgb = to_rgb(frame)
+        ms = max(round(ts * 1000.0), last_ms + 1)  # strictly increasing, int ms
+        last_ms = ms
+        t = time.perf_counter()
+        result = lm.detect_for_video(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb), ms)
+        infer += time.perf_counter() - t
+        if n == 0:
+            timings["first_frame_s"] = infer
+        batch.add(ts, result)
+        n += 1
+        if len(batch) >= _BATCH_FRAMES or time.perf_counter() - last_send > _BATCH_SECONDS:
+            send(out, ("frames", batch.pack()))
+            batch, last_send = _Batch(), time.perf_counter()
+        if control.stop.is_set() or (max_frames is not None and n >= max_frames):
+            break
+    if len(batch) and not control.cancel.is_set():
+        send(out, ("frames", batch.pack()))
+    timings["inference_s"] = infer
+    return n
 
 
 def main(argv: list[str]) -> int:
