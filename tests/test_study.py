@@ -505,3 +505,52 @@ def test_xlsx_long_table_is_read(tmp_path):
     result = run_study([tmp_path / "t.xlsx"])
     [t] = result.tests
     assert t.mean - t.mean_0 == pytest.approx(10.0) and t.reject
+
+
+# --------------------------------------------------------------------------- the real engine
+
+@pytest.mark.slow
+def test_study_of_sessions_written_by_zeno_session_run(tmp_path, assets):
+    """Sessions written by `zeno-session run` (library gesture "wave", simulated robot):
+    five pseudonymous subjects "imitate" with five different bundled recordings at 0 lb,
+    and at 5 lb with the same recordings handed round one place. Each column then holds
+    the same five DTW values in another order, so every test must give t = 0, p = 0.5."""
+    from zeno_session.cli.main import main
+
+    recs = sorted((assets / "recordings" / "labanotation-kinect-v2").glob("*.csv"))
+    recs += sorted((assets / "recordings" / "msr-action3d").glob("*.txt"))
+    assert len(recs) == 5
+    root = tmp_path / "sessions"
+    for load, shift in ((0, 0), (5, 1)):
+        for k in range(5):
+            rec = recs[(k + shift) % 5]
+            assert main(["run", "--gesture-name", "wave", "--subject", str(rec), "--weight-lb",
+                         str(load), "--subject-id", f"S0{k + 1}", "--fast", "--quiet",
+                         "--out", str(root / f"S0{k + 1}_{load}lb")]) == 0
+    result = run_study([root])
+    assert len(result.files) == 10 and not result.refused
+    engine = {}  # what the engine wrote, read with the csv module
+    for f in result.files:
+        with open(f, newline="") as fh:
+            for row in csv.DictReader(fh):
+                if row["used"] == "1":
+                    for j in ("Theta", "Gamma", "Beta", "Alpha", "Weighted"):
+                        if row[j]:
+                            engine[(row["subject"], float(row["Weight Lifted"]), j.lower())] = \
+                                float(row[j])
+    seen = 0
+    for table in result.tables:
+        assert (table.gesture, table.hand) == ("wave", "right")
+        assert table.subjects == ["S01", "S02", "S03", "S04", "S05"]
+        for w, col in table.values.items():
+            for s, v in col.items():
+                assert v == engine[(s, w, table.joint)]
+                seen += 1
+        # the 5 lb column is the 0 lb column handed round by one subject
+        assert [table.values[5.0][s] for s in table.subjects] == [
+            table.values[0.0][s] for s in table.subjects[1:] + table.subjects[:1]]
+    assert seen == len(engine) and {t.joint for t in result.tables} >= {"theta", "weighted"}
+    assert len(result.tests) == len(result.tables)  # one test (5 vs 0 lb) per joint
+    for t in result.tests:  # same multiset -> same fences -> same removals, same mean
+        assert t.n == t.n_0 and t.t == pytest.approx(0.0, abs=1e-12)
+        assert t.p == pytest.approx(0.5, abs=1e-12) and t.verdict == "Not significant"
