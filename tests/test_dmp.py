@@ -327,6 +327,16 @@ def test_untrackable_joint_is_refused(change, match):
         DMP.fit(AngleTrajectory(demo.time_s, RIGHT, vals, {"source": "demo.csv"}))
 
 
+def test_angle_wrapping_at_180_is_unwrapped_and_recorded():
+    t = np.linspace(0, 2, 121)
+    cont = 150 + 60 * np.sin(np.pi * t / 2) ** 2  # 150 -> 210 -> 150 degrees
+    wrapped = (cont + 180) % 360 - 180  # as IK reports it: (-180, 180]
+    model = DMP.fit(AngleTrajectory(t, ("right_gamma",), wrapped[:, None]))
+    assert model.meta["demo"]["unwrapped"] == {"right_gamma": 2}
+    assert np.allclose(model.demo_values[:, 0], cont)
+    assert max(model.fit_rmse_deg.values()) < 0.5
+
+
 def test_too_few_samples_and_bad_parameters():
     demo = smooth_demo()
     with pytest.raises(InputError, match="needs at least 5"):
@@ -451,7 +461,7 @@ LABAN = ("Ges01_wavehand.csv", "Ges03_drawlines.csv", "Ges04_comehere.csv",
 @pytest.mark.parametrize("name", LABAN)
 def test_real_kinect_v2_gestures_reproduce(shared_data: Path, name: str):
     """Measured (max over the four right-arm joints, % of the joint's range): thesis fit N = 25
-    on the raw angles 7.8-8.6 %; the same recording smoothed (Savitzky-Golay 11/3) and fitted
+    on the raw angles 6.4-8.6 %; the same recording smoothed (Savitzky-Golay 11/3) and fitted
     by trajectory least squares with N = 50 (these are 5-7 s multi-stroke gestures): <= 1.2 %."""
     from scipy.signal import savgol_filter
 
@@ -467,12 +477,24 @@ def test_real_kinect_v2_gestures_reproduce(shared_data: Path, name: str):
     assert np.all(_pct_of_range(best) <= _pct_of_range(thesis) + 1e-9)
 
 
+@pytest.mark.parametrize("name", LABAN)
+def test_real_gestures_through_the_project_angle_pipeline(shared_data: Path, name: str):
+    """The same recordings through `capture.angles_from_source` (30 Hz, Savitzky-Golay on the
+    skeleton). Measured max % of range: thesis fit N = 25 5.8-8.3; trajectory N = 50 1.2-2.5."""
+    capture = pytest.importorskip("zeno_session.capture")
+    _, traj = capture.angles_from_source(shared_data / "labanotation-kinect-v2" / name,
+                                         side="right", rate_hz=30.0, smooth="savgol")
+    assert np.all(_pct_of_range(DMP.fit(traj)) <= 10.0)
+    best = DMP.fit(traj, n_basis=50, method="trajectory")
+    assert np.all(_pct_of_range(best) <= 3.0), _pct_of_range(best)
+
+
 @pytest.mark.parametrize("name", ["a01_s01_e01", "a01_s03_e01", "a09_s01_e01",
                                   "a09_s02_e01", "a09_s03_e01"])
 def test_real_msr_single_strokes_reproduce_with_n25(shared_data: Path, name: str):
     """One arm wave / circle (~3 s, 15 fps) with the thesis' N = 25: smoothed (SG 5/3) and
-    fitted by trajectory least squares <= 3 % of every joint's range (measured 1.3-2.7 %);
-    the thesis fit on the raw angles stays within 12 % (measured 6.6-11.9 %)."""
+    fitted by trajectory least squares <= 3 % of every joint's range (measured 0.3-2.6 %);
+    the thesis fit on the raw angles stays within 12 % (measured 2.3-11.9 %)."""
     from scipy.signal import savgol_filter
 
     t, P = msr(shared_data / "msr-action3d" / f"{name}_skeleton3D.txt")

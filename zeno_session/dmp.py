@@ -214,8 +214,9 @@ def integrate_affine(A: np.ndarray, B: np.ndarray, z0: np.ndarray,
 
 # -- demonstration preparation -----------------------------------------------------------------
 def _prepare_demo(traj: AngleTrajectory, source: str) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Fill NaN (interior: linear in time; edges: hold the nearest tracked value) and resample
-    to a uniform grid starting at 0. Returns (times, values, fill report)."""
+    """Fill NaN (interior: linear in time; edges: hold the nearest tracked value), unwrap
+    angles that jump by more than 180 deg between samples (a wrap at +-180), and resample to a
+    uniform grid starting at 0. Returns (times, values, report)."""
     if not isinstance(traj, AngleTrajectory):
         raise TypeError(f"expected an AngleTrajectory, not {type(traj).__name__}")
     if len(traj) < MIN_SAMPLES:
@@ -239,6 +240,12 @@ def _prepare_demo(traj: AngleTrajectory, source: str) -> tuple[np.ndarray, np.nd
         if n_ok < col.size:
             filled[name] = col.size - n_ok
             vals[:, j] = np.interp(t, t[ok], col[ok])  # holds the edge values outside
+    unwrapped: dict[str, int] = {}
+    for j, name in enumerate(traj.columns):
+        jumps = int(np.sum(np.abs(np.diff(vals[:, j])) > 180.0))
+        if jumps:  # an angle wrapping at +-180 deg is one continuous motion, not a 360 deg swing
+            unwrapped[name] = jumps
+            vals[:, j] = np.unwrap(vals[:, j], period=360.0)
     dts = np.diff(t)
     rate = 1.0 / float(np.median(dts))
     uniform = bool(np.allclose(dts, 1.0 / rate, rtol=1e-6, atol=1e-12))
@@ -252,7 +259,8 @@ def _prepare_demo(traj: AngleTrajectory, source: str) -> tuple[np.ndarray, np.nd
                                      f"at least {MIN_SAMPLES}")
     else:
         t = np.arange(t.size) * (1.0 / rate)
-    report = {"filled_samples": filled, "resampled": not uniform, "rate_hz": rate,
+    report = {"filled_samples": filled, "unwrapped": unwrapped, "resampled": not uniform,
+              "rate_hz": rate,
               "fill": "interior gaps linear in time, edges held at the nearest tracked value"}
     return t, vals, report
 
