@@ -373,3 +373,22 @@ def test_user_task_file_gives_same_landmarks(tmp_path, shared_data):
     bad.write_text("x")
     with pytest.raises(InputError, match="not a zip"):
         extract_skeleton(src, model_path=bad)
+
+
+@pytest.mark.slow
+def test_native_logs_stay_off_the_terminal(shared_data, tmp_path, capfd, monkeypatch):
+    """fd 1/2 of this process see nothing from MediaPipe, even with a Textual-like stderr."""
+
+    class Captured(io.StringIO):  # what Textual puts in sys.stderr: no file descriptor
+        def fileno(self) -> int:
+            return -1
+
+    monkeypatch.setattr("sys.stderr", Captured())
+    monkeypatch.setattr("sys.stdout", Captured())
+    log = tmp_path / "mp.log"
+    skel = extract_skeleton(shared_data / KARD / HIGH_WAVE, max_frames=5, log_path=log)
+    assert len(skel) == 5
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+    text = log.read_text()
+    assert "XNNPACK" in text and "pose worker" in text

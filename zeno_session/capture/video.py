@@ -53,6 +53,7 @@ FRAME_CONVENTION = ("MediaPipe world landmarks rotated 180 deg about the camera 
                     "+z away from the camera")
 _CAMERA_RE = re.compile(r"camera:(\d+)")
 _STOP_WAIT_S = 3.0
+_LOG_MAX_BYTES = 4 << 20  # the log is rotated to <name>.1 past this size
 
 
 class Cancelled(Exception):
@@ -271,6 +272,9 @@ class _Worker:
         self.log = log
         self._buf = bytearray()
         log.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.suppress(OSError):
+            if log.stat().st_size > _LOG_MAX_BYTES:
+                os.replace(log, log.with_name(log.name + ".1"))
         r, w = os.pipe()
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parents[2])  # the folder holding zeno_session/
