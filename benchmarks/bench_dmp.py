@@ -101,6 +101,33 @@ def peer_movement_primitives(traj: AngleTrajectory):
     return fb, fm, rb, rm, float(tt[-1])
 
 
+def reproduction_table() -> list[str]:
+    """Reproduction of real recordings (max over the right arm's joints, % of each joint's
+    range), through the project's own angle pipeline; empty when ../shared/data is absent."""
+    data = HERE.parent.parent / "shared" / "data"
+    if not (data / "README.md").is_file():
+        return ["(real recordings not available: ../shared/data is absent)"]
+    from zeno_session.capture import angles_from_source
+
+    files = sorted((data / "labanotation-kinect-v2").glob("*.csv")) + [
+        data / "msr-action3d" / f"{n}_skeleton3D.txt" for n in
+        ("a01_s01_e01", "a01_s03_e01", "a09_s01_e01", "a09_s02_e01", "a09_s03_e01")]
+    configs = (("forcing", 25, "none"), ("trajectory", 25, "none"), ("forcing", 25, "savgol"),
+               ("trajectory", 25, "savgol"), ("forcing", 50, "savgol"),
+               ("trajectory", 50, "savgol"))
+    head = " | ".join(f"{m} N={n} {s}" for m, n, s in configs)
+    out = [f"| recording | {head} |", "|---|" + "---:|" * len(configs)]
+    for f in files:
+        cells = []
+        for method, n, smooth in configs:
+            _, traj = angles_from_source(f, side="right", rate_hz=30.0, smooth=smooth)
+            model = DMP.fit(traj, n_basis=n, method=method)
+            err = np.array(list(model.fit_rmse_deg.values()))
+            cells.append(f"{np.max(100 * err / np.ptp(model.demo_values, axis=0)):.1f}")
+        out.append(f"| {f.name} | " + " | ".join(cells) + " |")
+    return out
+
+
 def cold_start() -> float:
     code = ("import time; t=time.perf_counter(); import numpy as np; "
             "from zeno_session.dmp import DMP; from zeno_session.trajectory import "
@@ -158,7 +185,12 @@ def main() -> int:
         rt_s = "" if rt is None else f"{rt:,.0f}"
         lines.append(f"| {label} | {b * 1e3:.2f} | {m * 1e3:.2f} | {rt_s} |")
     lines += ["", f"Cold start (fresh interpreter: import + first fit + rollout of a 10 s demo): "
-                  f"{cold * 1e3:.0f} ms (mostly numpy/scipy imports).", ""]
+                  f"{cold * 1e3:.0f} ms (mostly numpy/scipy imports).", "",
+              "## Reproduction of real recordings", "",
+              "Right arm, SPEC §3 angles through `capture.angles_from_source` (30 Hz; smoothing "
+              "none or Savitzky-Golay on the skeleton); cell = max over the 4 joints of the "
+              "tau = 1 rollout's RMSE as % of that joint's range.", "",
+              *reproduction_table(), ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))

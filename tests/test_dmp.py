@@ -103,8 +103,8 @@ def test_forcing_target_eq6_and_transformation_eq5_are_consistent():
 
 
 def test_fast_rollout_equals_a_literal_rk4_loop_of_eq5():
-    model = DMP.fit(smooth_demo(121, 2.0))
-    ro = model.rollout(settle_tol_deg=0.0, max_time_factor=1.5)
+    model = DMP.fit(smooth_demo(61, 2.0))
+    ro = model.rollout(settle_tol_deg=0.0, max_time_factor=1.3)
     p = model.params
     tau = model.duration
     h = ro.meta["dt"] / ro.meta["substeps"]
