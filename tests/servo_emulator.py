@@ -250,8 +250,9 @@ class ServoEmulator:
                 pkt = self._take_packet(buf)
                 if pkt is None:
                     break
-                if self.wire_model and on_wire > time.monotonic():
-                    time.sleep(on_wire - time.monotonic())
+                wait = on_wire - time.monotonic()
+                if self.wire_model and wait > 0:
+                    time.sleep(wait)
                 self._handle(*pkt, arrived=now, on_wire=on_wire)
 
     def _take_packet(self, buf: bytearray) -> tuple[int, int, bytes, bool] | None:

@@ -54,18 +54,20 @@ def test_check_trajectory_reports_limits_and_speed():
 def test_bus_limit_at_57600_is_enforced_and_picked():
     # hand arithmetic: 9 servos, goal+speed SYNC_WRITE = 8 + 9*5 = 53 B = 9.201 ms at 57600;
     # one READ = 16 B = 2.778 ms + 0.5 ms return delay + 1 ms latency = 4.278 ms;
-    # 90 % of a frame must hold both: rate <= 0.9 / 13.479 ms = 66.77 Hz
+    # 80 % of a frame must hold both: rate <= 0.8 / 13.479 ms = 59.35 Hz
     cols = (*RIGHT, *arm_columns("left"), "torso")
     traj = AngleTrajectory(np.arange(201) / 100.0, cols, np.full((201, 9), 10.0))
     plan = plan_playback(traj, CFG, baud=57600)
-    assert plan.bus_limit_hz == pytest.approx(66.77, abs=0.01)
-    assert plan.rate_hz == pytest.approx(66.77, abs=0.01)
-    assert any("rate lowered from 100.0 to 66.8 Hz" in w for w in plan.warnings)
+    assert plan.bus_limit_hz == pytest.approx(59.35, abs=0.01)
+    assert plan.rate_hz == pytest.approx(59.35, abs=0.01)
+    assert any("rate lowered from 100.0 to 59.4 Hz" in w for w in plan.warnings)
     refused = plan_playback(traj, CFG, baud=57600, rate_hz=100)
-    assert refused.refused and "exceeds the bus limit of 66.8 Hz" in refused.problems[0].text
+    assert refused.refused and "exceeds the bus limit of 59.4 Hz" in refused.problems[0].text
     at50 = plan_playback(traj, CFG, baud=57600, rate_hz=50)
-    # 18 ms usable - 9.2 ms command = 8.8 ms -> 2 reads of 4.28 ms per frame
-    assert not at50.refused and at50.reads_per_frame == 2
+    # 16 ms usable - 9.2 ms command = 6.8 ms -> 1 read of 4.28 ms per frame
+    assert not at50.refused and at50.reads_per_frame == 1
+    at25 = plan_playback(traj, CFG, baud=57600, rate_hz=25)
+    assert at25.reads_per_frame == 5  # 32 ms - 9.2 ms = 22.8 ms -> 5 reads
     fast_bus = plan_playback(traj, CFG, baud=1_000_000, rate_hz=50)
     assert fast_bus.reads_per_frame == 9
 
@@ -175,11 +177,13 @@ def test_missed_reads_give_nan_then_a_fault_when_a_servo_stays_silent():
     gamma = res.feedback.column("right_gamma")
     assert np.flatnonzero(np.isnan(gamma)).tolist() == [1, 2] and res.timing.reads_failed == 2
     robot = sim_robot()
-    res = play_trajectory(robot, ramp(duration=0.2), CFG, realtime=False,
-                          progress=lambda i, *_: robot.fail_reads("right_beta", 99) if i == 2
+    res = play_trajectory(robot, ramp(duration=2.0), CFG, realtime=False,
+                          progress=lambda i, *_: robot.fail_reads("right_beta", 999) if i == 2
                           else None)
-    assert res.status == "fault" and "right_beta: servo id 2 missed 5 reads" in res.message
-    assert robot.estopped
+    # silent for 0.5 s (25 frames at 50 Hz, one read of each joint per frame): lost
+    assert res.status == "fault"
+    assert "right_beta: servo id 2 missed 25 reads in a row (0.50 s" in res.message
+    assert robot.estopped and len(res.command) == 3 + 25
 
 
 def _fault_midway(inject):
@@ -306,5 +310,5 @@ def test_dropped_replies_mid_replay_leave_gaps_not_a_fault(zeno_bus):
                           progress=lambda i, *_: emu.drop_replies.update({3: 2}) if i == 4
                           else None)
     assert res.ok
-    assert res.timing.reads_failed == 2
+    assert res.timing.reads_failed >= 2  # the two dropped ones (a loaded host may add some)
     assert np.isnan(res.feedback.column("right_gamma")).sum() >= 2

@@ -108,8 +108,13 @@ class Robot(ABC):
         """Send goal angles (clamped to the joint limits) and moving speeds in one frame."""
 
     @abstractmethod
-    def read_present(self, joints: Iterable[str] | None = None) -> dict[str, float]:
-        """Present joint angles; a joint whose read failed is left out (never a fake value)."""
+    def read_present(self, joints: Iterable[str] | None = None, *,
+                     deadline: float | None = None) -> dict[str, float]:
+        """Present joint angles; a joint whose read failed is left out (never a fake value).
+
+        `deadline` (monotonic seconds): a streaming read that must not overrun the frame;
+        the robot then makes a single attempt per joint and gives up by that time.
+        """
 
     @abstractmethod
     def emergency_stop(self) -> None:
@@ -136,6 +141,10 @@ class Robot(ABC):
     @property
     def baud(self) -> int:
         return self.config.bus.baud
+
+    def bus_free_at(self) -> float:
+        """Monotonic time at which the last frame will have left the wire (0 if unknown)."""
+        return 0.0
 
     def command_time_s(self, n_joints: int) -> float:
         """Wire time of one goal+speed SYNC_WRITE frame for `n_joints` servos."""

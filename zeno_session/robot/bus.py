@@ -123,6 +123,11 @@ class DynamixelBus:
         return (p.wire_time_s(p.STATUS_OVERHEAD + reply_params, self.baud)
                 + self.return_delay_us * 1e-6 + self.latency_ms * 1e-3 + 0.004)
 
+    @property
+    def busy_until(self) -> float:
+        """Monotonic time at which the bytes written so far will have left the wire."""
+        return self._busy_until
+
     def read_time_s(self, nbytes: int = 2) -> float:
         """Expected duration of one READ round trip (for budgeting, not a timeout)."""
         return p.read_roundtrip_s(self.baud, nbytes, self.return_delay_us, self.latency_ms)
@@ -191,12 +196,19 @@ class DynamixelBus:
                 raise self._fail(exc) from None
             parser.feed(data)
 
-    def _transaction(self, servo_id: int, packet: bytes, expect_params: int | None,
+    def _transaction(self, servo_id: int, packet: bytes, expect_params: int | None, *,
+                     retries: int | None = None, deadline: float | None = None,
                      ) -> p.StatusPacket:
-        """Send `packet` and return its status packet, retrying timeouts and corrupt replies."""
+        """Send `packet` and return its status packet, retrying timeouts and corrupt replies.
+
+        `retries` overrides the bus default; `deadline` (monotonic s) caps the whole call.
+        """
+        retries = self.retries if retries is None else retries
         with self._lock:
             last: p.BusError | None = None
-            for attempt in range(self.retries + 1):
+            for attempt in range(retries + 1):
+                if deadline is not None and time.monotonic() >= deadline:
+                    break
                 if self._ser is None:
                     raise p.PortLost(f"serial port {self.port} is not open")
                 self.stats.transactions += 1
@@ -208,9 +220,12 @@ class DynamixelBus:
                     raise self._fail(exc) from None
                 self._parser = p.StatusParser()
                 done = self._transmit(packet, pace=True)
-                deadline = done + self.reply_timeout_s(expect_params or 0)
+                until = done + self.reply_timeout_s(expect_params or 0)
+                if deadline is not None:
+                    until = min(until, max(deadline, done + p.wire_time_s(
+                        p.STATUS_OVERHEAD + (expect_params or 0), self.baud)))
                 try:
-                    pkt = self._receive(servo_id, expect_params, deadline)
+                    pkt = self._receive(servo_id, expect_params, until)
                 except p.BusTimeout as exc:
                     self.stats.timeouts += 1
                     last = exc
@@ -226,9 +241,10 @@ class DynamixelBus:
                     last = p.CorruptPacket(f"servo {servo_id} received a corrupt instruction")
                     continue
                 return pkt
-            assert last is not None
-            if self.retries:
-                raise type(last)(f"{last} (after {self.retries + 1} attempts)")
+            if last is None:
+                raise p.BusTimeout(f"servo {servo_id}: deadline passed before sending")
+            if retries:
+                raise type(last)(f"{last} (after {retries + 1} attempts)")
             raise last
 
     # -- instructions ---------------------------------------------------------------
@@ -236,11 +252,16 @@ class DynamixelBus:
         """PING one servo; its status packet (error bits included)."""
         return self._transaction(servo_id, p.ping_packet(servo_id), 0)
 
-    def read(self, servo_id: int, address: int, length: int) -> p.StatusPacket:
-        """READ_DATA; the status packet carries exactly `length` data bytes."""
+    def read(self, servo_id: int, address: int, length: int, *, retries: int | None = None,
+             deadline: float | None = None) -> p.StatusPacket:
+        """READ_DATA; the status packet carries exactly `length` data bytes.
+
+        With `deadline` (monotonic seconds) the call gives up by then, however many retries.
+        """
         if self.status_return_level == 0:
             raise p.BusError("status return level 0: servos do not answer READ")
-        pkt = self._transaction(servo_id, p.read_packet(servo_id, address, length), length)
+        pkt = self._transaction(servo_id, p.read_packet(servo_id, address, length), length,
+                                retries=retries, deadline=deadline)
         if len(pkt.params) != length:
             raise p.BusError(f"servo {servo_id} refused READ of {length} byte(s) at {address}: "
                              f"{', '.join(pkt.errors)}")

@@ -28,15 +28,18 @@ from zeno_session.robot.control_table import DPS_PER_SPEED_UNIT
 from zeno_session.robot.protocol import read_roundtrip_s, sync_write_size, wire_time_s
 from zeno_session.trajectory import AngleTrajectory, interp_nan_aware
 
-#: fraction of each frame the plan may fill with bus traffic (the rest absorbs jitter)
-BUS_SHARE = 0.9
+#: fraction of each frame the plan fills with bus traffic (the rest absorbs jitter)
+BUS_SHARE = 0.8
+#: reads may go on until this fraction of the frame (measured times, not the plan's)
+READ_UNTIL = 0.9
 DEFAULT_RATE_HZ = 50.0
 MAX_RATE_HZ = 500.0
 DEFAULT_START_SPEED_DPS = 30.0
 #: a joint counts as at the start pose within this many degrees
 START_TOLERANCE_DEG = 1.5
-#: a servo that misses this many reads in a row is treated as lost
+#: a servo that misses this many reads in a row, over at least MISSED_FOR_S, is lost
 MAX_MISSED_READS = 5
+MISSED_FOR_S = 0.5
 
 Progress = Callable[[int, int, dict[str, float], dict[str, float] | None], None]
 
@@ -471,6 +474,8 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
         _approach(robot, plan, config, clock, check_stop, start_speed_dps)
         stats.approach_s = time.monotonic() - t_a
         missed = dict.fromkeys(joints, 0)
+        last_ok = dict.fromkeys(joints, clock.now())
+        est_read = robot.read_time_s()
         rr = 0
         wd_timeout = watchdog_s if watchdog_s is not None else max(0.25, 10 * period)
         watchdog = Watchdog(wd_timeout, robot.emergency_stop).start()
@@ -495,20 +500,32 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
             stats.frames_sent += 1
             present: dict[str, float] | None = None
             if plan.reads_per_frame:
-                want = [joints[(rr + i) % len(joints)] for i in range(plan.reads_per_frame)]
-                rr = (rr + plan.reads_per_frame) % len(joints)
-                present = robot.read_present(want)
-                for j in want:
-                    if j in present:
+                present = {}
+                # read round-robin as the frame's bus budget allows (real time: measured)
+                frame_end = target + READ_UNTIL * period
+                for _ in range(plan.reads_per_frame):
+                    t_read = max(time.monotonic(), robot.bus_free_at())
+                    if not clock.virtual and t_read + est_read > frame_end:
+                        break
+                    j = joints[rr]
+                    rr = (rr + 1) % len(joints)
+                    got = robot.read_present([j], deadline=None if clock.virtual else frame_end)
+                    if not clock.virtual:
+                        est_read = 0.8 * est_read + 0.2 * (time.monotonic() - t_read)
+                    if j in got:
+                        present[j] = got[j]
                         missed[j] = 0
+                        last_ok[j] = clock.now()
                         stats.reads_ok += 1
-                        fb[k, joints.index(j)] = present[j]
-                    else:
-                        missed[j] += 1
-                        stats.reads_failed += 1
-                        if missed[j] >= MAX_MISSED_READS:
-                            raise RobotError(f"{j}: servo id {config.joints[j].id} missed "
-                                             f"{missed[j]} reads in a row")
+                        fb[k, joints.index(j)] = got[j]
+                        continue
+                    missed[j] += 1
+                    stats.reads_failed += 1
+                    silent = clock.now() - last_ok[j]
+                    if missed[j] >= MAX_MISSED_READS and silent >= MISSED_FOR_S:
+                        raise RobotError(f"{j}: servo id {config.joints[j].id} missed "
+                                         f"{missed[j]} reads in a row ({silent:.2f} s "
+                                         "without an answer)")
             if progress is not None:
                 progress(k, n, goals, present)
         stats.stream_wall_s = time.monotonic() - wall0

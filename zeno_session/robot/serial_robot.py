@@ -55,6 +55,9 @@ class SerialRobot(Robot):
     def read_time_s(self) -> float:
         return self.bus.read_time_s(2)
 
+    def bus_free_at(self) -> float:
+        return self.bus.busy_until
+
     # -- lifecycle ------------------------------------------------------------------
     def connect(self) -> None:
         """Open the port, ping every servo, read its EEPROM settings, warn on mismatches."""
@@ -157,13 +160,16 @@ class SerialRobot(Robot):
             data[j.id] = chunk
         self.bus.sync_write(REG["goal_position"].address, 4 if with_speed else 2, data)
 
-    def _read_positions_ticks(self, names: list[str], *, strict: bool) -> dict[str, int]:
+    def _read_positions_ticks(self, names: list[str], *, strict: bool,
+                              deadline: float | None = None) -> dict[str, int]:
         out: dict[str, int] = {}
         reg = REG["present_position"]
+        retries = 0 if deadline is not None else None
         for n in names:
             sid = self.config.joints[n].id
             try:
-                pkt = self.bus.read(sid, reg.address, reg.size)
+                pkt = self.bus.read(sid, reg.address, reg.size, retries=retries,
+                                    deadline=deadline)
             except (p.BusTimeout, p.CorruptPacket):
                 self.read_failures[n] = self.read_failures.get(n, 0) + 1
                 if strict:
@@ -173,9 +179,10 @@ class SerialRobot(Robot):
             out[n] = reg.decode(pkt.params, reg.address)
         return out
 
-    def read_present(self, joints: Iterable[str] | None = None) -> dict[str, float]:
+    def read_present(self, joints: Iterable[str] | None = None, *,
+                     deadline: float | None = None) -> dict[str, float]:
         names = self._joints(joints)
-        ticks = self._read_positions_ticks(names, strict=False)
+        ticks = self._read_positions_ticks(names, strict=False, deadline=deadline)
         return {n: self.config.joints[n].to_joint_deg(ticks_to_deg(t)) for n, t in ticks.items()}
 
     def emergency_stop(self) -> None:

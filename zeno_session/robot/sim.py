@@ -143,7 +143,8 @@ class SimulatedRobot(Robot):
                     s.speed_dps = speed_units_to_dps(units)
             self.writes += 1
 
-    def read_present(self, joints: Iterable[str] | None = None) -> dict[str, float]:
+    def read_present(self, joints: Iterable[str] | None = None, *,
+                     deadline: float | None = None) -> dict[str, float]:
         with self._lock:
             self._check_connected()
             names = self._joints(joints)
