@@ -341,13 +341,14 @@ def test_too_few_samples_and_bad_parameters():
     demo = smooth_demo()
     with pytest.raises(InputError, match="needs at least 5"):
         DMP.fit(AngleTrajectory(demo.time_s[:4], RIGHT, demo.values[:4]))
-    for kw in ({"n_basis": 0}, {"K": -1.0}, {"width": 0.0}, {"phase": "cubic"},
-               {"method": "magic"}):
+    for kw in ({"n_basis": 0}, {"n_basis": 2.5}, {"K": -1.0}, {"width": 0.0},
+               {"phase": "cubic"}, {"method": "magic"}, {"D": float("nan")}):
         with pytest.raises(ValueError):
             DMP.fit(demo, **kw)
     model = DMP.fit(demo)
     for kw in ({"tau": 0}, {"goal": {"left_alpha": 1}}, {"amplitude": {"nope": 2}},
-               {"max_time_factor": 0.5}, {"goal_change": (1.0,)}, {"dt": -1}):
+               {"max_time_factor": 0.5}, {"goal_change": (1.0,)}, {"dt": -1},
+               {"goal_change": (100.0, {"right_beta": 1.0})}, {"amplitude": "big"}):
         with pytest.raises(ValueError):
             model.rollout(**kw)
 

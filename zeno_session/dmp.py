@@ -373,10 +373,12 @@ class DMP:
             traj, AngleTrajectory) else "demonstration"
         if alpha is None:
             alpha = DEFAULT_ALPHA if phase == "linear" else DEFAULT_ALPHA_EXPONENTIAL
+        _check_params(n_basis, alpha, K, 1.0 if D is None else D, phase,
+                      1.0 if width is None else width)
         if D is None:
-            D = 2.0 * math.sqrt(K) if isinstance(K, (int, float)) and K > 0 else float("nan")
+            D = 2.0 * math.sqrt(K)
         if width is None:
-            width = default_width(int(n_basis)) if isinstance(n_basis, int) else float("nan")
+            width = default_width(int(n_basis))
         _check_params(n_basis, alpha, K, D, phase, width)
         if method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
@@ -429,11 +431,11 @@ class DMP:
             raise ValueError(f"dt must be a positive number of seconds, not {dt}")
         x0 = self._per_joint(start, self.demo_values[0], "start")
         g0 = self._per_joint(goal, self.demo_values[-1], "goal")
-        amp = self._per_joint(amplitude if isinstance(amplitude, Mapping) else None,
-                              np.full(len(self.columns), 1.0), "amplitude")
-        if not isinstance(amplitude, Mapping):
-            if not math.isfinite(float(amplitude)):
-                raise ValueError(f"amplitude must be a finite number, not {amplitude}")
+        if isinstance(amplitude, Mapping):
+            amp = self._per_joint(amplitude, np.ones(len(self.columns)), "amplitude")
+        else:
+            if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude)):
+                raise ValueError(f"amplitude must be a finite number or a dict, not {amplitude!r}")
             amp = np.full(len(self.columns), float(amplitude))
         t_change, g1 = math.inf, g0
         if goal_change is not None:
@@ -448,6 +450,9 @@ class DMP:
 
         t_end = phase_end(tau_s, alpha, kind)
         cap = max_time_factor * tau_s
+        if math.isfinite(t_change) and t_change >= cap:
+            raise ValueError(f"goal change at {t_change:g} s is after the end of the run "
+                             f"({cap:g} s = max_time_factor x tau x duration)")
         n_out = math.floor(cap / dt + 1e-9) + 1
         m = _substeps(dt, tau_s, K, p["n_basis"], alpha)
         h = dt / m
