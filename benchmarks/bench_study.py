@@ -92,8 +92,8 @@ def make_sessions(root: Path, n: int, seed: int = 11) -> int:
     return rows_written
 
 
-def run_child(cmd: list[str]) -> tuple[float, float, str]:
-    """Run cmd in a child; wall seconds, peak RSS in MB of that child, stdout."""
+def run_child(cmd: list[str]) -> tuple[float, float, float, str]:
+    """Run cmd in a child; wall seconds, CPU seconds, peak RSS in MB of that child, stdout."""
     t0 = time.perf_counter()
     pid = os.fork()
     if pid == 0:  # child: exec with stdout to a pipe file
@@ -105,7 +105,7 @@ def run_child(cmd: list[str]) -> tuple[float, float, str]:
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"benchmark child failed: {' '.join(cmd)}")
     with open(os.environ["BENCH_OUT"]) as fh:
-        return wall, usage.ru_maxrss / 1024.0, fh.read()
+        return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0, fh.read()
 
 
 def main() -> int:
@@ -113,6 +113,7 @@ def main() -> int:
     ap.add_argument("--sessions", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench_study_") as tmp:
         tmpdir = Path(tmp)
         root = tmpdir / "sessions"
@@ -136,13 +137,13 @@ def main() -> int:
         table = []
         outputs: dict[str, str] = {}
         for name, cmd in variants.items():
-            best, peak = float("inf"), 0.0
+            best, cpu, peak = float("inf"), float("inf"), 0.0
             for _ in range(args.repeat):
-                wall, rss, out = run_child(cmd)
-                best, peak = min(best, wall), max(peak, rss)
+                wall, used, rss, out = run_child(cmd)
+                best, cpu, peak = min(best, wall), min(cpu, used), max(peak, rss)
                 outputs[name] = out
-            table.append((name, best, peak))
-            print(f"{name}: {best:.2f} s, {peak:.0f} MB", flush=True)
+            table.append((name, best, cpu, peak))
+            print(f"{name}: {best:.2f} s wall, {cpu:.2f} s CPU, {peak:.0f} MB", flush=True)
         ours = json.loads(outputs["study → XLSX + CSV + --json"])
         peer = json.loads(outputs["peer: pandas + numpy + scipy (tests only)"])["tests"]
         worst = 0.0
@@ -154,23 +155,25 @@ def main() -> int:
         assert len(ours["tests"]) == len(peer)
         xlsx_mb = (tmpdir / "r.xlsx").stat().st_size / 1e6
     lines = [
-        "# bench_study: 1,000 session folders × 24 trials",
+        f"# bench_study: {args.sessions:,} session folders × 24 trials",
         "",
         f"{args.sessions} session folders, {rows} scores.csv rows ({args.sessions * 24} used "
         f"takes × 5 scores = {args.sessions * 120} DTW values; ~10 % superseded retakes), "
         f"generated in {gen_s:.1f} s. {len(ours['tests'])} tests, {len(ours['removed'])} values "
         f"removed by the IQR rule; workbook {xlsx_mb:.1f} MB. Best of {args.repeat} runs, each a "
         f"fresh process (start-up and imports included); peak RSS of the child. "
-        f"{os.cpu_count()} CPU(s), Python {sys.version.split()[0]}.",
+        f"{os.cpu_count()} CPU(s), load average at the start {load:.1f} (other work on the "
+        f"machine inflates wall time; CPU time is what the run itself used), Python "
+        f"{sys.version.split()[0]}.",
         "",
-        "| run | wall (s) | peak RSS (MB) | target |",
-        "|---|---:|---:|---|",
+        "| run | wall (s) | CPU (s) | peak RSS (MB) | target |",
+        "|---|---:|---:|---:|---|",
     ]
-    for name, wall, rss in table:
+    for name, wall, cpu, rss in table:
         target = "—" if name.startswith("peer") else ("≤ 10 s, ≤ 500 MB: "
                                                       + ("met" if wall <= 10 and rss <= 500
                                                          else "MISSED"))
-        lines.append(f"| {name} | {wall:.2f} | {rss:.0f} | {target} |")
+        lines.append(f"| {name} | {wall:.2f} | {cpu:.2f} | {rss:.0f} | {target} |")
     lines += ["", f"Agreement with the peer: same n and n_0 in every test; largest relative "
               f"difference of t = {worst:.1e} (the peer does no reporting, workbook or "
               "plots)."]
