@@ -113,17 +113,50 @@ def _text(path: Path, raw: bytes, what: str) -> str:
         raise InputError(path, f"not text (not UTF-8), not a {what}") from None
 
 
-def _numbers(path: Path, text: str, delimiter: str | None, what: str) -> np.ndarray:
-    """Parse a table of numbers with numpy's C parser; ragged or non-numeric rows → InputError."""
+def _ascii(path: Path, raw: bytes, what: str) -> bytes:
+    """Refuse binary or non-UTF-8 content (judged on the first 64 KiB); strip a UTF-8 BOM."""
+    head = raw[:65536]
+    if b"\x00" in head:
+        raise InputError(path, f"binary data, not a {what}")
     try:
-        data = np.loadtxt(io.StringIO(text), delimiter=delimiter, dtype=float, ndmin=2)
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 4 or len(raw) <= len(head):
+            raise InputError(path, f"not text (not UTF-8), not a {what}") from None
+    return raw[3:] if raw.startswith(b"\xef\xbb\xbf") else raw
+
+
+def _numbers(path: Path, data: bytes, delimiter: str | None, what: str, *,
+             trailing_comma: bool = False) -> np.ndarray:
+    """Parse a table of numbers; ragged or non-numeric rows → InputError naming the line.
+
+    pandas' C parser does the work (about twice numpy's speed); anything it finds odd (a
+    short row shows up as NaN) is re-parsed by numpy's stricter loadtxt for the message.
+    """
+    import pandas as pd  # deferred: slow to import, fast to parse
+
+    try:
+        fast = pd.read_csv(io.BytesIO(data), sep=delimiter or r"\s+", header=None, dtype=float,
+                           engine="c", skip_blank_lines=True).to_numpy()
+        if trailing_comma and fast.shape[1] > 1 and np.isnan(fast[:, -1]).all():
+            fast = fast[:, :-1]
+        if fast.size and np.isfinite(fast).all():
+            return fast
+    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        pass
+    if trailing_comma:
+        data = data.replace(b",\r\n", b"\n").replace(b",\n", b"\n").rstrip()
+        data = data[:-1] if data.endswith(b",") else data
+    try:
+        table = np.loadtxt(io.StringIO(data.decode("utf-8", "replace")), delimiter=delimiter,
+                           dtype=float, ndmin=2)
     except ValueError as exc:
         raise InputError(path, f"not a {what}: {_parse_error(str(exc))}") from None
-    if data.size == 0:
+    if table.size == 0:
         raise InputError(path, f"no data rows, not a {what}")
-    if not np.all(np.isfinite(data)):
+    if not np.all(np.isfinite(table)):
         raise InputError(path, f"non-finite numbers in a {what}")
-    return data
+    return table
 
 
 def _parse_error(msg: str) -> str:
@@ -219,10 +252,9 @@ def read_kinect2(path: str | os.PathLike[str]) -> Skeleton:
     """Labanotation KinectReader CSV (Kinect v2, 25 joints, 100 ns timestamps, tracking states)."""
     path = Path(path)
     what = "Kinect v2 (Labanotation) CSV"
-    text = _text(path, _read_bytes(path), what)
-    # every line ends with a trailing comma (an empty 102nd field); drop it before parsing
-    text = re.sub(r",[ \t]*(\r?\n|$)", r"\1", text)
-    data = _numbers(path, text, ",", what)
+    raw = _ascii(path, _read_bytes(path), what)
+    # every line ends with a trailing comma: an empty 102nd field, dropped by _numbers
+    data = _numbers(path, raw, ",", what, trailing_comma=True)
     if data.shape[1] != 1 + 4 * 25:
         raise InputError(path, f"{data.shape[1]} fields per line, a {what} has 101")
     ticks = data[:, 0]
@@ -243,7 +275,7 @@ def read_msrc12(path: str | os.PathLike[str]) -> Skeleton:
     """MSRC-12 Kinect v1 sequence (space-separated, µs timestamp, 20 joints × x y z w)."""
     path = Path(path)
     what = "MSRC-12 Kinect v1 file"
-    data = _numbers(path, _text(path, _read_bytes(path), what), None, what)
+    data = _numbers(path, _ascii(path, _read_bytes(path), what), None, what)
     if data.shape[1] != 1 + 4 * 20:
         raise InputError(path, f"{data.shape[1]} numbers per row, a {what} has 81")
     us = data[:, 0]
@@ -263,7 +295,7 @@ def read_msr3d(path: str | os.PathLike[str], rate_hz: float = MSR3D_RATE_HZ) -> 
     """MSR Action3D ``skeleton3D.txt`` (20 lines of ``x y z c`` per frame, no timestamps)."""
     path = Path(path)
     what = "MSR Action3D skeleton3D file"
-    data = _numbers(path, _text(path, _read_bytes(path), what), None, what)
+    data = _numbers(path, _ascii(path, _read_bytes(path), what), None, what)
     if data.shape[1] != 4:
         raise InputError(path, f"{data.shape[1]} numbers per line, a {what} has 4")
     if data.shape[0] % 20:
@@ -286,7 +318,7 @@ def read_utkinect(path: str | os.PathLike[str], clock_hz: float = UTKINECT_CLOCK
     """UTKinect ``joints_*.txt`` (frame number + 20 joints × xyz); repeated frames averaged."""
     path = Path(path)
     what = "UTKinect joints file"
-    data = _numbers(path, _text(path, _read_bytes(path), what), None, what)
+    data = _numbers(path, _ascii(path, _read_bytes(path), what), None, what)
     if data.shape[1] != 1 + 3 * 20:
         raise InputError(path, f"{data.shape[1]} numbers per row, a {what} has 61")
     frames = data[:, 0]
@@ -306,43 +338,69 @@ def read_utkinect(path: str | os.PathLike[str], clock_hz: float = UTKINECT_CLOCK
                     "duplicate_rows_averaged": int((counts - 1).sum())})
 
 
+def _check_field_counts(path: Path, raw: bytes, n_fields: int) -> None:
+    """Every non-blank line of a CSV must have `n_fields` fields (a cut line has fewer)."""
+    arr = np.frombuffer(raw, dtype=np.uint8)
+    ends = np.flatnonzero(arr == 10)
+    if ends.size == 0 or ends[-1] != arr.size - 1:
+        ends = np.append(ends, arr.size)
+    commas = np.concatenate([[0], np.cumsum(arr == 44)])
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    per_line = commas[ends] - commas[starts]
+    nonspace = np.concatenate([[0], np.cumsum(arr > 32)])
+    blank = nonspace[ends] - nonspace[starts] == 0
+    bad = ~blank & (per_line != n_fields - 1)
+    if bad.any():
+        n = int(np.argmax(bad))
+        raise InputError(path, f"line {n + 1}: {per_line[n] + 1} fields, expected {n_fields} "
+                               "(truncated?)")
+
+
+def _generic_slow(path: Path, text: str) -> tuple[np.ndarray, Any]:
+    """Cell-by-cell check of a generic CSV that the fast parser refused: raises InputError."""
+    import pandas as pd
+
+    df = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False,
+                     skip_blank_lines=True, skipinitialspace=True, engine="c")
+    raw = df.to_numpy(dtype=object)
+    for col in (0, 2, 3, 4, 5):
+        cells = pd.Series(raw[:, col]).str.strip()
+        vals = pd.to_numeric(cells, errors="coerce").to_numpy(dtype=float)
+        bad = np.isnan(vals) & ~cells.str.lower().isin(("", "nan")).to_numpy()
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InputError(path, f"line {i + 2}, column {GENERIC_HEADER[col]}: not a number: "
+                                   f"{str(raw[i, col])[:30]!r}")
+    raise InputError(path, "not a generic skeleton CSV (unparsable)")
+
+
 def read_generic(path: str | os.PathLike[str]) -> Skeleton:
     """The generic skeleton CSV of SPEC §2 (``time_s,joint,x,y,z,confidence``, long format)."""
     import pandas as pd  # deferred: pandas' C parser keeps this fast, but it is slow to import
 
     path = Path(path)
     what = "generic skeleton CSV"
-    text = _text(path, _read_bytes(path), what)
+    raw = _read_bytes(path)
+    text = _text(path, raw, what)
     header = tuple(c.strip() for c in _first_data_line(text).split(","))
     if header != GENERIC_HEADER:
         raise InputError(path, f"header must be {','.join(GENERIC_HEADER)}; found "
                                f"{','.join(header)[:80]!r}")
-    try:
-        df = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False,
+    _check_field_counts(path, raw, 6)
+    try:  # fast path: pandas' C parser straight to floats
+        df = pd.read_csv(io.StringIO(text), dtype={c: float for c in GENERIC_HEADER if c != "joint"}
+                         | {"joint": str}, na_values=["", "nan", "NaN"], keep_default_na=False,
                          skip_blank_lines=True, skipinitialspace=True, engine="c")
-    except (ValueError, pd.errors.ParserError) as exc:
-        msg = str(exc).strip().splitlines()[-1][:120]
-        raise InputError(path, f"not a {what} ({msg}; truncated?)") from None
-    if len(df) == 0:
+        df.columns = [c.strip() for c in df.columns]
+        numeric = df[["time_s", "x", "y", "z", "confidence"]].to_numpy(dtype=float)
+        names = df["joint"].fillna("").str.strip()
+    except (ValueError, TypeError, pd.errors.ParserError):
+        numeric, names = _generic_slow(path, text)  # finds the bad cell and raises
+    if len(numeric) == 0:
         raise InputError(path, "no data rows")
-    df.columns = [c.strip() for c in df.columns]
-    for n, line in enumerate(text.splitlines(), start=1):
-        if line.strip() and line.count(",") != 5:
-            raise InputError(path, f"line {n}: {line.count(',') + 1} fields, expected 6 "
-                                   "(truncated?)")
-    raw = df.to_numpy(dtype=object)
-    numeric = np.empty((len(df), 5))
-    for k, col in enumerate((0, 2, 3, 4, 5)):
-        cells = pd.Series(raw[:, col]).str.strip()
-        vals = pd.to_numeric(cells, errors="coerce").to_numpy(dtype=float)
-        bad = np.isnan(vals) & ~cells.str.lower().isin(("", "nan")).to_numpy()
-        if col == 0:
-            bad |= np.isnan(vals)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise InputError(path, f"line {i + 2}, column {GENERIC_HEADER[col]}: not a number: "
-                                   f"{str(raw[i, col])[:30]!r}")
-        numeric[:, k] = vals
+    if np.isnan(numeric[:, 0]).any():
+        i = int(np.argmax(np.isnan(numeric[:, 0])))
+        raise InputError(path, f"line {i + 2}: empty time_s")
     if np.isinf(numeric).any():
         i = int(np.argmax(np.isinf(numeric).any(axis=1)))
         raise InputError(path, f"line {i + 2}: infinite value")
@@ -355,19 +413,15 @@ def read_generic(path: str | os.PathLike[str]) -> Skeleton:
     if out.any():
         i = int(np.argmax(out))
         raise InputError(path, f"line {i + 2}: confidence {c[i]} is outside [0, 1]")
-    names = pd.Series(raw[:, 1]).str.strip()
-    good = names.str.fullmatch(_JOINT_NAME.pattern).to_numpy(dtype=bool)
-    if not good.all():
-        i = int(np.argmin(good))
-        raise InputError(path, f"line {i + 2}: bad joint name {names[i][:30]!r} "
-                               "(lower snake case)")
-    times, fi = np.unique(t_rows, return_inverse=True)
-    joint_names, first = np.unique(names.to_numpy(dtype=str), return_index=True)
-    order = np.argsort(first)                           # joints in order of first appearance
-    joints = tuple(str(j) for j in joint_names[order])
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    ji = rank[np.searchsorted(joint_names, names.to_numpy(dtype=str))]
+    ji, uniques = pd.factorize(names)          # joints in order of first appearance
+    joints = tuple(str(j) for j in uniques)
+    for j in joints:
+        if not _JOINT_NAME.match(j):
+            i = int(np.argmax(names.to_numpy() == j))
+            raise InputError(path, f"line {i + 2}: bad joint name {j[:30]!r} (lower snake case)")
+    new_frame = np.concatenate([[True], np.diff(t_rows) > 0])
+    fi = np.cumsum(new_frame) - 1
+    times = t_rows[new_frame]
     key = fi * len(joints) + ji
     if np.unique(key).size != key.size:
         i = int(np.argmax(np.bincount(key)[key] > 1))
