@@ -490,8 +490,7 @@ class DMP:
                 settled_i = int(first + hits[0])
                 break
             i0, i1 = i1, min(n_out - 1, i1 + chunk)
-        x = np.concatenate(xs)
-        out = x
+        out = np.concatenate(xs)
         last = settled_i if settled_i is not None else n_out - 1
         times = np.arange(last + 1) * dt
         settled_s = None if settled_i is None else float(times[settled_i])
