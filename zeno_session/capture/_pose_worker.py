@@ -258,8 +258,9 @@ def run(job: dict[str, Any], out: int, control: Control) -> None:
 
     timings: dict[str, float] = {}
     t = time.perf_counter()
-    cap, fps, count = _open(job)
-    stream = prefetch(frames(cap, job["live"], fps))  # decoding starts while MediaPipe loads
+    # a file is opened first (a bad file fails fast); a camera only once the model is ready,
+    # so no frames go stale in its buffer during start-up
+    cap, fps, count = (None, None, None) if job["live"] else _open(job)
     try:
         import cv2
         import mediapipe as mp
@@ -269,17 +270,23 @@ def run(job: dict[str, Any], out: int, control: Control) -> None:
         lm = _landmarker(job)
         timings["create_s"] = time.perf_counter() - t
         try:
+            if cap is None:
+                cap, fps, count = _open(job)
             size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
             send(out, ("start", {"fps": fps, "frame_count": count, "frame_size": size,
                                  "mediapipe_version": mp.__version__, "timings": dict(timings)}))
+            stream = prefetch(frames(cap, job["live"], fps))
             t = time.perf_counter()
-            n = _loop(lm, mp, stream, out, control, job["max_frames"], timings)
+            try:
+                n = _loop(lm, mp, stream, out, control, job["max_frames"], timings)
+            finally:
+                stream.close()  # joins the decoding thread before the capture is released
             timings["loop_s"] = time.perf_counter() - t
         finally:
             lm.close()
     finally:
-        stream.close()  # joins the decoding thread before the capture is released
-        cap.release()
+        if cap is not None:
+            cap.release()
     if control.cancel.is_set():
         send(out, ("cancelled", {}))
         return

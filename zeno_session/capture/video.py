@@ -279,7 +279,6 @@ class _Worker:
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parents[2])  # the folder holding zeno_session/
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-        env.setdefault("GLOG_minloglevel", "1")
         try:
             with open(log, "ab") as logf:
                 logf.write(f"\n=== {time.strftime('%Y-%m-%dT%H:%M:%S')} pose worker: "
@@ -289,14 +288,20 @@ class _Worker:
                     [sys.executable, "-m", "zeno_session.capture._pose_worker", str(w)],
                     stdin=subprocess.PIPE, stdout=logf, stderr=logf, pass_fds=(w,), env=env,
                     close_fds=True, start_new_session=True)
+        except BaseException:
+            os.close(r)
+            raise
         finally:
             os.close(w)
         self._r = r
         assert self.proc.stdin is not None
         self._stdin = self.proc.stdin
-        payload = self._frame(job)
-        self._stdin.write(payload)
-        self._stdin.flush()
+        try:
+            self._stdin.write(self._frame(job))
+            self._stdin.flush()
+        except OSError:
+            self.close()
+            raise RuntimeError(f"pose worker did not start; see {log}") from None
 
     def _frame(self, obj: Any) -> bytes:
         import pickle
