@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from zeno_session import dmp as D
 from zeno_session.dmp import DMP
@@ -505,3 +507,26 @@ def test_real_msr_single_strokes_reproduce_with_n25(shared_data: Path, name: str
     best = DMP.fit(AngleTrajectory(t, RIGHT, savgol_filter(A, 5, 3, axis=0)),
                    method="trajectory")
     assert np.all(_pct_of_range(best) <= 3.0), _pct_of_range(best)
+
+
+# -- properties over random models -----------------------------------------------------------------
+@settings(max_examples=12, deadline=None)
+@given(st.integers(3, 40), st.floats(10.0, 400.0), st.floats(0.5, 2.0),
+       st.sampled_from(["linear", "exponential"]), st.floats(0.3, 3.0), st.floats(-2.0, 2.0),
+       st.integers(0, 2**31 - 1))
+def test_time_scaling_and_amplitude_hold_for_any_model(n_basis, K, zeta, kind, tau, amp, seed):
+    rng = np.random.default_rng(seed)
+    t = np.arange(80) / 40.0
+    vals = np.cumsum(rng.normal(size=(80, 2)), axis=0)
+    model = DMP.fit(AngleTrajectory(t, ("a", "b"), vals), n_basis=n_basis, K=K,
+                    D=2 * zeta * math.sqrt(K), phase=kind)
+    r1, rk = model.rollout(), model.rollout(tau=tau)
+    assert len(r1.trajectory) == len(rk.trajectory)
+    assert np.allclose(rk.trajectory.time_s, tau * r1.trajectory.time_s, rtol=1e-12, atol=1e-12)
+    scale = 1 + np.max(np.abs(r1.trajectory.values))
+    assert np.max(np.abs(rk.trajectory.values - r1.trajectory.values)) < 1e-9 * scale
+    kw = {"settle_tol_deg": 0.0, "max_time_factor": 1.5}
+    x0 = model.rollout(amplitude=0.0, **kw).trajectory.values
+    x1 = model.rollout(**kw).trajectory.values
+    xa = model.rollout(amplitude=amp, **kw).trajectory.values
+    assert np.allclose(xa - x0, amp * (x1 - x0), atol=1e-9 * scale * (1 + abs(amp)))
