@@ -1,0 +1,185 @@
+"""`zeno-session run` and `export` (SPEC §10): the whole chain headless on every recording
+kind in ../shared/data, adaptation between trials, one-line errors, nothing lost."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from zeno_session.cli.main import main
+from zeno_session.session import Session
+from zeno_session.session.export import SCORE_COLUMNS
+
+
+def _rows(folder: Path) -> list[dict[str, str]]:
+    with open(folder / "scores.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _complete(folder: Path, n_trials: int) -> None:
+    """A complete session folder: session.json, every step of every trial, csv, xlsx."""
+    assert json.loads((folder / "session.json").read_text())["subject_code"]
+    s = Session.open(folder)
+    assert len(s.trials) == n_trials
+    for t in s.trials:
+        assert t.next_step() is None, t.folder
+    assert len(_rows(folder)) == n_trials
+    assert (folder / "session.xlsx").is_file()
+
+
+@pytest.mark.parametrize(("trainer", "subject"), [
+    ("labanotation-kinect-v2/Ges01_wavehand.csv", "msr-action3d/a01_s02_e01_skeleton3D.txt"),
+    ("msr-action3d/a01_s01_e01_skeleton3D.txt", "utkinect-action3d/joints_s01_e01.txt"),
+    ("msrc-12/P1_1_1_p06.csv", "msrc-12/P1_1_1_p19.csv"),
+])
+def test_run_on_kinect_recordings(shared_data, tmp_path, capsys, trainer, subject):
+    out = tmp_path / "session"
+    rc = main(["run", "--trainer", str(shared_data / trainer), "--subject",
+               str(shared_data / subject), "--fast", "--out", str(out), "--subject-id", "P-07",
+               "--weight-lb", "5", "--body-weight-lb", "140", "--gesture", "wave"])
+    assert rc == 0
+    _complete(out, 1)
+    row = _rows(out)[0]
+    assert (row["subject"], row["Type of Motion"], row["Weight Lifted"], row["Human Weight"]) \
+        == ("P-07", "wave", "5.0", "140.0")
+    assert float(row["Weighted"]) > 0 and float(row["Speed"]) >= 1.0
+    text = capsys.readouterr().out
+    assert "trial 1:" in text and "weighted" in text
+
+
+def test_run_with_adaptation_between_trials(shared_data, tmp_path, capsys):
+    msr = shared_data / "msr-action3d"
+    subjects = [msr / f"a01_s0{k}_e01_skeleton3D.txt" for k in (1, 2, 3)]
+    out = tmp_path / "s"
+    args = ["run", "--trainer", str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv"),
+            "--fast", "--adapt", "--out", str(out)]
+    for p in subjects:
+        args += ["--subject", str(p)]
+    assert main(args) == 0
+    _complete(out, 3)
+    s = Session.open(out)
+    decisions = [e for e in s.events() if e["action"] == "decision"]
+    assert len(decisions) == 2 and all(d["note"].startswith("auto (--adapt)") for d in decisions)
+    t1, t2, t3 = s.trials
+    # trial 2 starts from what trial 1's proposal said (accepted), then rollout safety applies
+    p1 = t1.proposals()[0]
+    assert t2.planned_params == p1.params
+    assert t2.used_take("robot").manifest["requested_params"] == p1.params.to_dict()
+    assert t2.used_take("trainer").manifest["kind"] == "reused"
+    # scores.csv's Speed is the tau each trial really ran with
+    speeds = [float(r["Speed"]) for r in _rows(out)]
+    ran = [t.used_take("robot").manifest["params"]["tau"] for t in (t1, t2, t3)]
+    assert speeds == pytest.approx(ran, rel=1e-5)
+
+
+def test_run_with_a_library_gesture(tmp_path, assets, shared_data):
+    if not (assets / "gestures" / "wave").is_dir():
+        pytest.skip("no bundled gestures")
+    out = tmp_path / "s"
+    rc = main(["run", "--gesture-name", "wave", "--subject",
+               str(shared_data / "msr-action3d/a01_s05_e01_skeleton3D.txt"), "--fast",
+               "--out", str(out)])
+    assert rc == 0
+    _complete(out, 1)
+    row = _rows(out)[0]
+    assert (row["library_gesture"], row["library_version"], row["gesture"]) == ("wave", "1",
+                                                                               "wave")
+
+
+@pytest.mark.slow
+def test_run_on_video(shared_data, tmp_path, assets):
+    """Video through MediaPipe: the trainer is the bundled wave, the subject a KARD video."""
+    out = tmp_path / "s"
+    rc = main(["run", "--gesture-name", "wave", "--subject",
+               str(shared_data / "kard-rgb-video/a02_s05_e02.mp4"), "--fast", "--out", str(out)])
+    assert rc == 0
+    _complete(out, 1)
+    man = json.loads((out / "trial_001/subject/take_01/take.json").read_text())
+    assert man["format"] == "video" or man["source_name"].endswith(".mp4")
+    assert man["frames"] > 40
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "zeno_session", *args], capture_output=True,
+                          text=True)
+
+
+def test_errors_are_one_line_and_make_no_folder(tmp_path, shared_data):
+    trainer = str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv")
+    out = tmp_path / "s"
+    cases = [
+        (["--trainer", trainer, "--subject", str(tmp_path / "missing.csv")], "no such file"),
+        (["--trainer", trainer, "--subject", trainer, "--subject-id", "Anna"], "no digit"),
+        (["--trainer", trainer, "--subject", trainer, "--subject-id", "../S1"], "'..'"),
+        (["--gesture-name", "nosuchgesture", "--subject", trainer], "not in the gesture"),
+    ]
+    for extra, what in cases:
+        r = _cli("run", *extra, "--fast", "--out", str(out))
+        assert r.returncode == 2, r.stderr
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: ") and what in lines[0]
+        assert "Traceback" not in r.stderr
+        assert not out.exists()
+    garbage = tmp_path / "garbage.bin"
+    garbage.write_bytes(b"\x00\x01\x02 not a recording")
+    r = _cli("run", "--trainer", trainer, "--subject", str(garbage), "--fast", "--out", str(out))
+    assert r.returncode == 2 and str(garbage) in r.stderr and not out.exists()
+
+
+def test_out_folder_is_never_written_over(tmp_path, shared_data):
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    r = _cli("run", "--trainer", str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv"),
+             "--subject", str(shared_data / "msr-action3d/a01_s01_e01_skeleton3D.txt"),
+             "--fast", "--out", str(out))
+    assert r.returncode == 2 and "not an empty folder" in r.stderr
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+
+
+def test_a_late_failure_keeps_the_completed_trials(tmp_path, shared_data, capsys):
+    one_frame = tmp_path / "one_frame.csv"
+    one_frame.write_text("time_s,joint,x,y,z,confidence\n0.0,left_shoulder,0,0,0,1\n")
+    out = tmp_path / "s"
+    rc = main(["run", "--trainer", str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv"),
+               "--subject", str(shared_data / "msr-action3d/a01_s01_e01_skeleton3D.txt"),
+               "--subject", str(one_frame), "--fast", "--out", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(one_frame) in err[0] and "kept in" in err[0]
+    rows = _rows(out)
+    assert len(rows) == 1 and rows[0]["trial"] == "1"
+    s = Session.open(out)
+    assert s.trials[1].next_step() == "subject"  # trial 2 stopped where the bad file was
+    assert any(e["action"] == "headless_run_failed" for e in s.events())
+
+
+def test_export_rebuilds_the_workbook(tmp_path, shared_data):
+    from openpyxl import load_workbook
+
+    out = tmp_path / "s"
+    come = str(shared_data / "labanotation-kinect-v2/Ges04_comehere.csv")
+    assert main(["run", "--trainer", come, "--hand", "left", "--subject", come, "--fast",
+                 "--out", str(out), "--quiet"]) == 0
+    (out / "session.xlsx").unlink()
+    (out / "scores.csv").unlink()
+    r = _cli("export", str(out), "-o", str(tmp_path / "x.xlsx"), "--scores-csv")
+    assert r.returncode == 0, r.stderr
+    wb = load_workbook(tmp_path / "x.xlsx", read_only=True)
+    header = next(wb["Trials"].iter_rows(values_only=True))
+    assert header[:len(SCORE_COLUMNS)] == SCORE_COLUMNS
+    row = dict(zip(header, list(wb["Trials"].iter_rows(values_only=True))[1], strict=True))
+    assert row["hand"] == "left"
+    assert float(_rows(out)[0]["Weighted"]) == pytest.approx(row["Weighted"], rel=1e-5)
+    for bad, what in ((tmp_path / "nope", "no such session folder"),
+                      (tmp_path, "not a session folder")):
+        r = _cli("export", str(bad), "-o", str(tmp_path / "y.xlsx"))
+        assert r.returncode == 2 and what in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = _cli("export", str(out), "-o", str(tmp_path / "y.csv"))
+    assert r.returncode == 2 and "must end in .xlsx" in r.stderr
+    assert not (tmp_path / "y.xlsx").exists() and not (tmp_path / "y.csv").exists()
