@@ -10,6 +10,7 @@ refused with a message and the rest of the study goes on.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Iterable, Sequence
@@ -21,8 +22,9 @@ from zeno_session.study.stats import Fences, TooFewValues, holm, iqr_fences, wel
 _HAND_ORDER = {"right": 0, "left": 1}
 
 
+@functools.lru_cache(maxsize=65536)
 def subject_key(subject: str) -> tuple[object, ...]:
-    """Natural sort key: `S2` before `S10`."""
+    """Natural sort key: `S2` before `S10` (cached: a study sorts the same codes often)."""
     return tuple(int(p) if p.isdigit() else p.lower() for p in re.split(r"(\d+)", subject))
 
 
@@ -284,7 +286,8 @@ def clean_table(table: JointTable, refused: list[Refusal], k: float = 1.5) -> li
                                    f"not cleaned and not tested: {exc}"))
             continue
         table.fences[load] = fences
-        gone = {s for s, v in col.items() if fences.rejects(v)}
+        low, high = fences.low, fences.high  # same rule as Fences.rejects, hoisted
+        gone = {s for s, v in col.items() if v < low or v > high}
         table.removed[load] = gone
         for s in sorted(gone, key=subject_key):
             removed.append(Removed(table.gesture, table.hand, table.joint, load, s, col[s],

@@ -203,6 +203,16 @@ class _CellError(ValueError):
 
 def _number(value: object) -> float | None:
     """A cell as a float; None for an empty cell; _CellError when it is not a number."""
+    if type(value) is str:  # the common case (CSV): one float() call
+        try:
+            x = float(value)
+        except ValueError:
+            if not value.strip():
+                return None
+            raise _CellError(f"not a number: {value.strip()!r}") from None
+        if x - x != 0.0:  # inf or nan
+            raise _CellError(f"not a finite number: {value!r}")
+        return x
     if value is None:
         return None
     if isinstance(value, bool):
@@ -286,7 +296,7 @@ def _session_rows(source: str, names: list[str], rows: Iterator[Sequence[object]
     obs = out.observations
     width = max(max(col.values()), max(i for i, _, _ in joints)) + 1
     for rowno, row in enumerate(rows, start=2):
-        if not any(_cell_text(c) for c in row):
+        if not any(c is not None and c != "" for c in row):
             continue
         if len(row) < width:
             row = [*row, *([None] * (width - len(row)))]
@@ -342,7 +352,7 @@ def _long_rows(source: str, names: list[str], rows: Iterator[Sequence[object]], 
     bad = _Collector(source, out)
     obs = out.observations
     for rowno, row in enumerate(rows, start=2):
-        if not any(_cell_text(c) for c in row):
+        if not any(c is not None and c != "" for c in row):
             continue
         if len(row) < width:
             row = [*row, *([None] * (width - len(row)))]
