@@ -554,3 +554,35 @@ def test_study_of_sessions_written_by_zeno_session_run(tmp_path, assets):
     for t in result.tests:  # same multiset -> same fences -> same removals, same mean
         assert t.n == t.n_0 and t.t == pytest.approx(0.0, abs=1e-12)
         assert t.p == pytest.approx(0.5, abs=1e-12) and t.verdict == "Not significant"
+
+
+def test_duplicates_are_averaged_and_reported(tmp_path):
+    rows = [(f"S{s}", "wave", "right", w, "beta", 10.0 * s + w) for s in range(1, 6)
+            for w in (0, 5)]
+    rows.append(("S1", "wave", "right", 5, "beta", 25.0))  # S1 at 5 lb twice: 15 and 25
+    path = write_long(tmp_path / "d.csv", rows)
+    result = run_study([path])
+    table = result.tables[0]
+    assert table.values[5.0]["S1"] == 20.0
+    [p] = result.problems
+    assert p.text() == (f"{path}: column beta: subject S1 has 2 beta values for wave (right) at "
+                        f"5 lb ({path} row 3; {path} row 12); their mean is used")
+
+
+def test_semicolon_table_and_bad_used_flags(tmp_path):
+    path = tmp_path / "semi.csv"
+    lines = ["subject;gesture;hand;weight_lb;joint;dtw"]
+    lines += [f"S{s};wave;R;{w};theta;{s * 3 + w}" for s in range(1, 6) for w in (0, 10)]
+    path.write_text("\n".join(lines) + "\n")
+    [t] = run_study([path]).tests
+    assert (t.n, t.n_0, t.mean_diff) == (5, 5, 10.0)
+    folder = write_session(tmp_path / "s", "U1", [
+        {"gesture": "wave", "hand": "left", "load": 0, "used": "yes", "joints": {"Theta": 1}},
+        {"gesture": "wave", "hand": "left", "load": 0, "used": 2, "joints": {"Theta": 1}},
+        {"gesture": "wave", "hand": "left", "load": 0, "joints": {"Theta": 1}}])
+    inputs = read_inputs([folder])
+    assert [p.text() for p in inputs.problems if p.column == "used"] == [
+        f"{folder / 'scores.csv'}: row 2, column used: not a number: 'yes'; row skipped",
+        f"{folder / 'scores.csv'}: row 3, column used: used must be 1 or 0; row skipped"]
+    assert [(o.subject, o.joint, o.dtw, o.row) for o in inputs.observations] == [
+        ("U1", "theta", 1.0, 4)]
