@@ -31,12 +31,18 @@ ASSETS = REPO / "assets" / "recordings"
 OUT = REPO / "benchmarks" / "results" / "capture.md"
 
 
+CPU: list[float] = []  # CPU seconds of the last best_of (less sensitive to a busy machine)
+
+
 def best_of(fn: Callable[[], object], repeat: int = 5) -> float:
-    times = []
+    """Best wall time of `repeat` runs; the best CPU time goes to CPU[0]."""
+    times, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    CPU[:] = [min(cpu)]
     return min(times)
 
 
@@ -97,15 +103,16 @@ def main() -> int:
             sk = load_skeleton(path)
             n = len(sk)
             ours = best_of(lambda path=path: load_skeleton(path), 3)
+            ours_cpu = CPU[0]
             peer = ""
             if sep is not None:
                 kw = {"sep": sep, "header": None, "engine": "c" if sep == "," else "python"}
                 if sep != ",":
                     kw = {"sep": " ", "header": None, "skipinitialspace": True, "engine": "c"}
                 pt = best_of(lambda path=path, kw=kw: pd.read_csv(path, **kw).to_numpy(), 3)
-                peer = f"{n / pt:,.0f}"
+                peer = f"{n / pt:,.0f} ({n / CPU[0]:,.0f})"
             mb = path.stat().st_size / 1e6
-            rows.append((name, n, f"{mb:.1f}", f"{n / ours:,.0f}", peer))
+            rows.append((name, n, f"{mb:.1f}", f"{n / ours:,.0f} ({n / ours_cpu:,.0f})", peer))
             if "generic" not in name:
                 ok &= n / ours >= 50000
         laban = (DATA / "labanotation-kinect-v2") if (DATA / "README.md").is_file() \
@@ -117,6 +124,7 @@ def main() -> int:
                        np.tile(sk.confidence, (reps, 1)), {}).frames(slice(0, 10000))
         arm_angles(big)
         t_angles = best_of(lambda: arm_angles(big), 7)
+        c_angles = CPU[0]
         t_pre = best_of(lambda: preprocess(big, rate_hz=30.0), 3)
         t_sg = best_of(lambda: preprocess(big, rate_hz=30.0, smooth="savgol"), 3)
         t_oe = best_of(lambda: preprocess(big, rate_hz=30.0, smooth="one-euro"), 3)
@@ -128,8 +136,10 @@ def main() -> int:
         f"{platform.machine()}, {platform.system()}, {os.cpu_count()} CPUs, load average "
         f"{os.getloadavg()[0]:.1f} at the end; best of 3 (parsing) / 7 (angles) runs.",
         "",
-        "| file (tiled real recording) | frames | MB | ours: file → Skeleton (frames/s) "
-        "| pandas read_csv → bare array (frames/s) |",
+        "Figures are wall-clock; in brackets the same from CPU time (what an idle core gives).",
+        "",
+        "| file (tiled real recording) | frames | MB | ours: file → Skeleton, frames/s "
+        "| pandas read_csv → bare array, frames/s |",
         "|---|---|---|---|---|",
         *(f"| {a} | {b} | {c} | {d} | {e or '–'} |" for a, b, c, d, e in rows),
         "",
@@ -138,7 +148,8 @@ def main() -> int:
         "",
         "| step, 10,000 frames × 25 joints | time (ms) | target |",
         "|---|---|---|",
-        f"| `arm_angles` (both arms, SPEC §3, singular hold) | {t_angles * 1000:.1f} | ≤ 50 |",
+        f"| `arm_angles` (both arms, SPEC §3, singular hold) | {t_angles * 1000:.1f} "
+        f"({c_angles * 1000:.1f} CPU) | ≤ 50 |",
         f"| `preprocess` gaps + 30 Hz resampling | {t_pre * 1000:.1f} | – |",
         f"| … + Savitzky–Golay | {t_sg * 1000:.1f} | – |",
         f"| … + One-Euro | {t_oe * 1000:.1f} | – |",

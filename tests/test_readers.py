@@ -402,3 +402,16 @@ def test_bundled_recordings_load_and_are_the_documented_copies(assets):
                        "msr3d" if "skeleton3D" in p.name else "kinect2")
         if fmt != "video":
             assert len(load_skeleton(p)) > 50
+
+
+def test_tabs_and_crlf_variants_read_the_same(tmp_path, shared_data):
+    msr = shared_data / "msr-action3d" / "a01_s01_e01_skeleton3D.txt"
+    tabbed = tmp_path / "tabs.txt"
+    tabbed.write_text(msr.read_text().replace(" ", "\t"))
+    np.testing.assert_array_equal(load_skeleton(tabbed).positions, load_skeleton(msr).positions)
+    laban = shared_data / "labanotation-kinect-v2" / "Ges01_wavehand.csv"
+    crlf = tmp_path / "crlf.csv"
+    crlf.write_bytes(laban.read_bytes().replace(b"\n", b"\r\n"))
+    a, b = load_skeleton(crlf), load_skeleton(laban)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(a.time_s, b.time_s)

@@ -136,9 +136,13 @@ def _numbers(path: Path, data: bytes, delimiter: str | None, what: str, *,
     import pandas as pd  # deferred: slow to import, fast to parse
 
     try:
-        fast = pd.read_csv(io.BytesIO(data), sep=delimiter or r"\s+", header=None, dtype=float,
-                           engine="c", skip_blank_lines=True).to_numpy()
-        if trailing_comma and fast.shape[1] > 1 and np.isnan(fast[:, -1]).all():
+        # single spaces + skipinitialspace is pandas' fastest whitespace mode; tabs or other
+        # oddities fall through to loadtxt below
+        fast = pd.read_csv(io.BytesIO(data), sep=delimiter or " ", header=None, dtype=float,
+                           engine="c", skip_blank_lines=True,
+                           skipinitialspace=delimiter is None).to_numpy()
+        trailing = trailing_comma or delimiter is None  # "x y z  " ends in an empty field
+        while trailing and fast.shape[1] > 1 and np.isnan(fast[:, -1]).all():
             fast = fast[:, :-1]
         if fast.size and np.isfinite(fast).all():
             return fast
