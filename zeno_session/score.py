@@ -378,6 +378,9 @@ def _timing(rob: AngleTrajectory, sub: AngleTrajectory, series: dict[str, dict[s
     s = np.column_stack([series[c]["subject"] for c in selected])
     rk, sk = ~np.isnan(r).any(axis=1), ~np.isnan(s).any(axis=1)
     r, s, tr, ts = r[rk], s[sk], rob.time_s[rk], sub.time_s[sk]
+    if len(tr) < 2 or len(ts) < 2:  # no common valid rows left: timing is undefined
+        return {"lag_s": None, "duration_ratio": None, "robot_onset_s": None,
+                "robot_offset_s": None, "subject_onset_s": None, "subject_offset_s": None}
     kw = {"frac": opt["onset_frac"], "hold_s": opt["onset_hold_s"],
           "min_deg": opt["onset_min_deg"], "ref_s": opt["onset_ref_s"]}
     r_on, r_off = movement_onset(tr, r, **kw)
