@@ -815,7 +815,9 @@ class Trial:
                    and t.hand == self.hand and t.used_take("score")]
         proposal = propose(self.score_result(), current, self.model(),
                            self.session.robot_config, config=config, arm=self.hand,
-                           history=history, trial=self.number)
+                           history=history, trial=self.number,
+                           subject_end=_end_pose(self.subject_angles(), self.hand),
+                           robot_end=_end_pose(self.command(), self.hand))
         with self.session._lock:
             d = self.folder / "decisions"
             d.mkdir(exist_ok=True)
@@ -945,6 +947,23 @@ class Trial:
 
 
 # -- helpers ------------------------------------------------------------------------------
+def _end_pose(traj: AngleTrajectory, arm: str, fraction: float = 0.1) -> dict[str, float]:
+    """Median of each joint over the last `fraction` of the samples (the pose it ended in)."""
+    import numpy as np
+
+    if arm not in traj.arms or not len(traj):
+        return {}
+    one = traj.arm(arm)
+    k = max(1, round(len(one) * fraction))
+    tail = one.values[-k:]
+    out = {}
+    for j, c in enumerate(one.columns):
+        col = tail[:, j][np.isfinite(tail[:, j])]
+        if col.size:
+            out[c] = float(np.median(col))
+    return out
+
+
 def _nonneg(name: str, value: Any) -> float:
     try:
         v = float(value)
