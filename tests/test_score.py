@@ -229,6 +229,16 @@ def test_long_gap_is_dropped_then_too_much_missing_is_refused():
     json.dumps(sc2.to_dict(), allow_nan=False)  # never a NaN in the document
 
 
+def test_timing_undefined_when_no_row_is_valid_in_all_selected_joints():
+    robot, subject = trial(), trial(t0=1.2)
+    half = len(subject) // 2
+    subject.values[:half, 0] = np.nan   # alpha lost in the first half
+    subject.values[half:, 1] = np.nan   # beta lost in the second half
+    sc = score_trial(robot, subject, joints="alpha,beta", max_missing=0.6)
+    assert math.isfinite(sc.weighted)
+    assert sc.timing["lag_s"] is None and sc.timing["duration_ratio"] is None
+
+
 # -- timing ------------------------------------------------------------------------------------
 def test_movement_onset_against_analytic_crossing_and_spikes():
     t = np.arange(0.0, 4.0, 1 / 30)
