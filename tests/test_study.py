@@ -428,7 +428,8 @@ def test_bad_cells_are_named_and_the_rest_is_analysed(tmp_path):
     assert any(t.startswith(f"{src}: row 16, column hand:") for t in texts)
     assert any(t.startswith(f"{src}: row 17, column joint:") for t in texts)
     assert f"{src}: row 18, column dtw: empty cell; row skipped" in texts
-    assert any("subject S11" in t and "missing cell" in t and "at 5 lb" in t for t in texts)
+    assert (f"{src}: column theta: wave (left): no value at 5 lb for subject S11 (missing "
+            "cell); the column is analysed without them") in texts
     [t] = result.tests
     assert (t.n, t.n_0) == (6, 7)
     doc = json.loads(json_text(result))

@@ -295,17 +295,32 @@ def clean_table(table: JointTable, refused: list[Refusal], k: float = 1.5) -> li
     return removed
 
 
-def _missing_cells(table: JointTable, problems: list[Problem]) -> None:
-    for load in table.loads:
-        absent = [s for s in table.subjects if s not in table.values[load]]
-        if absent:
-            shown = ", ".join(absent[:20]) + (f" (+{len(absent) - 20} more)"
-                                              if len(absent) > 20 else "")
+def _missing_cells(tables: list[JointTable], observations: Sequence[Observation],
+                   problems: list[Problem]) -> None:
+    """Report subjects absent from a load column, naming the file(s) their other values are in."""
+    gaps = [(t, load, [s for s in t.subjects if s not in t.values[load]])
+            for t in tables for load in t.loads]
+    gaps = [g for g in gaps if g[2]]
+    if not gaps:
+        return
+    wanted = {(t.gesture, t.hand, s) for t, _, absent in gaps for s in absent}
+    files: dict[tuple[str, str, str], str] = {}
+    for o in observations:
+        key = (o.gesture, o.hand, o.subject)
+        if key in wanted and key not in files:
+            files[key] = o.source
+    for t, load, absent in gaps:
+        by_file: dict[str, list[str]] = {}
+        for s in absent:
+            by_file.setdefault(files.get((t.gesture, t.hand, s), "?"), []).append(s)
+        for source, subjects in by_file.items():
+            shown = ", ".join(subjects[:20]) + (f" (+{len(subjects) - 20} more)"
+                                                if len(subjects) > 20 else "")
             problems.append(Problem(
-                f"{table.gesture} ({table.hand})",
-                f"no value at {load_label(load)} lb for subject{'s' if len(absent) > 1 else ''} "
-                f"{shown} (missing cell); the column is analysed without them",
-                column=table.joint))
+                source,
+                f"{t.gesture} ({t.hand}): no value at {load_label(load)} lb for "
+                f"subject{'s' if len(subjects) > 1 else ''} {shown} (missing cell); the "
+                "column is analysed without them", column=t.joint))
 
 
 def welch_table(table: JointTable, refused: list[Refusal]) -> list[tuple[str, str, str, float,
@@ -349,8 +364,8 @@ def analyse(inputs: Inputs, alpha: float = 0.05, *, select_variance: bool = Fals
     refused: list[Refusal] = []
     removed: list[Removed] = []
     raw = []
+    _missing_cells(tables, inputs.observations, problems)
     for table in tables:
-        _missing_cells(table, problems)
         removed.extend(clean_table(table, refused, k=iqr_k))
         raw.extend(welch_table(table, refused))
     if removed:  # trace each removed value back to its file and row
