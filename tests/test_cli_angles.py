@@ -137,3 +137,13 @@ def test_video_with_no_person_is_input_error(tmp_path, capsys):
     code, err = run([str(path), "-o", str(out)], capsys)
     assert code == 2 and err.startswith(f"error: {path}: ") and "person" in err
     assert not out.exists()
+
+
+def test_recording_without_any_tracked_arm_is_input_error(tmp_path, shared_data, capsys):
+    # an MSRC-12 file cut after its 20 all-zero rows: it parses, but nobody is in it
+    rows = (shared_data / "msrc-12" / "P1_1_1_p06.csv").read_text().splitlines()[:20]
+    p = tmp_path / "nobody.csv"
+    p.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "o.csv"
+    code, err = run([str(p), "-o", str(out)], capsys)
+    assert code == 2 and err.startswith(f"error: {p}: no frame") and not out.exists()

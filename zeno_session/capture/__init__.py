@@ -13,6 +13,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from zeno_session.capture.preprocess import preprocess
 from zeno_session.capture.readers import (
     FORMATS,
@@ -94,6 +96,9 @@ def angles_from_source(source: str | os.PathLike[str] | int, format: str = "auto
         raise InputError(str(source), f"only {len(raw)} frame(s); need at least 2")
     sk = preprocess(raw, rate_hz=rate_hz, max_gap_s=max_gap_s, smooth=smooth)
     traj = arm_angles(sk, side)
+    if not traj.values.size or np.isnan(traj.values).all():
+        raise InputError(str(source), "no frame in which the shoulders, elbows, wrists and hips "
+                                      "needed for the arm angles are tracked")
     meta = {k: v for k, v in sk.meta.items() if k != "frame_numbers"}
     traj = traj.with_meta(skeleton=meta)
     return sk, traj
