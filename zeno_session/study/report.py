@@ -154,6 +154,7 @@ def workbook_bytes(result: StudyResult) -> bytes:
         by_group.setdefault((t.gesture, t.hand), []).append(t)
     for (g, h), tables in by_group.items():
         ws = wb.create_sheet(_sheet_title(f"{g} {h}", taken))
+        ws.freeze_panes = "B4"  # subject column and the three header rows stay in view
         for row in _group_sheet_rows(result, tables):
             ws.append([_cell(v) for v in row])
     ws = wb.create_sheet(_sheet_title("removed", taken))
