@@ -567,7 +567,7 @@ class Trial:
         return Score.from_dict(store.read_json(self._need("score").file("score.json"))["score"])
 
     # steps ----------------------------------------------------------------------------
-    def capture_trainer(self, source: str | os.PathLike[str] | None = None, *,
+    def capture_trainer(self, source: str | os.PathLike[str] | int | None = None, *,
                         gesture_name: str | None = None, version: int | None = None,
                         library: str | os.PathLike[str] | None = None,
                         settings: CaptureSettings | None = None, arm: str | None = None,
@@ -575,7 +575,8 @@ class Trial:
                         cancel: threading.Event | None = None) -> TakeRecord:
         """Trainer demonstration: from a recording `source`, or a library `gesture_name`.
 
-        A recording goes through `capture.angles_from_source` (skeleton + angles saved).
+        A recording, video or camera ("camera:N") goes through `capture.angles_from_source`
+        (skeleton + angles saved).
         A library gesture (`version` None = newest; `library` None = the user library, then
         the bundled one) copies its angles and DMP model in and records name + version; its
         model becomes this trial's DMP take, so no fit is needed. `arm` is the trainer's arm
@@ -585,12 +586,11 @@ class Trial:
             raise InputError("trainer", "give either a recording source or a gesture name")
         if gesture_name is not None:
             return self._trainer_from_library(gesture_name, version, library, arm)
-        src = Path(source)  # type: ignore[arg-type]
         settings = settings or self.session.capture_settings
-        take = self._capture("trainer", src, settings, progress, cancel,
+        take = self._capture("trainer", source, settings, progress, cancel,
                              extra={"arm": arm or self.hand})
         self.session.log("trainer_captured", trial=self.number, take=take.number,
-                         source=src.name, sha256=take.manifest.get("sha256"))
+                         source=take.manifest["source_name"], sha256=take.manifest.get("sha256"))
         return take
 
     def reuse_trainer(self, other: Trial) -> TakeRecord:
@@ -756,16 +756,18 @@ class Trial:
                          status=result.status, message=result.message)
         return store.TakeRecord("robot", take.number, take.folder, manifest)
 
-    def capture_subject(self, source: str | os.PathLike[str], *,
+    def capture_subject(self, source: str | os.PathLike[str] | int, *,
                         settings: CaptureSettings | None = None,
                         progress: Progress | None = None,
                         cancel: threading.Event | None = None) -> TakeRecord:
-        """The subject's imitation: skeleton + angles from `source` (a new subject take)."""
-        src = Path(source)
+        """The subject's imitation: skeleton + angles from `source` (a new subject take).
+
+        `source` is a recording, a video, or a camera (`"camera:N"` or an int index).
+        """
         settings = settings or self.session.capture_settings
-        take = self._capture("subject", src, settings, progress, cancel, extra={})
+        take = self._capture("subject", source, settings, progress, cancel, extra={})
         self.session.log("subject_captured", trial=self.number, take=take.number,
-                         source=src.name, sha256=take.manifest.get("sha256"))
+                         source=take.manifest["source_name"], sha256=take.manifest.get("sha256"))
         return take
 
     def score(self, params: ScoreParams | None = None) -> TakeRecord:
@@ -894,23 +896,30 @@ class Trial:
             k += 1
         atomic_write_json(d / f"decision_{k:02d}.json", record)
 
-    def _capture(self, step: str, src: Path, settings: CaptureSettings,
-                 progress: Progress | None, cancel: threading.Event | None,
-                 extra: dict[str, Any]) -> TakeRecord:
-        from zeno_session.capture import angles_from_source, write_skeleton_csv
+    def _capture(self, step: str, source: str | os.PathLike[str] | int,
+                 settings: CaptureSettings, progress: Progress | None,
+                 cancel: threading.Event | None, extra: dict[str, Any]) -> TakeRecord:
+        from zeno_session.capture import angles_from_source, camera_index, write_skeleton_csv
 
-        if not src.exists():
-            raise InputError(src, "no such file")
-        skeleton, angles = angles_from_source(src, settings.format, side=settings.side,
-                                              rate_hz=settings.rate_hz, smooth=settings.smooth,
+        cam = camera_index(source)
+        src: Path | None = None
+        if cam is None:
+            src = Path(source)  # type: ignore[arg-type]
+            if not src.exists():
+                raise InputError(src, "no such file")
+        skeleton, angles = angles_from_source(src if src is not None else cam, settings.format,
+                                              side=settings.side, rate_hz=settings.rate_hz,
+                                              smooth=settings.smooth,
                                               max_gap_s=settings.max_gap_s, progress=progress,
                                               cancel=cancel)
-        _check_cancel(cancel, str(src))
+        _check_cancel(cancel, str(source))
         n, folder = store.new_take_dir(self.folder, step)
         write_skeleton_csv(skeleton, folder / "skeleton.csv")
         write_angles_csv(angles, folder / "angles.csv")
-        manifest = {"step": step, "take": n, "kind": "recording", "source": str(src),
-                    "source_name": src.name, "sha256": _sha256(src) if src.is_file() else None,
+        manifest = {"step": step, "take": n, "kind": "recording" if cam is None else "camera",
+                    "source": str(src) if src is not None else f"camera:{cam}",
+                    "source_name": src.name if src is not None else f"camera:{cam}",
+                    "sha256": _sha256(src) if src is not None and src.is_file() else None,
                     "format": skeleton.meta.get("format"), "settings": settings.to_dict(),
                     "frames": len(angles), "duration_s": angles.duration,
                     "nan_fraction": angles.nan_fraction(), **extra}
