@@ -29,12 +29,14 @@ before DTW (`zeno_session.score` does so), never scored silently.
 from __future__ import annotations
 
 import os
+import threading
 from typing import Any
 
 import numpy as np
 
 __all__ = [
     "band",
+    "cores",
     "dtw_batch",
     "dtw_cost_matrix",
     "dtw_distance",
@@ -48,6 +50,8 @@ _BLOCK = 8
 
 _prange = range  # replaced by numba.prange before the parallel kernels are compiled
 _JIT: dict[str, Any] = {}
+#: numba's fallback "workqueue" threading layer must not be entered by two threads at once
+_PARALLEL_LOCK = threading.Lock()
 
 
 # -- kernels (plain Python here; compiled by numba on first use) ------------------------------
@@ -491,10 +495,9 @@ def dtw_batch(A: Any, B: Any, window: int | None = None) -> np.ndarray:
     if xa.shape[1] < ya.shape[1]:
         xa, ya = ya, xa
     lo, hi = _bounds(xa.shape[1], ya.shape[1], window)
-    if xa.ndim == 2:
-        _kernel("batch_1d")(xa, ya, lo, hi, out)
-    else:
-        _kernel("batch_nd")(xa, ya, lo, hi, out)
+    kernel = _kernel("batch_1d" if xa.ndim == 2 else "batch_nd")
+    with _PARALLEL_LOCK:
+        kernel(xa, ya, lo, hi, out)
     return out
 
 
