@@ -415,3 +415,24 @@ def test_tabs_and_crlf_variants_read_the_same(tmp_path, shared_data):
     a, b = load_skeleton(crlf), load_skeleton(laban)
     np.testing.assert_array_equal(a.positions, b.positions)
     np.testing.assert_array_equal(a.time_s, b.time_s)
+
+
+def test_video_and_camera_sources_dispatch_to_the_video_module(monkeypatch, shared_data):
+    video = pytest.importorskip("zeno_session.capture.video")
+    calls = []
+    fake = make_skeleton()
+
+    def extract(source, *, progress=None, cancel=None):
+        calls.append((source, progress, cancel))
+        return fake
+
+    monkeypatch.setattr(video, "extract_skeleton", extract)
+    progress, cancel = (lambda done, total: None), object()
+    mp4 = shared_data / "kard-rgb-video" / "a02_s01_e01.mp4"
+    assert load_skeleton(mp4, progress=progress, cancel=cancel) is fake
+    assert load_skeleton("camera:2") is fake and load_skeleton(0) is fake
+    assert load_skeleton(3, "camera") is fake
+    assert [c[0] for c in calls] == [mp4, 2, 0, 3]
+    assert calls[0][1] is progress and calls[0][2] is cancel
+    with pytest.raises(InputError, match="camera"):
+        load_skeleton(mp4, "camera")
