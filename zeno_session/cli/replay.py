@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "refusing it")
     p.add_argument("--start-speed", type=float, default=None, metavar="DPS",
                    help="speed cap for the move to the start pose (default 30 deg/s)")
+    p.add_argument("--rt-priority", action="store_true",
+                   help="stream under real-time scheduling (SCHED_FIFO) if the OS permits: "
+                        "steadier timing on a busy computer")
     p.add_argument("-o", "--out", metavar="OUTDIR",
                    help="write OUTDIR/command.csv and OUTDIR/feedback.csv")
     p.add_argument("--command-log", metavar="FILE", help="command log path")
@@ -115,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = play_trajectory(robot, traj, config, rate_hz=args.rate,
                                  realtime=not args.fast, stop_event=stop, stretch=args.stretch,
-                                 start_speed_dps=start_speed)
+                                 start_speed_dps=start_speed, rt_priority=args.rt_priority)
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)

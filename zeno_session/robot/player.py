@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -285,6 +286,33 @@ def plan_playback(traj: AngleTrajectory, config: RobotConfig, *, rate_hz: float 
     return PlaybackPlan(joints, times, goals, speeds, rate, limit, rpf, factor, warnings)
 
 
+# -- scheduling -------------------------------------------------------------------------
+@contextlib.contextmanager
+def realtime_priority(enabled: bool, warnings: list[str], priority: int = 10) -> Iterator[None]:
+    """Run the calling thread under SCHED_FIFO while the block runs, if the OS permits.
+
+    A loaded host delays a sleeping thread's wake-up by milliseconds; a real-time thread is
+    woken on time. The loop never busy-waits, so this cannot starve the machine. When not
+    permitted (no CAP_SYS_NICE / rtprio limit, or not Linux) a warning is added instead.
+    """
+    if not enabled:
+        yield
+        return
+    try:
+        old_policy = os.sched_getscheduler(0)
+        old_param = os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:
+        warnings.append(f"real-time priority not available ({exc}); using normal scheduling")
+        yield
+        return
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, old_policy, old_param)
+
+
 # -- watchdog ---------------------------------------------------------------------------
 class Watchdog:
     """Calls `on_stall` once if `pet()` is not called for `timeout_s` (wall clock)."""
@@ -356,12 +384,14 @@ def play_trajectory(robot: Robot, traj: AngleTrajectory, config: RobotConfig, *,
                     progress: Progress | None = None,
                     stop_event: threading.Event | None = None, stretch: bool = False,
                     start_speed_dps: float = DEFAULT_START_SPEED_DPS,
-                    watchdog_s: float | None = None) -> PlaybackResult:
+                    watchdog_s: float | None = None, rt_priority: bool = False,
+                    ) -> PlaybackResult:
     """Play `traj` on a connected `robot`; see the module docstring for the safety rules.
 
     `realtime=False` runs on a virtual clock as fast as possible (simulated robot only).
     `stop_event` stops the stream with torque left on (the robot holds the last goal);
     `robot.emergency_stop()` from any thread switches torque off and ends it too.
+    `rt_priority=True` streams under SCHED_FIFO when permitted (see `realtime_priority`).
     """
     plan = plan_playback(traj, config, rate_hz=rate_hz, stretch=stretch, baud=robot.baud,
                          read_time_s=robot.read_time_s())
@@ -394,8 +424,9 @@ def play_trajectory(robot: Robot, traj: AngleTrajectory, config: RobotConfig, *,
     if robot.estopped:
         return result("refused", "emergency stop is active: switch torque on first")
     try:
-        return _play(robot, plan, config, clock, stats, result, progress, stop_event,
-                     start_speed_dps, watchdog_s)
+        with realtime_priority(rt_priority and realtime, plan.warnings):
+            return _play(robot, plan, config, clock, stats, result, progress, stop_event,
+                         start_speed_dps, watchdog_s)
     finally:
         if not realtime:
             robot.use_clock(Clock())
@@ -475,7 +506,7 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
         stats.approach_s = time.monotonic() - t_a
         missed = dict.fromkeys(joints, 0)
         last_ok = dict.fromkeys(joints, clock.now())
-        est_read = robot.read_time_s()
+        nominal_read = est_read = robot.read_time_s()
         rr = 0
         wd_timeout = watchdog_s if watchdog_s is not None else max(0.25, 10 * period)
         watchdog = Watchdog(wd_timeout, robot.emergency_stop).start()
@@ -506,12 +537,15 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
                 for _ in range(plan.reads_per_frame):
                     t_read = max(time.monotonic(), robot.bus_free_at())
                     if not clock.virtual and t_read + est_read > frame_end:
+                        # no room this frame; let the estimate relax toward the nominal time
+                        est_read = nominal_read + 0.8 * (est_read - nominal_read)
                         break
                     j = joints[rr]
                     rr = (rr + 1) % len(joints)
                     got = robot.read_present([j], deadline=None if clock.virtual else frame_end)
                     if not clock.virtual:
-                        est_read = 0.8 * est_read + 0.2 * (time.monotonic() - t_read)
+                        took = min(3 * nominal_read, time.monotonic() - t_read)
+                        est_read = 0.8 * est_read + 0.2 * took
                     if j in got:
                         present[j] = got[j]
                         missed[j] = 0
