@@ -174,10 +174,12 @@ class StudyResult:
     selection: list[Selection]
     files: list[str]
 
-    def groups(self) -> list[tuple[str, str]]:
-        """The gesture × hand pairs in report order (right hand first, gestures A–Z)."""
-        seen = dict.fromkeys((t.gesture, t.hand) for t in self.tables)
-        return list(seen)
+    def by_group(self) -> dict[tuple[str, str], list[JointTable]]:
+        """Tables per gesture × hand, in report order (right hand first, gestures A–Z)."""
+        out: dict[tuple[str, str], list[JointTable]] = {}
+        for t in self.tables:
+            out.setdefault((t.gesture, t.hand), []).append(t)
+        return out
 
     def to_json(self) -> dict[str, object]:
         """SPEC §10 `study --json`: tests and removed, plus what was skipped and refused."""

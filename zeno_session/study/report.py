@@ -149,10 +149,7 @@ def workbook_bytes(result: StudyResult) -> bytes:
     ws.append([*SUMMARY_COLUMNS[:12], "hedges_g", *SUMMARY_COLUMNS[13:]])
     for t in result.tests:
         ws.append([_cell(v) for v in _summary_values(t.to_json())])
-    by_group: dict[tuple[str, str], list[JointTable]] = {}
-    for t in result.tables:
-        by_group.setdefault((t.gesture, t.hand), []).append(t)
-    for (g, h), tables in by_group.items():
+    for (g, h), tables in result.by_group().items():
         ws = wb.create_sheet(_sheet_title(f"{g} {h}", taken))
         ws.freeze_panes = "B4"  # subject column and the three header rows stay in view
         for row in _group_sheet_rows(result, tables):
@@ -199,11 +196,8 @@ def write_plots(result: StudyResult, folder: str | os.PathLike[str]) -> list[Pat
 
     out_dir = Path(folder)
     written: list[Path] = []
-    by_group: dict[tuple[str, str], list[JointTable]] = {}
-    for t in result.tables:
-        by_group.setdefault((t.gesture, t.hand), []).append(t)
     names: set[str] = set()
-    for (g, h), tables in by_group.items():
+    for (g, h), tables in result.by_group().items():
         fig = Figure(figsize=(3.2 * len(tables), 3.6))
         # fixed margins: a layout engine would draw every figure twice (slow for big studies)
         fig.subplots_adjust(left=0.8 / (3.2 * len(tables)), right=0.98, bottom=0.16,
