@@ -77,8 +77,8 @@ class Skeleton:
         return ~np.isnan(self.joint(name)).any(axis=1)
 
     def mirrored(self) -> Skeleton:
-        """The mirror image through the body's sagittal plane in sensor coordinates: x → −x and
-        every left_/right_ joint name swapped (turns a right-arm recording into a left-arm one)."""
+        """The mirror image (x → −x in sensor coordinates) with every left_/right_ joint name
+        swapped: a right-arm recording becomes a left-arm one with the same SPEC §3 angles."""
         def swap(n: str) -> str:
             if n.startswith("left_"):
                 return "right_" + n[5:]
