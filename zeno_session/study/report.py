@@ -90,7 +90,7 @@ def _verdict_grid(result: StudyResult) -> list[list[object]]:
     return rows
 
 
-def _group_sheet_rows(result: StudyResult, tables: list[JointTable]) -> list[list[object]]:
+def _group_sheet_rows(tables: list[JointTable]) -> list[list[object]]:
     g, h = tables[0].gesture, tables[0].hand
     subjects = sorted(set().union(*(t.subjects for t in tables)), key=subject_key)
     title: list[object] = [f"{g} ({h} hand): sorted data (thesis Tables 5.2–5.3) and, to the "
@@ -152,7 +152,7 @@ def workbook_bytes(result: StudyResult) -> bytes:
     for (g, h), tables in result.by_group().items():
         ws = wb.create_sheet(_sheet_title(f"{g} {h}", taken))
         ws.freeze_panes = "B4"  # subject column and the three header rows stay in view
-        for row in _group_sheet_rows(result, tables):
+        for row in _group_sheet_rows(tables):
             ws.append([_cell(v) for v in row])
     ws = wb.create_sheet(_sheet_title("removed", taken))
     ws.append(["gesture", "hand", "joint", "weight_lb", "subject", "dtw", "q1", "q3", "iqr",
