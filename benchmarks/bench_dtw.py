@@ -178,6 +178,9 @@ def main() -> int:
                  and np.allclose(batch[idx], refs, rtol=1e-12))
     ok_all &= equal
     b_best, b_med, b_cpu = wall(lambda: z.dtw_batch(robot, subject), 7)
+    numba.set_num_threads(1)
+    one_best, one_med, one_cpu = wall(lambda: z.dtw_batch(robot, subject), 5)
+    numba.set_num_threads(z.cores())
     s_best, s_med, s_cpu = wall(lambda: [z.dtw_distance(x, y) for x, y in zip(robot, subject,
                                                                      strict=True)], 3)
     d_best, d_med, d_cpu = wall(lambda: [dtai.distance_fast(x, y, inner_dist="euclidean")
@@ -191,6 +194,8 @@ def main() -> int:
     w("|---|---|---|---|---|")
     w(f"| zeno `dtw_batch` ({z.cores()} cores, 8 pairs per SIMD block) | {b_best:.3f} s | "
       f"{b_med:.3f} s | {b_cpu:.3f} s | < 0.4 s wall |")
+    w(f"| zeno `dtw_batch` on 1 thread (`numba.set_num_threads(1)`) | {one_best:.3f} s | "
+      f"{one_med:.3f} s | {one_cpu:.3f} s | (one core's share) |")
     w(f"| zeno `dtw_distance` serial Python loop | {s_best:.3f} s | {s_med:.3f} s | "
       f"{s_cpu:.3f} s | ≤ dtaidistance loop |")
     w(f"| dtaidistance `distance_fast` serial Python loop | {d_best:.3f} s | {d_med:.3f} s | "
