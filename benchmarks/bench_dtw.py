@@ -178,9 +178,10 @@ def main() -> int:
                  and np.allclose(batch[idx], refs, rtol=1e-12))
     ok_all &= equal
     b_best, b_med, b_cpu = wall(lambda: z.dtw_batch(robot, subject), 7)
+    threads = numba.get_num_threads()
     numba.set_num_threads(1)
     one_best, one_med, one_cpu = wall(lambda: z.dtw_batch(robot, subject), 5)
-    numba.set_num_threads(z.cores())
+    numba.set_num_threads(threads)
     s_best, s_med, s_cpu = wall(lambda: [z.dtw_distance(x, y) for x, y in zip(robot, subject,
                                                                      strict=True)], 3)
     d_best, d_med, d_cpu = wall(lambda: [dtai.distance_fast(x, y, inner_dist="euclidean")
