@@ -239,3 +239,14 @@ def test_serial_robot_status_return_level_one_and_emergency_stop(zeno_emu):
         with pytest.raises(RobotError, match="emergency stop"):
             robot.write_goals({"torso": 0.0})
         assert robot.bus.stats.timeouts == 0
+
+
+def test_a_read_with_a_deadline_gives_up_by_then_without_retries(emu, bus):
+    with pytest.raises(p.BusTimeout, match="deadline passed"):
+        bus.read(1, 36, 2, deadline=time.monotonic() - 1.0)
+    emu.delay_replies[1] = 0.3
+    t = time.monotonic()
+    with pytest.raises(p.BusTimeout):
+        bus.read(1, 36, 2, retries=5, deadline=t + 0.02)
+    assert time.monotonic() - t < 0.25  # well before the 0.3 s reply and 6 x 0.5 s timeouts
+    assert bus.stats.retries == 0

@@ -312,3 +312,18 @@ def test_dropped_replies_mid_replay_leave_gaps_not_a_fault(zeno_bus):
     assert res.ok
     assert res.timing.reads_failed >= 2  # the two dropped ones (a loaded host may add some)
     assert np.isnan(res.feedback.column("right_gamma")).sum() >= 2
+
+
+def test_realtime_priority_is_scoped_or_explained():
+    import os
+
+    from zeno_session.robot.player import realtime_priority
+
+    before = os.sched_getscheduler(0)
+    warnings: list[str] = []
+    with realtime_priority(True, warnings):
+        inside = os.sched_getscheduler(0)
+    assert os.sched_getscheduler(0) == before
+    assert inside == os.SCHED_FIFO or "real-time priority not available" in warnings[0]
+    with realtime_priority(False, warnings):
+        assert os.sched_getscheduler(0) == before
