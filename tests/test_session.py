@@ -383,3 +383,38 @@ def test_score_values_are_finite(tmp_path, recs):
     assert math.isfinite(sc.weighted)
     # the subject's range was 0.6x: the scorer's amplitude ratio sees it on beta and theta
     assert sc.joints["right_beta"].amplitude_ratio == pytest.approx(0.6, abs=0.05)
+
+
+def test_rollout_clamps_positions_and_slows_down_for_the_robot(tmp_path, recs):
+    text = Path("assets/zeno.toml").read_text()
+    # the synthetic gesture's elbow reaches 60°: allow 50°; its shoulder moves ~60°/s: allow 30
+    text = text.replace("[joints.right_theta]       # elbow flexion, 0 = straight\nid = 4\n"
+                        "offset_deg = 150.0\ndirection = -1\nmin_deg = 0.0\nmax_deg = 135.0",
+                        "[joints.right_theta]\nid = 4\noffset_deg = 150.0\ndirection = -1\n"
+                        "min_deg = 0.0\nmax_deg = 50.0")
+    text = text.replace("min_deg = -10.0\nmax_deg = 120.0\nmax_speed_dps = 180.0",
+                        "min_deg = -10.0\nmax_deg = 120.0\nmax_speed_dps = 30.0", 1)
+    cfg = tmp_path / "tight.toml"
+    cfg.write_text(text)
+    s = Session.create(tmp_path / "s", "S15", robot_config=cfg)
+    assert s.robot_config.joints["right_theta"].max_deg == 50.0
+    assert s.robot_config.joints["right_beta"].max_speed_dps == 30.0
+    t = s.new_trial("raise")
+    t.capture_trainer(recs["trainer"])
+    t.fit()
+    raw, violations = t.preview()
+    assert raw.column("right_theta").max() > 55
+    assert any("right_beta" in v and "max speed" in v for v in violations)
+    with pytest.raises(InputError, match=r"right_beta.*exceeds its max speed"):
+        t.rollout(time_stretch=False)
+    assert s.events()[-1]["action"] == "rollout_refused" and t.takes("robot") == []
+    take = t.rollout()
+    cmd = t.command()
+    assert cmd.column("right_theta").max() == pytest.approx(50.0)
+    speed = np.abs(np.diff(cmd.column("right_beta"))) / np.diff(cmd.time_s)
+    assert speed.max() <= 30.0
+    assert take.manifest["params"]["tau"] > 1.5 and take.manifest["requested_params"]["tau"] == 1
+    notes = " ".join(take.manifest["limit_notes"])
+    assert "clamped to the joint limit: right_theta" in notes and "max speed" in notes
+    t.replay(realtime=False)
+    assert t.robot_played()
