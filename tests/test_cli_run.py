@@ -117,6 +117,8 @@ def test_errors_are_one_line_and_make_no_folder(tmp_path, shared_data):
         (["--trainer", trainer, "--subject", trainer, "--subject-id", "Anna"], "no digit"),
         (["--trainer", trainer, "--subject", trainer, "--subject-id", "../S1"], "'..'"),
         (["--gesture-name", "nosuchgesture", "--subject", trainer], "not in the gesture"),
+        (["--trainer", trainer, "--subject", trainer, "--format", "bvh"], "unknown format"),
+        (["--trainer", trainer, "--subject", trainer, "--smooth", "kalman"], "--smooth"),
     ]
     for extra, what in cases:
         r = _cli("run", *extra, "--fast", "--out", str(out))

@@ -57,9 +57,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="apply each trial's adaptation proposal to the next trial")
     p.add_argument("--no-stretch", action="store_true",
                    help="refuse a rollout that is too fast for the robot instead of slowing it")
-    p.add_argument("--format", default="auto", help="recording format (default auto)")
+    p.add_argument("--format", default="auto",
+                   help="recording format (default auto: detected from the content)")
     p.add_argument("--rate", type=float, default=30.0, help="resample rate Hz (default 30)")
-    p.add_argument("--smooth", default="none", help="smoothing (default none)")
+    p.add_argument("--smooth", default="none",
+                   help="smoothing: none (default), savgol or one-euro")
     p.add_argument("--joints", default="all",
                    help="scored joints: all, auto or a list such as beta,theta (default all)")
     p.add_argument("--normalize", choices=("robot", "zscore", "none"), default=None,
@@ -84,7 +86,14 @@ def _default_gesture(args: argparse.Namespace) -> str:
 
 def _check_sources(args: argparse.Namespace) -> None:
     """Fail before any folder is made when a recording is missing or unreadable."""
-    from zeno_session.capture import detect_format
+    from zeno_session.capture import FORMATS, detect_format
+    from zeno_session.capture.preprocess import SMOOTHERS
+
+    if args.format != "auto" and args.format not in FORMATS:
+        raise InputError("--format", f"unknown format {args.format!r}; one of auto, "
+                                     f"{', '.join(FORMATS)}")
+    if args.smooth not in SMOOTHERS:
+        raise InputError("--smooth", f"one of {', '.join(SMOOTHERS)}, not {args.smooth!r}")
 
     paths = ([args.trainer] if args.trainer else []) + list(args.subject)
     for s in paths:
