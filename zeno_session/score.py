@@ -18,7 +18,8 @@ timing metrics (onset lag, duration ratio from the warping path). The pipeline, 
    amplitude deficit survives; ``"zscore"`` standardises each series by its own mean/std
    (shape only); ``"none"`` keeps degrees. Standard deviations are floored at
    ``min_std_deg`` (1°) so a joint the robot barely moves cannot blow up.
-4. **Per-joint DTW** ``D_j`` and the path-length-normalised ``D_j / L_j``.
+4. **Per-joint DTW** ``D_j`` and the path-length-normalised ``D_j / L_j``; ``window`` is the
+   Sakoe–Chiba half-width in samples at the common rate (`zeno_session.dtw`).
 5. **Weighted score** ``A_w = Σ W_j·D_j / Σ W_j`` over the selected joints, ``W_j`` = max − min
    of the robot's (original, un-normalised) trajectory of joint j.
    Selection: ``"all"`` four joints, an explicit list (``["beta", "theta"]``), or ``"auto"``
@@ -339,12 +340,14 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
         r, s = e["robot"], e["subject"]
         r, s = r[~np.isnan(r)], s[~np.isnan(s)]
         if too_much or r.size < 2 or s.size < 2:
-            if c in selected:
-                who, name = too_much[0] if too_much else (
-                    ("robot", robot_name) if r.size < 2 else ("subject", subject_name))
+            if c in selected and too_much:
+                who, name = too_much[0]
                 raise InputError(name, f"{c}: {e[f'{who}_missing']:.0%} of the samples are "
                                        f"missing (NaN), more than max_missing "
                                        f"{opt['max_missing']:.0%}; cannot score this joint")
+            if c in selected:
+                name = robot_name if r.size < 2 else subject_name
+                raise InputError(name, f"{c}: fewer than 2 valid samples; cannot score this joint")
             results[c] = JointScore(None, None, w_j, _opt_float(ratio), _opt_float(s_range), None,
                                     e["subject_missing"], e["subject_filled"], False)
             continue
