@@ -73,20 +73,25 @@ class DmpScreen(StepScreen):
         self.load()
 
     def load(self) -> None:
+        """Load the DMP in use and its fit error in a worker (the first rollout is slow)."""
+        trial = self.zapp.trial
+        self.status("loading the DMP …")
+
+        def job(progress: Any, cancel: Any) -> Any:
+            model = trial.model()
+            return model, model.fit_rmse_deg
+
+        self.zapp.run_job("dmp-load", job, self)
+
+    def loaded(self, model: Any, rmse: dict[str, float]) -> None:
         """Fill the fields from the trial (or the proposal being edited) and draw."""
         app = self.zapp
         trial = app.trial
-        try:
-            model = trial.model()
-        except Exception as exc:
-            self.status(f"[b red]no DMP yet[/]: {escape(str(exc))} — press F4")
-            return
         self._model = model
         self._learned_width = float(model.params["width"])
         params = app.rollout_params or (app.pending_edit.params if app.pending_edit else None)
         params = params or trial.planned_params
         self._fill(params, model)
-        rmse = model.fit_rmse_deg
         self.query_one("#fit-error", Static).update(
             "fit error (RMSE):\n" + "\n".join(f"  {c.split('_', 1)[1]:>5}: {v:6.2f}°"
                                               for c, v in rmse.items()))
@@ -162,14 +167,19 @@ class DmpScreen(StepScreen):
                           self)
 
     def on_job_finished(self, event: JobFinished) -> None:
-        if event.job == "preview":
+        if event.job == "dmp-load":
+            self.loaded(*event.result)
+        elif event.job == "preview":
             params, width, model, traj, violations = event.result
             self._violations = violations
             demo = model.demonstration
             self.query_one(JointPlots).show([(demo, "original", "cyan"),
                                              (traj, "learned", "magenta")])
             if violations:
-                self.status("[b red]cannot run[/]: " + escape("; ".join(violations)))
+                hint = (" — [b]F7[/] slows it down to fit" if all("max speed" in v
+                                                                    for v in violations)
+                        else "")
+                self.status("[b red]cannot run[/]: " + escape("; ".join(violations)) + hint)
             elif traj is not None:
                 settle = traj.meta.get("settled_s")
                 self.status(f"rollout {traj.duration:.2f} s"

@@ -14,8 +14,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from zeno_session.errors import InputError
-
 Progress = Callable[[float, float, str], None]
 Job = Callable[[Progress, threading.Event], Any]
 
@@ -55,28 +53,42 @@ class Driver:
             return []
         return sorted(p.name for p in d.iterdir() if p.is_dir() and not p.name.startswith("."))
 
-    def _matching(self, gesture: str, role: str, exclude: str = "") -> list[Path]:
-        """Bundled recordings for `gesture` (by name), those naming `role` first."""
-        recs = [p for p in self.recordings() if str(p) != exclude]
+    def gesture_sources(self, gesture: str) -> set[str]:
+        """Recordings (relative to assets/recordings) the bundled `gesture` was learned from."""
+        import json
+
+        out = set()
+        for meta in (self.assets / "gestures" / gesture).glob("v*/gesture.json"):
+            try:
+                rec = json.loads(meta.read_text(encoding="utf-8"))["provenance"]["recording"]
+            except (OSError, ValueError, KeyError, TypeError):
+                continue
+            out.add(str((self.assets / "recordings" / rec).resolve()))
+        return out
+
+    def _matching(self, gesture: str, role: str, exclude: set[str]) -> list[Path]:
+        """Bundled recordings whose name mentions `gesture`: skeleton files before videos,
+        names containing `role` first; never one in `exclude`."""
+        recs = [p for p in self.recordings() if str(p.resolve()) not in exclude]
         key = gesture.replace("_", "").lower()[:4]
-        pool = [p for p in recs if key and key in p.name.replace("_", "").lower()] or recs
-        return sorted(pool, key=lambda p: (role not in p.name.lower(), p.name))
+        pool = [p for p in recs if key and key in p.name.replace("_", "").lower()]
+        return sorted(pool, key=lambda p: (p.suffix.lower() in VIDEO_SUFFIXES,
+                                           role not in p.name.lower(), p.name))
 
     def default_trainer(self, gesture: str = "wave") -> tuple[str, str]:
-        """(kind, source) for the trainer: the bundled gesture, else a bundled recording."""
-        names = self.bundled_gestures()
-        if gesture in names:
+        """(kind, source) for the trainer: the bundled gesture, else a bundled recording of
+        it, else nothing (the operator picks a file)."""
+        if gesture in self.bundled_gestures():
             return "bundled", gesture
-        recs = self._matching(gesture, "trainer")
-        if recs:
-            return "file", str(recs[0])
-        if names:
-            return "bundled", names[0]
-        return "file", ""
+        recs = self._matching(gesture, "trainer", set())
+        return ("file", str(recs[0])) if recs else ("file", "")
 
     def default_subject(self, gesture: str, trainer_source: str = "") -> str:
-        """A bundled recording to use as the subject's imitation (not the trainer's file)."""
-        recs = self._matching(gesture, "subject", exclude=trainer_source)
+        """A bundled recording of `gesture` for the subject's imitation: not the recording
+        the trainer's demonstration came from."""
+        exclude = self.gesture_sources(gesture) | {str(Path(trainer_source).resolve())
+                                                   if trainer_source else ""}
+        recs = self._matching(gesture, "subject", exclude)
         return str(recs[0]) if recs else ""
 
     # -- sessions ----------------------------------------------------------------------
@@ -123,8 +135,13 @@ class Driver:
             if kind == "bundled":
                 return trial.capture_trainer(gesture_name=source)
             src = f"camera:{source}" if kind == "camera" else source
-            return trial.capture_trainer(src, progress=self._progress(progress, "trainer"),
-                                         cancel=cancel)
+            try:
+                return trial.capture_trainer(src, progress=self._progress(progress, "trainer"),
+                                             cancel=cancel)
+            except Exception:
+                if cancel.is_set():
+                    return None  # cancelled by the operator (video: child ended): not an error
+                raise
         return job
 
     def subject_job(self, trial: Any, kind: str, source: str) -> Job:
@@ -134,9 +151,9 @@ class Driver:
             try:
                 return trial.capture_subject(src, progress=self._progress(progress, "subject"),
                                              cancel=cancel)
-            except InputError:
+            except Exception:
                 if cancel.is_set():
-                    return None  # cancelled by the operator: not an error
+                    return None  # cancelled by the operator (video: child ended): not an error
                 raise
         return job
 

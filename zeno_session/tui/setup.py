@@ -46,6 +46,13 @@ class SetupChoice:
     source: str  # a path, a bundled gesture name, or a camera index
 
 
+def gesture_options(bundled: list[str]) -> list[tuple[str, str]]:
+    """The thesis' gestures, then the other bundled ones, then "custom"."""
+    known = [v for _, v in GESTURES]
+    extra = [(b.replace("_", " ").capitalize(), b) for b in bundled if b not in known]
+    return [*GESTURES[:-1], *extra, GESTURES[-1]]
+
+
 def serial_ports() -> list[tuple[str, str]]:
     """(label, device) of the serial ports that exist now (pyserial's list_ports)."""
     try:
@@ -93,8 +100,9 @@ class SetupScreen(Screen[None]):
                                                  id="subject", compact=True))
                 yield _row("Operator", Input(defaults.get("operator", ""), compact=True,
                                              placeholder="your initials", id="operator"))
-                yield _row("Gesture", Select(GESTURES, value="wave", allow_blank=False,
-                                             id="gesture", compact=True))
+                yield _row("Gesture", Select(gesture_options(app.driver.bundled_gestures()),
+                                             value="wave", allow_blank=False, id="gesture",
+                                             compact=True))
                 yield _row("", Input(placeholder="custom gesture name", id="gesture-custom",
                                      compact=True), classes="custom-gesture")
                 yield _row("Hand", Select((("Right", "right"), ("Left", "left")), value="right",
@@ -124,6 +132,7 @@ class SetupScreen(Screen[None]):
 
     def on_mount(self) -> None:
         self._kind = str(self._val("#source-kind"))
+        self._gesture = str(self._val("#gesture"))
         self._sync_visibility()
         self.refresh_sessions()
         self.query_one("#subject", Input).focus()
@@ -147,12 +156,26 @@ class SetupScreen(Screen[None]):
     @on(Select.Changed)
     def _select_changed(self, event: Select.Changed) -> None:
         self._sync_visibility()
-        if event.select.id == "source-kind" and str(event.value) != self._kind:
-            app: Any = self.app
+        app: Any = self.app
+        src = self.query_one("#source", Input)
+        if event.select.id == "gesture" and str(event.value) not in (self._gesture, "custom"):
+            # a new gesture: its bundled demonstration (if any) becomes the trainer source
+            self._gesture = str(event.value)
+            kind, source = app.driver.default_trainer(self._gesture)
+            self._kind = kind
+            self.query_one("#source-kind", Select).value = kind
+            src.value = source
+            if not source:
+                self._status(f"no bundled recording of {self._gesture}: pick the trainer's "
+                             "file (F3), a video, or a camera")
+            else:
+                self._status("")
+        elif event.select.id == "source-kind" and str(event.value) != self._kind:
             kind = self._kind = str(event.value)
-            src = self.query_one("#source", Input)
             if kind == "bundled":
-                src.value = app.defaults()["source"]
+                names = app.driver.bundled_gestures()
+                g = str(self._val("#gesture"))
+                src.value = g if g in names else (names[0] if names else "")
             elif kind == "camera":
                 src.value = "0"
             else:

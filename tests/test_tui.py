@@ -1,0 +1,434 @@
+"""The operator app driven headless with Textual's Pilot: keys in, session folder out.
+
+Every test runs the real app over the real session engine on the simulated robot (virtual
+clock unless the test needs real time), with its own sessions root. Where timing matters
+(cancel of a video extraction) the slow service is a fake that sleeps until cancelled, since
+Pilot waits for the CPU to go idle after each key (see notes/textual.md).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import csv
+import json
+import shutil
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from textual.worker import WorkerFailed
+
+from zeno_session.tui.app import AppConfig, ZenoApp
+from zeno_session.tui.demo import DemoScreen
+from zeno_session.tui.dialogs import ErrorScreen, HelpScreen
+from zeno_session.tui.dmp_screen import DmpScreen
+from zeno_session.tui.history import HistoryScreen
+from zeno_session.tui.imitation import ImitationScreen
+from zeno_session.tui.replay import ReplayScreen
+from zeno_session.tui.score_screen import ScoreScreen
+from zeno_session.tui.setup import SetupScreen
+
+REPO = Path(__file__).resolve().parent.parent
+BUNDLED = REPO / "assets"
+SIZE = (140, 45)
+
+
+def _has_bundled_recordings() -> bool:
+    d = BUNDLED / "recordings"
+    return d.is_dir() and any(p.is_file() and not p.name.endswith((".md", ".json"))
+                              for p in d.rglob("*"))
+
+
+@pytest.fixture
+def assets(tmp_path: Path, request: pytest.FixtureRequest) -> Path:
+    """The bundled assets when the recordings are in the repo, else two real MSR Action3D
+    high-arm-wave takes (different people) from ../shared/data as trainer and subject."""
+    if _has_bundled_recordings():
+        return BUNDLED
+    shared: Path = request.getfixturevalue("shared_data")
+    a = tmp_path / "assets"
+    (a / "recordings").mkdir(parents=True)
+    shutil.copy(BUNDLED / "zeno.toml", a / "zeno.toml")
+    src = shared / "msr-action3d"
+    shutil.copy(src / "a01_s01_e01_skeleton3D.txt", a / "recordings" / "wave_trainer_s01.txt")
+    shutil.copy(src / "a01_s02_e01_skeleton3D.txt", a / "recordings" / "wave_subject_s02.txt")
+    return a
+
+
+def make_app(tmp_path: Path, assets: Path, **kw: Any) -> ZenoApp:
+    kw.setdefault("realtime", False)
+    return ZenoApp(AppConfig(sessions_root=tmp_path / "sessions", assets_dir=assets, **kw))
+
+
+async def settle(pilot: Any, app: ZenoApp, rounds: int = 12) -> None:
+    """Let jobs finish and their messages land (a finished job may start the next one)."""
+    for _ in range(rounds):
+        with contextlib.suppress(WorkerFailed):
+            await app.workers.wait_for_complete()
+        await pilot.pause()
+        if not any(w.is_running for w in app.workers):
+            await pilot.pause()
+            if not any(w.is_running for w in app.workers):
+                return
+
+
+async def press(pilot: Any, app: ZenoApp, *keys: str) -> None:
+    for k in keys:
+        await pilot.press(k)
+        await settle(pilot, app)
+
+
+def status_text(app: ZenoApp) -> str:
+    return str(app.screen.query_one("#status").render())
+
+
+async def run_trial(pilot: Any, app: ZenoApp) -> None:
+    """Setup → trainer → DMP → robot → subject → score, with the keys an operator presses."""
+    await settle(pilot, app)
+    assert isinstance(app.screen, SetupScreen)
+    await press(pilot, app, "f5")
+    assert isinstance(app.screen, DemoScreen), app.errors_shown
+    assert app.trial.used_take("trainer") is not None
+    await press(pilot, app, "a")
+    assert isinstance(app.screen, DmpScreen), app.errors_shown
+    # a fast demonstration may break the servo speed limits: F7 slows it just enough
+    await press(pilot, app, "f7")
+    await pilot.pause(0.3)
+    await settle(pilot, app)
+    await press(pilot, app, "f5")
+    assert isinstance(app.screen, ReplayScreen), status_text(app)
+    await press(pilot, app, "p")
+    assert app.trial.robot_played(), status_text(app)
+    await press(pilot, app, "n")
+    assert isinstance(app.screen, ImitationScreen)
+    await press(pilot, app, "f5")
+    assert isinstance(app.screen, ScoreScreen), (status_text(app), app.errors_shown)
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """One whole trial driven by keyboard (built once; tests that go on use a copy)."""
+    tmp = tmp_path_factory.mktemp("finished")
+    if _has_bundled_recordings():
+        assets_dir = BUNDLED
+    else:
+        shared = REPO.parent / "shared" / "data"
+        if not (shared / "README.md").is_file():
+            pytest.skip(f"no bundled recordings and no {shared}")
+        assets_dir = tmp / "assets"
+        (assets_dir / "recordings").mkdir(parents=True)
+        shutil.copy(BUNDLED / "zeno.toml", assets_dir / "zeno.toml")
+        for name, dst in (("a01_s01_e01", "wave_trainer_s01.txt"),
+                          ("a01_s02_e01", "wave_subject_s02.txt")):
+            shutil.copy(shared / "msr-action3d" / f"{name}_skeleton3D.txt",
+                        assets_dir / "recordings" / dst)
+
+    async def go() -> dict[str, Any]:
+        app = make_app(tmp, assets_dir)
+        async with app.run_test(size=SIZE) as pilot:
+            await run_trial(pilot, app)
+            summary = str(app.screen.query_one("#score-summary").render())
+            rows = app.screen.query_one("#score-table").row_count
+            await press(pilot, app, "a")  # accept the proposal
+            proposal = str(app.screen.query_one("#proposal").render())
+            await press(pilot, app, "o")  # export
+            return {"folder": app.session.folder, "summary": summary, "rows": rows,
+                    "proposal": proposal, "errors": list(app.errors_shown),
+                    "assets": assets_dir}
+
+    return asyncio.run(go())
+
+
+def reopened(finished: dict[str, Any], tmp_path: Path) -> Path:
+    """A copy of the finished session under this test's own sessions root."""
+    dst = tmp_path / "sessions" / finished["folder"].name
+    shutil.copytree(finished["folder"], dst)
+    return dst
+
+
+def test_a_whole_trial_by_keyboard_fills_the_session_folder(finished: dict[str, Any]) -> None:
+    folder, summary, proposal = finished["folder"], finished["summary"], finished["proposal"]
+    assert finished["errors"] == []
+    assert finished["rows"] == 4  # one table row per joint of the arm
+    info = json.loads((folder / "session.json").read_text())
+    assert info["subject_code"] == "DEMO01" and info["robot"]["kind"] == "sim"
+    trial = folder / "trial_001"
+    for rel in ("trainer/take_01/take.json", "dmp/take_01/model.json",
+                "robot/take_01/command.csv", "robot/take_01/feedback.csv",
+                "robot/take_01/playback.json", "subject/take_01/angles.csv",
+                "score/take_01/score.json"):
+        assert (trial / rel).is_file(), rel
+    played = json.loads((trial / "robot/take_01/take.json").read_text())
+    assert played["status"] == "played"
+    # the rollout the DMP screen chose is what the robot was sent
+    assert played["params"]["tau"] >= 1.0
+    score = json.loads((trial / "score/take_01/score.json").read_text())["score"]
+    assert f"{score['weighted']:.2f}" in summary  # the screen shows the stored score
+    rows = list(csv.DictReader((folder / "scores.csv").open()))
+    assert len(rows) == 1
+    decisions = sorted((trial / "decisions").glob("decision_*.json"))
+    assert [json.loads(p.read_text())["decision"] for p in decisions] == ["accept"]
+    assert "decision: accept" in proposal
+    actions = [json.loads(line)["action"] for line in (folder / "events.jsonl").open()]
+    for a in ("session_created", "trial_created",
+              "trainer_accepted", "replay_finished", "subject_captured", "scored", "proposal",
+              "decision", "exported"):
+        assert a in actions, a
+    assert (folder / "session.xlsx").is_file()
+
+
+async def reopen_first(pilot: Any, app: ZenoApp) -> None:
+    """From setup, reopen the one session listed (a finished trial opens on its score)."""
+    await settle(pilot, app)
+    assert app.screen.query_one("#sessions").row_count == 1
+    await press(pilot, app, "f4")
+    assert isinstance(app.screen, ScoreScreen), app.errors_shown
+
+
+def test_retake_of_the_subject_adds_a_take_and_keeps_the_first(tmp_path: Path,
+                                                                finished: dict[str, Any]) -> None:
+    reopened(finished, tmp_path)
+
+    async def go() -> Path:
+        app = make_app(tmp_path, finished["assets"])
+        async with app.run_test(size=SIZE) as pilot:
+            await reopen_first(pilot, app)
+            await press(pilot, app, "s")
+            assert isinstance(app.screen, ImitationScreen)
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, ScoreScreen)
+            assert app.trial.used_take("subject").number == 2
+            assert app.trial.used_take("score").manifest["subject_take"] == 2
+            # a next trial reuses the trainer + DMP and opens on the DMP screen
+            await press(pilot, app, "n")
+            assert isinstance(app.screen, DmpScreen)
+            assert app.trial.number == 2 and app.trial.used_take("dmp") is not None
+            return app.session.folder
+
+    folder = asyncio.run(go())
+    t1 = folder / "trial_001"
+    assert (t1 / "subject/take_01/angles.csv").is_file()
+    assert (t1 / "subject/take_02/angles.csv").is_file()
+    assert json.loads((t1 / "trial.json").read_text())["used"]["subject"] == 2
+    assert len(list(csv.DictReader((folder / "scores.csv").open()))) == 2
+    assert (folder / "trial_002/trainer/take_01/take.json").is_file()
+    reopened_events = [json.loads(line)["action"] for line in (folder / "events.jsonl").open()]
+    assert "session_reopened" in reopened_events
+
+
+def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: Path) -> None:
+    """Real-time replay; the operator opens the history and presses x: the robot stops."""
+    async def go() -> tuple[Path, float, bool]:
+        app = make_app(tmp_path, assets, realtime=True)
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            await press(pilot, app, "f5", "a")
+            await press(pilot, app, "f7")
+            await pilot.pause(0.3)
+            await settle(pilot, app)
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, ReplayScreen)
+            await pilot.press("p")
+            await pilot.pause(0.4)
+            assert app.robot_moving and app.job_running("replay")
+            await pilot.press("f2")
+            await pilot.pause()
+            assert isinstance(app.screen, HistoryScreen)
+            t0 = time.monotonic()
+            await pilot.press("x")
+            await settle(pilot, app)
+            took = time.monotonic() - t0
+            estopped = app.robot.estopped
+            assert not app.robot_moving
+            await press(pilot, app, "escape")
+            assert isinstance(app.screen, ReplayScreen)
+            return app.session.folder, took, estopped
+
+    folder, took, estopped = asyncio.run(go())
+    assert estopped
+    assert took < 3.0  # the replay ended at once, not after the gesture's ~10-20 s
+    take = json.loads((folder / "trial_001/robot/take_01/take.json").read_text())
+    assert take["status"] == "stopped"
+    assert "emergency stop" in take["playback_message"]
+    actions = [json.loads(line)["action"] for line in (folder / "events.jsonl").open()]
+    assert "emergency_stop" in actions
+
+
+def test_a_damaged_file_shows_an_error_and_keeps_the_session(tmp_path: Path,
+                                                              assets: Path) -> None:
+    bad = tmp_path / "damaged.csv"
+    bad.write_bytes(b"time_s,right_alpha\n0.0,\x00\x01garbage\n")
+
+    async def go() -> None:
+        app = make_app(tmp_path, assets)
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            good = app.trainer_source
+            app.screen.query_one("#source-kind").value = "file"
+            await pilot.pause()
+            app.screen.query_one("#source").value = str(bad)
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, ErrorScreen)
+            assert "damaged.csv" in app.errors_shown[-1]
+            await press(pilot, app, "enter")
+            assert isinstance(app.screen, DemoScreen)
+            assert "failed" in status_text(app)
+            assert app.trial.used_take("trainer") is None
+            folder = app.session.folder
+            assert (folder / "session.json").is_file()
+            # the operator fixes the source and retakes: the session goes on
+            app.trainer_source = good
+            await press(pilot, app, "r")
+            assert app.trial.used_take("trainer") is not None
+            assert not list((folder / "trial_001/trainer").glob("take_*/angles.csv"))[1:]
+
+    asyncio.run(go())
+
+
+def test_cancel_of_a_running_video_extraction(tmp_path: Path, finished: dict[str, Any],
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fake MediaPipe extraction reports frames and then waits for cancel, as a slow video."""
+    import zeno_session.capture.video as video
+
+    started = threading.Event()
+    seen_cancel: list[float] = []
+
+    def slow_extract(source: Any, *, progress: Any = None, cancel: Any = None,
+                     **_: Any) -> Any:
+        for i in range(5):
+            if progress:
+                progress(i + 1, 1000)
+            time.sleep(0.06)  # the app forwards at most one progress message per 50 ms
+        started.set()
+        give_up = time.monotonic() + 20  # never outlive a failing test
+        while not cancel.is_set() and time.monotonic() < give_up:
+            time.sleep(0.01)
+        seen_cancel.append(time.monotonic())
+        raise video.Cancelled("cancelled")
+
+    monkeypatch.setattr(video, "extract_skeleton", slow_extract)
+    clip = tmp_path / "subject.mp4"
+    clip.write_bytes(b"\x00\x00\x00\x18ftypmp42\x00\x00\x00\x00mp42isom" + b"\x00" * 2048)
+
+    folder = reopened(finished, tmp_path)
+
+    async def go() -> float:
+        app = make_app(tmp_path, finished["assets"])
+        async with app.run_test(size=SIZE) as pilot:
+            await reopen_first(pilot, app)
+            await press(pilot, app, "s")
+            screen = app.screen
+            assert isinstance(screen, ImitationScreen)
+            screen.query_one("#source").value = str(clip)
+            await pilot.press("f5")
+            assert started.wait(5)
+            await pilot.pause(0.2)
+            assert app.job_running("subject")
+            assert "frame 5 of 1000" in status_text(app)
+            t0 = time.monotonic()
+            await pilot.press("escape")
+            await settle(pilot, app)
+            assert not app.job_running("subject")
+            assert "cancelled" in status_text(app)
+            assert app.errors_shown == []
+            assert isinstance(app.screen, ImitationScreen)
+            return t0
+
+    t0 = asyncio.run(go())
+    assert seen_cancel and seen_cancel[0] - t0 < 1.0
+    subject = folder / "trial_001/subject"
+    assert [p.name for p in subject.iterdir() if (p / "take.json").is_file()] == ["take_01"]
+
+
+def test_f1_help_and_the_palette_on_every_screen(tmp_path: Path,
+                                                 finished: dict[str, Any]) -> None:
+    reopened(finished, tmp_path)
+
+    async def go() -> dict[str, str]:
+        app = make_app(tmp_path, finished["assets"])
+        seen: dict[str, str] = {}
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+
+            async def check() -> None:
+                screen = app.screen
+                titles = {c.title for c in app.get_system_commands(screen)}
+                own = {b.description for b in screen.BINDINGS if hasattr(b, "description")}
+                assert own <= titles, (type(screen).__name__, own - titles)
+                assert {"Help", "E-STOP"} <= titles
+                await pilot.press("f1")
+                await pilot.pause()
+                assert isinstance(app.screen, HelpScreen)
+                seen[type(screen).__name__] = app.screen._title
+                assert "escape" in app.screen._keys or "f1" in app.screen._keys
+                await pilot.press("escape")
+                await pilot.pause()
+                assert app.screen is screen
+
+            await check()  # setup
+            await press(pilot, app, "f4")
+            await check()  # score
+            await press(pilot, app, "f2")
+            await check()  # history
+            await press(pilot, app, "escape", "p")
+            await check()  # replay
+            await press(pilot, app, "n")
+            await check()  # subject
+            await press(pilot, app, "f4", "b")
+            await check()  # DMP
+            await press(pilot, app, "f4")
+            await check()  # trainer
+        return seen
+
+    seen = asyncio.run(go())
+    assert set(seen) == {"SetupScreen", "DemoScreen", "DmpScreen", "ReplayScreen",
+                         "ImitationScreen", "ScoreScreen", "HistoryScreen"}
+    assert all(seen.values())
+
+
+def test_reopen_an_earlier_session_from_the_list(tmp_path: Path, assets: Path) -> None:
+    async def first() -> Path:
+        app = make_app(tmp_path, assets)
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            await press(pilot, app, "f5", "a")
+            return app.session.folder
+
+    folder = asyncio.run(first())
+
+    async def second() -> None:
+        app = make_app(tmp_path, assets)
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            table = app.screen.query_one("#sessions")
+            assert table.row_count == 1
+            await press(pilot, app, "f4")
+            assert app.session.folder == folder
+            # trial 1 stopped after the DMP: the app goes on at the robot replay
+            assert isinstance(app.screen, ReplayScreen)
+
+    asyncio.run(second())
+
+
+def test_setup_refuses_a_real_name_as_subject_code(tmp_path: Path, assets: Path) -> None:
+    async def go() -> None:
+        app = make_app(tmp_path, assets)
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            field = app.screen.query_one("#subject")
+            field.value = ""
+            field.focus()
+            await pilot.press(*"Anna")
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, SetupScreen)
+            assert "no digit" in str(app.screen.query_one("#setup-status").render())
+            assert app.session is None
+            # typing x in the field types an x, it does not trigger the e-stop binding
+            await pilot.press("x")
+            assert field.value == "Annax"
+
+    asyncio.run(go())
+    assert not (tmp_path / "sessions").exists() or not any((tmp_path / "sessions").iterdir())
