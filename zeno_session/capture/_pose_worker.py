@@ -187,6 +187,23 @@ def prefetch(items: Iterator[Any], depth: int = 4) -> Generator[Any, None, None]
         thread.join()
 
 
+def peak_rss_mb() -> float:
+    """This process's own peak resident memory (VmHWM, MB).
+
+    Not ru_maxrss: on Linux that carries over the parent's peak across fork + exec.
+    """
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def _open(job: dict[str, Any]) -> tuple[Any, float | None, int | None]:
     import cv2
 
@@ -254,8 +271,6 @@ class _Batch:
 
 def run(job: dict[str, Any], out: int, control: Control) -> None:
     """Open the source, build the landmarker, stream batches; raises WorkerError on failure."""
-    import resource
-
     timings: dict[str, float] = {}
     t = time.perf_counter()
     # a file is opened first (a bad file fails fast); a camera only once the model is ready,
@@ -292,7 +307,7 @@ def run(job: dict[str, Any], out: int, control: Control) -> None:
         return
     if n == 0:
         raise WorkerError("decode", "no frame could be decoded")
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak_mb = peak_rss_mb()
     send(out, ("done", {"frames": n, "timings": timings, "peak_rss_mb": peak_mb,
                         "stopped": control.stop.is_set()}))
 
