@@ -161,7 +161,9 @@ def test_retakes_add_and_never_overwrite(tmp_path, recs):
     first = (t.folder / "subject/take_01/angles.csv").read_bytes()
     first_score = (t.folder / "score/take_01/score.json").read_bytes()
     t.capture_subject(recs["small"])
+    assert t.stale_steps() == ["score"] and t.next_step() == "score"
     t.score()
+    assert t.next_step() is None
     assert [k.number for k in t.takes("subject")] == [1, 2]
     assert t.status()["subject"] == 2 and t.status()["score"] == 2
     assert (t.folder / "subject/take_01/angles.csv").read_bytes() == first
@@ -180,6 +182,18 @@ def test_retakes_add_and_never_overwrite(tmp_path, recs):
     t.replay(realtime=False)
     assert [k.number for k in t.takes("robot")] == [1, 2]
     assert json.loads((t.folder / "robot/take_02/take.json").read_text())["retake_of"] == 1
+    assert t.next_step() == "score"  # the score compared the subject with robot take 1
+    # a trainer retake makes everything downstream due again, in order
+    t.capture_trainer(recs["same"])
+    assert t.stale_steps() == ["dmp", "score"] and t.next_step() == "dmp"
+    t.fit()
+    assert t.next_step() == "robot"
+    t.rollout()
+    assert t.next_step() == "replay"
+    t.replay(realtime=False)
+    assert t.next_step() == "score"
+    t.score()
+    assert t.next_step() is None and t.stale_steps() == []
     with pytest.raises(InputError, match="no complete take 9"):
         t.use_take("subject", 9)
 

@@ -491,14 +491,45 @@ class Trial:
         """Step -> number of the take in use (None = not done yet)."""
         return {step: (t.number if (t := self.used_take(step)) else None) for step in store.STEPS}
 
+    def stale_steps(self) -> list[str]:
+        """Steps whose take in use was made from an input that is no longer the one in use.
+
+        E.g. a trainer retake makes the DMP stale; a subject retake, or a new robot take,
+        makes the score stale. Stale takes stay valid records; redo the step to refresh.
+        """
+        used = {step: self.used_take(step) for step in store.STEPS}
+        out = []
+
+        def made_from(step: str, key: str, source: str) -> bool:
+            t, src = used[step], used[source]
+            return t is None or src is None or t.manifest.get(key) in (None, src.number)
+
+        if not made_from("dmp", "trainer_take", "trainer"):
+            out.append("dmp")
+        if not made_from("robot", "dmp_take", "dmp"):
+            out.append("robot")
+        if not (made_from("score", "subject_take", "subject")
+                and made_from("score", "robot_take", "robot")):
+            out.append("score")
+        return out
+
     def next_step(self) -> str | None:
-        """The first step without a take in use (None when the trial is scored)."""
+        """What to do next: trainer, dmp, robot (rollout), replay, subject, score or None.
+
+        A step is due when it has no take in use or its take is stale (`stale_steps`);
+        "replay" is due while the robot take in use has not been played to the end.
+        """
         st = self.status()
-        for step in store.STEPS:
-            if st[step] is None:
+        stale = set(self.stale_steps())
+        for step in ("trainer", "dmp", "robot"):
+            if st[step] is None or step in stale:
                 return step
-        if not self.robot_played():
+        robot = self.used_take("robot")
+        if robot is None or robot.manifest.get("status") != "played":
             return "replay"
+        for step in ("subject", "score"):
+            if st[step] is None or step in stale:
+                return step
         return None
 
     def robot_played(self) -> bool:
