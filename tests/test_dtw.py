@@ -313,3 +313,27 @@ def test_importing_the_package_does_not_import_numba():
             "print('numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+# -- properties (hypothesis) ------------------------------------------------------------------
+hyp = pytest.importorskip("hypothesis")
+st = pytest.importorskip("hypothesis.strategies")
+
+_series = st.lists(st.floats(-100, 100, allow_nan=False, allow_infinity=False),
+                   min_size=1, max_size=6)
+
+
+@hyp.settings(max_examples=150, deadline=None)
+@hyp.given(_series, _series, st.floats(-50, 50), st.floats(0.1, 10))
+def test_properties_against_brute_force(a, b, shift, scale):
+    d = dtw_distance(a, b)
+    assert d == pytest.approx(brute_force(a, b), rel=1e-9, abs=1e-9)
+    assert d == pytest.approx(dtw_distance(b, a), rel=1e-12, abs=1e-12)
+    assert dtw_distance(a, a) == 0.0
+    a2, b2 = np.asarray(a) + shift, np.asarray(b) + shift
+    assert dtw_distance(a2, b2) == pytest.approx(d, rel=1e-9, abs=1e-7)   # translation
+    assert dtw_distance(np.asarray(a) * scale, np.asarray(b) * scale) == pytest.approx(
+        scale * d, rel=1e-9, abs=1e-9)                                     # homogeneity
+    dist, path = dtw_path(a, b)
+    assert dist == pytest.approx(d, rel=1e-12, abs=1e-12)
+    assert max(len(a), len(b)) <= len(path) <= len(a) + len(b) - 1
