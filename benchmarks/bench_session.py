@@ -15,6 +15,7 @@ Writes benchmarks/results/session.md.
 from __future__ import annotations
 
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -29,19 +30,25 @@ SUBJECTS = sorted((DATA / "msr-action3d").glob("a01_s0*_e0*_skeleton3D.txt"))
 OUT = REPO / "benchmarks" / "results" / "session.md"
 
 
-def _cli(args: list[str]) -> float:
+def _cli(args: list[str]) -> tuple[float, float]:
+    """(wall seconds, CPU seconds user + sys) of one fresh `zeno-session` process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "zeno_session", *args], check=True,
                    stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def bench_cli(runs: int = 5) -> dict[str, float]:
-    walls = []
+    walls, cpus = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(runs):
-            walls.append(_cli(["run", "--trainer", str(TRAINER), "--subject", str(SUBJECTS[0]),
-                               "--fast", "--out", f"{tmp}/s{i}", "--quiet"]))
+            wall, cpu = _cli(["run", "--trainer", str(TRAINER), "--subject", str(SUBJECTS[0]),
+                              "--fast", "--out", f"{tmp}/s{i}", "--quiet"])
+            walls.append(wall)
+            cpus.append(cpu)
     imports = []
     for _ in range(3):
         t0 = time.perf_counter()
@@ -51,7 +58,8 @@ def bench_cli(runs: int = 5) -> dict[str, float]:
                         "zeno_session.robot, scipy.signal, pandas, openpyxl, numba"], check=True)
         imports.append(time.perf_counter() - t0)
     return {"median": statistics.median(walls), "min": min(walls), "max": max(walls),
-            "imports": statistics.median(imports), "runs": runs}
+            "cpu": statistics.median(cpus), "imports": statistics.median(imports), "runs": runs,
+            "load": os.getloadavg()[0]}
 
 
 def bench_warm(repeats: int = 5) -> dict[str, float]:
@@ -140,13 +148,14 @@ def main() -> None:
         "",
         f"Machine: {cpus} CPU(s), Python {sys.version.split()[0]}; trainer "
         f"`{TRAINER.name}` (Kinect v2), subject `{SUBJECTS[0].name}` (MSR Action3D), "
-        "simulated robot, `--fast`.",
+        f"simulated robot, `--fast`; load average {cli['load']:.1f} during the runs.",
         "",
         "| measure | value | target |",
         "|---|---|---|",
         f"| `zeno-session run` wall, fresh process (median of {cli['runs']}; min–max) | "
         f"{cli['median']:.2f} s ({cli['min']:.2f}–{cli['max']:.2f}) | ≤ 3 s |",
-        f"| of which: importing the package and its libraries alone | {cli['imports']:.2f} s | |",
+        f"| CPU time of that process (user + sys, median) | {cli['cpu']:.2f} s | |",
+        f"| importing the package and its libraries alone (wall) | {cli['imports']:.2f} s | |",
         f"| bare pipeline in a warm process (nothing written) | {warm['bare'] * 1000:.0f} ms | |",
         f"| session engine, same chain, every step saved + xlsx (warm) | "
         f"{warm['engine'] * 1000:.0f} ms | |",
