@@ -145,7 +145,7 @@ class _Raised:
 
 
 def prefetch(items: Iterator[Any], depth: int = 4) -> Generator[Any, None, None]:
-    """Run `items` (frame decoding) on a thread, `depth` ahead, so decoding overlaps inference.
+    """Run `items` (decoding, BGR→RGB) on a thread, `depth` ahead, overlapping inference.
 
     OpenCV releases the GIL while decoding; the thread is joined when the consumer stops,
     so the capture is never released while a read is in flight.
@@ -290,10 +290,10 @@ def run(job: dict[str, Any], out: int, control: Control) -> None:
             size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
             send(out, ("start", {"fps": fps, "frame_count": count, "frame_size": size,
                                  "mediapipe_version": mp.__version__, "timings": dict(timings)}))
-            stream = prefetch(frames(cap, job["live"], fps))
+            stream = prefetch(_images(frames(cap, job["live"], fps), mp))
             t = time.perf_counter()
             try:
-                n = _loop(lm, mp, stream, out, control, job["max_frames"], timings)
+                n = _loop(lm, stream, out, control, job["max_frames"], timings)
             finally:
                 stream.close()  # joins the decoding thread before the capture is released
             timings["loop_s"] = time.perf_counter() - t
@@ -312,19 +312,24 @@ def run(job: dict[str, Any], out: int, control: Control) -> None:
                         "stopped": control.stop.is_set()}))
 
 
-def _loop(lm: Any, mp: Any, stream: Iterator[tuple[float, np.ndarray]], out: int,
+def _images(items: Iterator[tuple[float, np.ndarray]], mp: Any) -> Iterator[tuple[float, Any]]:
+    """(time, frame) → (time, MediaPipe SRGB image): run on the prefetch thread."""
+    for t, frame in items:
+        yield t, mp.Image(image_format=mp.ImageFormat.SRGB, data=to_rgb(frame))
+
+
+def _loop(lm: Any, stream: Iterator[tuple[float, Any]], out: int,
           control: Control, max_frames: int | None, timings: dict[str, float]) -> int:
-    """The frame loop shared by files and cameras: RGB, pose, batch, send; frames done."""
+    """The frame loop shared by files and cameras: pose, batch, send; returns frames done."""
     n, last_ms, infer = 0, -1, 0.0
     batch, last_send = _Batch(), time.perf_counter()
-    for ts, frame in stream:
+    for ts, image in stream:
         if control.cancel.is_set():
             return n
-        rgb = to_rgb(frame)
         ms = max(round(ts * 1000.0), last_ms + 1)  # strictly increasing, int ms
         last_ms = ms
         t = time.perf_counter()
-        result = lm.detect_for_video(mp.Image(image_format=mp.ImageFormat.SRGB, data=rgb), ms)
+        result = lm.detect_for_video(image, ms)
         infer += time.perf_counter() - t
         if n == 0:
             timings["first_frame_s"] = infer
