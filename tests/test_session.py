@@ -283,11 +283,21 @@ def test_decisions_are_logged_and_feed_the_next_trial(tmp_path, recs):
         s.decide(p, "edit", RolloutParams(tau=1.0, amplitude=1.0,
                                           goal={"right_theta": 170.0}))
     assert s.events()[-1]["action"] == "decision_refused"
+    # a trial made since carries its params forward
+    assert s.new_trial("raise", "right").data["params_origin"] == {"kind": "carried",
+                                                                   "trial": 2}
     rec = s.decide(p, "edit", RolloutParams(tau=2.0, amplitude=0.9))
     assert rec["params"]["tau"] == 2.0
-    assert s.new_trial("raise", "right").planned_params == RolloutParams(tau=2.0, amplitude=0.9)
+    t4 = s.new_trial("raise", "right")
+    assert t4.planned_params == RolloutParams(tau=2.0, amplitude=0.9)
+    assert t4.data["params_origin"]["decision"] == "edit"
+    # rejecting keeps the parameters of the trial the proposal was made for (the ideal here)
     s.decide(p, "reject", note="subject tired")
-    assert s.new_trial("raise", "right").planned_params == RolloutParams(tau=2.0, amplitude=0.9)
+    t5 = s.new_trial("raise", "right")
+    assert t5.planned_params == RolloutParams() == t.planned_params
+    assert t5.data["params_origin"]["decision"] == "reject"
+    # another gesture or hand starts from the ideal
+    assert s.new_trial("raise", "left").data["params_origin"] == {"kind": "ideal"}
     with pytest.raises(InputError):
         s.decide(p, "maybe")
 

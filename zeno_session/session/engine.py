@@ -348,16 +348,37 @@ class Session:
         return Trial(self, n, folder)
 
     def next_params(self, gesture: str, hand: str) -> tuple[RolloutParams, dict[str, Any]]:
-        """The params the next trial of (gesture, hand) should start from, and where from."""
-        for t in reversed(self.trials):
-            if t.gesture != gesture or t.hand != hand:
+        """The params the next trial of (gesture, hand) should start from, and where from.
+
+        The most recent of these, for trials of the same gesture and hand, decides: an
+        accepted or edited proposal (its params), a rejected one (the params of the trial it
+        was made for), or a trial created since (its params are carried forward). With none
+        of these: the ideal (tau 1, amplitude 1, demonstrated goal).
+        """
+        best: tuple[str, int, RolloutParams, dict[str, Any]] | None = None
+        for t in self.trials:
+            data = t.data
+            if data.get("gesture") != gesture or data.get("hand") != hand:
                 continue
-            for d in reversed(t.decisions()):
+            planned = RolloutParams.from_dict(data.get("planned_params"))
+            events = [(str(data.get("created", "")), 0, planned,
+                       {"kind": "carried", "trial": t.number})]
+            for k, d in enumerate(t.decisions(), start=1):
                 if d.get("decision") in ("accept", "edit") and d.get("params"):
-                    return (RolloutParams.from_dict(d["params"]),
-                            {"kind": "decision", "trial": t.number,
-                             "proposal": d.get("proposal_id"), "decision": d["decision"]})
-        return RolloutParams(), {"kind": "ideal"}
+                    events.append((str(d.get("time", "")), k, RolloutParams.from_dict(d["params"]),
+                                   {"kind": "decision", "trial": t.number,
+                                    "proposal": d.get("proposal_id"),
+                                    "decision": d["decision"]}))
+                elif d.get("decision") == "reject":
+                    events.append((str(d.get("time", "")), k, planned,
+                                   {"kind": "decision", "trial": t.number,
+                                    "proposal": d.get("proposal_id"), "decision": "reject"}))
+            for ev in events:
+                if best is None or (ev[0], ev[1]) >= (best[0], best[1]):
+                    best = ev
+        if best is None:
+            return RolloutParams(), {"kind": "ideal"}
+        return best[2], best[3]
 
     def decide(self, proposal: Proposal, decision: str, edited: RolloutParams | None = None, *,
                note: str = "") -> dict[str, Any]:
