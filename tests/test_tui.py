@@ -161,6 +161,8 @@ def test_a_whole_trial_by_keyboard_fills_the_session_folder(finished: dict[str, 
                 "robot/take_01/playback.json", "subject/take_01/angles.csv",
                 "score/take_01/score.json"):
         assert (trial / rel).is_file(), rel
+    # the width field was left alone: no refit, the robot played the one DMP take
+    assert not (trial / "dmp/take_02").exists()
     played = json.loads((trial / "robot/take_01/take.json").read_text())
     assert played["status"] == "played"
     # the rollout the DMP screen chose is what the robot was sent

@@ -133,6 +133,9 @@ class DmpScreen(StepScreen):
         width = num("width", "basis width")
         if width <= 0:
             raise ValueError("basis width must be > 0")
+        if self._learned_width is not None and \
+                self.query_one("#width", Input).value.strip() == f"{self._learned_width:g}":
+            width = self._learned_width  # the field shows the learned width, rounded
         hand = self.zapp.trial.hand
         goal = {}
         for j in JOINTS:

@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 from rich.markup import escape
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
-from textual.containers import Horizontal, Vertical
+from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import ModalScreen
 from textual.widgets import DataTable, Input, Label, Select, Static
 
@@ -105,7 +105,8 @@ class ScoreScreen(StepScreen):
             with Vertical(id="score-left"):
                 yield DataTable(id="score-table", cursor_type="row", zebra_stripes=True)
                 yield Static("", id="score-summary")
-            yield Static("", id="proposal")
+            with VerticalScroll(id="proposal-box"):
+                yield Static("", id="proposal")
         yield JointPlots(self.zapp.trial.hand, id="plots")
 
     def on_mount(self) -> None:
@@ -175,17 +176,16 @@ class ScoreScreen(StepScreen):
             box.update("no proposal")
             return
         goal = ", ".join(f"{k.split('_', 1)[1]} {v:.1f}°" for k, v in p.params.goal.items())
-        text = (f"[b]Proposal {escape(p.id)}[/] ({escape(p.status)}, {escape(p.phase)})\n"
+        decided = (f"[b]decision: {self.decided}[/]" if self.decided
+                   else "[b]a[/] accept · [b]e[/] edit · [b]r[/] reject")
+        text = (f"[b]Proposal {escape(p.id)}[/] ({escape(p.status)}, {escape(p.phase)})  "
+                f"{decided}\n"
                 f"tau {p.previous.tau:g} → [b]{p.params.tau:.3g}[/] · amplitude "
                 f"{p.previous.amplitude:g} → [b]{p.params.amplitude:.3g}[/]"
                 + (f"\ngoal: {escape(goal)}" if goal else "")
                 + f"\n\n{escape(p.reason)}")
         if p.violations:
             text += "\n[b red]limits:[/] " + escape("; ".join(p.violations))
-        if self.decided:
-            text += f"\n\n[b]decision: {self.decided}[/]"
-        else:
-            text += "\n\n[b]a[/] accept · [b]e[/] edit · [b]r[/] reject"
         box.update(text)
 
     # -- decisions -------------------------------------------------------------------------

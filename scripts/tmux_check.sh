@@ -1,0 +1,96 @@
+#!/usr/bin/env bash
+# Real-terminal check of the operator app: run `zeno-session` (no arguments, the embedded
+# defaults) inside tmux, drive one whole trial with send-keys — the subject captured from
+# the bundled RGB video, so MediaPipe runs in its child process — and capture the screen
+# after every step into one text file. Fails when a step's screen does not appear, or when
+# a native log line (MediaPipe / TensorFlow Lite / absl / glog) lands on the screen.
+#
+#   scripts/tmux_check.sh [OUT.txt]        (default: benchmarks/results/tmux_check.txt)
+#
+# Needs tmux. Sessions go to a temporary folder (ZENO_SESSIONS), removed at the end.
+set -euo pipefail
+
+HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+PY="${PYTHON:-$HERE/../venv/bin/python}"
+[ -x "$PY" ] || PY="$(command -v python3)"
+OUT="${1:-$HERE/benchmarks/results/tmux_check.txt}"
+VIDEO="$(ls "$HERE"/assets/recordings/kard-rgb-video/*.mp4 2>/dev/null | head -n 1 || true)"
+NAME="zeno_check_$$"
+TMP="$(mktemp -d)"
+mkdir -p "$(dirname "$OUT")"
+: > "$OUT"
+
+cleanup() {
+    tmux kill-session -t "$NAME" 2>/dev/null || true
+    rm -rf "$TMP"
+}
+trap cleanup EXIT
+
+command -v tmux >/dev/null || { echo "tmux_check: tmux is not installed" >&2; exit 2; }
+
+snap() {  # snap LABEL: append the visible screen to $OUT
+    { echo "===== $1 ====="; tmux capture-pane -p -t "$NAME"; } >> "$OUT"
+}
+
+wait_for() {  # wait_for TEXT SECONDS LABEL: poll the screen until TEXT shows up
+    local text="$1" limit="$2" label="$3" t=0
+    while ! tmux capture-pane -p -t "$NAME" | grep -qF -- "$text"; do
+        sleep 0.25
+        t=$((t + 1))
+        if [ "$t" -ge $((limit * 4)) ]; then
+            snap "$label (TIMEOUT waiting for '$text')"
+            echo "tmux_check: FAIL at $label: '$text' not on screen after ${limit}s (see $OUT)" >&2
+            exit 1
+        fi
+    done
+    sleep 0.3
+    snap "$label"
+}
+
+key() { tmux send-keys -t "$NAME" "$@"; sleep 0.4; }
+
+tmux new-session -d -s "$NAME" -x 140 -y 45 \
+    "cd '$HERE' && ZENO_SESSIONS='$TMP/sessions' TERM=xterm-256color '$PY' -m zeno_session; \
+     echo \"APP EXITED WITH STATUS \$?\"; sleep 60"
+
+wait_for "Start session" 20 "1 setup (embedded defaults)"
+key F5
+wait_for "Accept" 30 "2 trainer demonstration"
+key a
+wait_for "fit error" 60 "3 DMP"
+key F7
+sleep 1.5
+snap "3b DMP slowed to the speed limits"
+key F5
+wait_for "press p to play" 30 "4 robot replay ready"
+key p
+wait_for "robot moving" 15 "5 robot streaming"
+wait_for "p play again" 120 "6 robot played"
+key n
+wait_for "Subject source" 15 "7 subject imitation"
+if [ -n "$VIDEO" ]; then
+    # replace the prefilled skeleton file by the bundled video, then enter starts the capture
+    tmux send-keys -t "$NAME" End C-u
+    tmux send-keys -t "$NAME" -l "$VIDEO"
+    sleep 0.3
+    key Enter
+    wait_for "processing" 60 "8 video being processed (MediaPipe child process)"
+else
+    key F5
+fi
+wait_for "weighted score" 240 "9 score"
+# reject: always allowed (accept is refused when the proposal breaks the robot limits)
+key r
+wait_for "decision: reject" 15 "10 proposal rejected"
+key F2
+wait_for "weighted score over trials" 15 "11 history"
+key Escape
+key C-q
+wait_for "APP EXITED WITH STATUS 0" 20 "12 quit"
+
+# native log lines that must never reach the screen (they go to the capture log file)
+if grep -nE "INFO: Created TensorFlow|XNNPACK|WARNING: All log messages|^[IWEF][0-9]{4} [0-9:.]+ +[0-9]+ |absl::|gl_context|GL version|inference_feedback_manager|landmark_projection" "$OUT"; then
+    echo "tmux_check: FAIL: a native log line landed on the screen (see $OUT)" >&2
+    exit 1
+fi
+echo "tmux_check: OK — a whole trial ran in a real terminal; screens in $OUT"
