@@ -185,3 +185,16 @@ def test_export_rebuilds_the_workbook(tmp_path, shared_data):
     r = _cli("export", str(out), "-o", str(tmp_path / "y.csv"))
     assert r.returncode == 2 and "must end in .xlsx" in r.stderr
     assert not (tmp_path / "y.xlsx").exists() and not (tmp_path / "y.csv").exists()
+
+
+def test_a_missing_serial_port_is_one_line_and_keeps_the_folder(tmp_path, shared_data):
+    out = tmp_path / "s"
+    r = _cli("run", "--trainer", str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv"),
+             "--subject", str(shared_data / "msr-action3d/a01_s01_e01_skeleton3D.txt"),
+             "--robot", "serial", "--port", str(tmp_path / "ttyNOPE"), "--out", str(out))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: robot: ") and "ttyNOPE" in lines[0]
+    t = Session.open(out).trial(1)
+    assert t.next_step() == "replay"  # trainer, DMP and rollout are kept
+    assert json.loads((out / "session.json").read_text())["robot"]["kind"] == "serial"

@@ -442,3 +442,12 @@ def test_rollout_clamps_positions_and_slows_down_for_the_robot(tmp_path, recs):
     assert "clamped to the joint limit: right_theta" in notes and "max speed" in notes
     t.replay(realtime=False)
     assert t.robot_played()
+
+
+def test_open_refuses_a_newer_format(tmp_path):
+    s = Session.create(tmp_path, "S16")
+    info = json.loads((s.folder / "session.json").read_text())
+    info["format_version"] = 99
+    (s.folder / "session.json").write_text(json.dumps(info))
+    with pytest.raises(InputError, match="newer"):
+        Session.open(s.folder)

@@ -14,7 +14,7 @@ import re
 import sys
 from pathlib import Path
 
-from zeno_session.errors import InputError
+from zeno_session.errors import InputError, RobotError
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -181,6 +181,9 @@ def run(args: argparse.Namespace) -> int:
         session.log("headless_run_failed", error=str(exc))
         raise InputError(exc.source, f"{exc.message} (completed steps are kept in "
                                      f"{session.folder})") from None
+    except RobotError as exc:
+        session.log("headless_run_failed", error=f"robot: {exc}")
+        raise RobotError(f"{exc} (completed steps are kept in {session.folder})") from None
     path = session.export_xlsx()
     session.log("headless_run_finished", trials=len(args.subject))
     _say(args, f"wrote {session.folder / 'scores.csv'} and {path}")

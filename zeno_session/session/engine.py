@@ -224,6 +224,14 @@ class Session:
         if not store.is_session_dir(folder):
             raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
         info = store.read_json(folder / store.SESSION_FILE)
+        version = info.get("format_version", 1)
+        if not isinstance(version, int) or version > store.FORMAT_VERSION:
+            raise InputError(folder / store.SESSION_FILE,
+                             f"session format {version!r} is newer than this app reads "
+                             f"({store.FORMAT_VERSION}); update zeno-session")
+        for key in ("subject_code", "robot"):
+            if key not in info:
+                raise InputError(folder / store.SESSION_FILE, f"has no {key!r}")
         s = cls(folder, info)
         removed = store.remove_stale_temp_files(folder)
         incomplete = [str(p.relative_to(folder)) for _n, tdir in store.trial_dirs(folder)
