@@ -250,3 +250,23 @@ def test_a_read_with_a_deadline_gives_up_by_then_without_retries(emu, bus):
         bus.read(1, 36, 2, retries=5, deadline=t + 0.02)
     assert time.monotonic() - t < 0.25  # well before the 0.3 s reply and 6 x 0.5 s timeouts
     assert bus.stats.retries == 0
+
+
+def test_no_goal_frame_can_follow_an_emergency_stop(zeno_emu):
+    cfg, emu = zeno_emu
+    with SerialRobot(cfg, emu.port, 1_000_000, timeout_s=0.2) as robot:
+        robot.torque(True)
+        frames_before = len(emu.frames)
+        with robot.bus.lock:  # a stop arrives while another thread holds the bus
+            import threading
+
+            t = threading.Thread(target=robot.emergency_stop)
+            t.start()
+            t.join(0.05)  # it has set the flag and waits for the lock
+            assert robot.estopped
+        t.join()
+        with pytest.raises(RobotError, match="emergency stop"):
+            robot.write_goals({"torso": 5.0})
+        robot.ping()
+        assert len(emu.frames) == frames_before
+        assert not any(s.torque_on for s in emu.servos.values())

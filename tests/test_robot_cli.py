@@ -120,5 +120,7 @@ def test_serial_fault_keeps_logs_and_exits_2(tmp_path, capsys):
                      "-o", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2
-    assert err.startswith("error: robot: servo 2 (right_beta) reports overload")
+    warning, error = err.strip().split("\n")
+    assert warning == "warning: right_beta: servo id 2 reports overload"  # seen at connect
+    assert error.startswith("error: robot: servo 2 (right_beta) reports overload")
     assert (tmp_path / "o" / "feedback.csv").is_file()

@@ -124,6 +124,11 @@ class DynamixelBus:
                 + self.return_delay_us * 1e-6 + self.latency_ms * 1e-3 + 0.004)
 
     @property
+    def lock(self) -> threading.RLock:
+        """The bus lock (re-entrant): hold it to make a check and a write one step."""
+        return self._lock
+
+    @property
     def busy_until(self) -> float:
         """Monotonic time at which the bytes written so far will have left the wire."""
         return self._busy_until

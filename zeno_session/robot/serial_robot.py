@@ -67,10 +67,12 @@ class SerialRobot(Robot):
         delays: list[float] = []
         for name, j in self.config.joints.items():
             try:
-                self.bus.ping(j.id)
+                reply = self.bus.ping(j.id)
             except (p.BusTimeout, p.CorruptPacket):
                 missing.append(f"{j.id} ({name})")
                 continue
+            if reply.errors:
+                self.warnings.append(f"{name}: servo id {j.id} reports {', '.join(reply.errors)}")
             try:
                 pkt = self.bus.read(j.id, 0, _EEPROM_BLOCK)
             except (p.BusTimeout, p.CorruptPacket) as exc:
@@ -145,7 +147,6 @@ class SerialRobot(Robot):
 
     def write_goals(self, goals_deg: Mapping[str, float],
                     speeds_dps: Mapping[str, float] | None = None) -> None:
-        self._check_armed()
         names = self._joints(goals_deg)
         with_speed = speeds_dps is not None and all(n in speeds_dps for n in names)
         data: dict[int, bytes] = {}
@@ -158,7 +159,11 @@ class SerialRobot(Robot):
                 units = dps_to_speed_units(min(j.max_speed_dps, float(speeds_dps[n])))
                 chunk += units.to_bytes(2, "little")
             data[j.id] = chunk
-        self.bus.sync_write(REG["goal_position"].address, 4 if with_speed else 2, data)
+        # check the stop flag under the bus lock: a goal write switches RX torque back on, so
+        # no frame may follow an emergency stop's torque-off (which sets the flag first)
+        with self.bus.lock:
+            self._check_armed()
+            self.bus.sync_write(REG["goal_position"].address, 4 if with_speed else 2, data)
 
     def _read_positions_ticks(self, names: list[str], *, strict: bool,
                               deadline: float | None = None) -> dict[str, int]:
