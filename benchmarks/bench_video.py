@@ -95,6 +95,7 @@ def end_to_end(path: Path, out: Path) -> dict[str, float]:
     tm = skel.meta["timings"]
     n = len(skel)
     return {"frames": n, "fps": n / wall, "steady_fps": n / tm["loop_s"],
+            "child_infer_fps": n / tm["inference_s"],
             "startup_s": tm["wall_s"] - tm["loop_s"], "import_s": tm["import_s"],
             "create_s": tm["create_s"], "first_frame_s": tm["first_frame_s"],
             "angles_write_s": time.perf_counter() - t_pose,
@@ -119,6 +120,7 @@ def main() -> int:
             inf.append(a)
             e2e.append(b)
             rows.append(f"| {r + 1} | {a['fps']:.1f} | {b['fps']:.1f} | {b['steady_fps']:.1f} | "
+                        f"{b['child_infer_fps']:.1f} | "
                         f"{b['fps'] / a['fps']:.2f} | {b['startup_s']:.2f} | {b['peak_mb']:.0f} |")
             print(rows[-1], flush=True)
     ratio = statistics.median(b["fps"] / a["fps"] for a, b in zip(inf, e2e, strict=True))
@@ -133,13 +135,15 @@ def main() -> int:
         f"load average at start {os.getloadavg()[0]:.2f}.",
         "",
         "| round | MediaPipe inference only (fps) | end to end (fps) | end to end, steady "
-        "(fps) | ratio | start-up (s) | extraction peak RSS (MB) |",
-        "|---|---|---|---|---|---|---|",
+        "(fps) | inference inside the child (fps) | ratio | start-up (s) | "
+        "extraction peak RSS (MB) |",
+        "|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         f"- **End to end / inference only = {ratio:.2f}** (median; target >= 0.85). End to end "
         "is the wall clock of extract_skeleton (spawn, import, model, decode, BGR->RGB, pose, "
-        "streaming) + arm_angles + write_angles_csv; 'steady' leaves out start-up.",
+        "streaming) + arm_angles + write_angles_csv; 'steady' leaves out start-up; 'inside "
+        "the child' is frames / time spent in detect_for_video during the end-to-end run.",
         f"- Start-up (spawn + import + bundle + create + first frame): {last['startup_s']:.2f} s; "
         f"of which import {last['import_s']:.2f} s, model build + create "
         f"{last['create_s']:.2f} s, first frame {last['first_frame_s'] * 1000:.0f} ms.",
