@@ -74,6 +74,8 @@ def test_refused_replay_writes_no_logs(tmp_path, capsys):
 @pytest.mark.parametrize("args,needle", [
     (["--fast", "--robot", "serial"], "error: --fast: only with --robot sim"),
     (["--baud", "3000000"], "error: --baud: 3000000 is outside"),
+    (["--rate", "-5"], "error: --rate: must be a rate in Hz above 0"),
+    (["--start-speed", "0"], "error: --start-speed: must be a positive speed"),
     (["--config", "/nonexistent/zeno.toml"], "error: /nonexistent/zeno.toml: no such robot config"),
     (["--robot", "serial", "--port", "/dev/no-such-adapter"],
      "error: robot: cannot open /dev/no-such-adapter"),

@@ -77,6 +77,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--fast", "only with --robot sim (a real robot plays in real time)")
     if args.baud is not None and not 7343 <= args.baud <= 1_000_000:
         raise InputError("--baud", f"{args.baud} is outside the RX-28's 7343..1000000 bps")
+    if args.rate is not None and not 0 < args.rate <= 1000:
+        raise InputError("--rate", f"must be a rate in Hz above 0 (and at most 1000), "
+                                   f"not {args.rate:g}")
     if args.start_speed is not None and not args.start_speed > 0:
         raise InputError("--start-speed", "must be a positive speed in deg/s")
     start_speed = args.start_speed or DEFAULT_START_SPEED_DPS

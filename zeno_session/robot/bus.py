@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import select
-import termios
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -22,7 +21,12 @@ from zeno_session.robot import protocol as p
 
 #: error bits with which a servo answers without data (it refused the instruction)
 _REFUSED = p.encode_errors(("checksum", "instruction", "range"))
-_PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
+try:  # POSIX: a vanished tty raises termios.error from tcflush
+    import termios
+
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
+except ImportError:  # pragma: no cover - Windows
+    _PORT_ERRORS = (OSError,)
 
 
 def _serial_errors() -> tuple[type[BaseException], ...]:
