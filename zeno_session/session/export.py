@@ -131,10 +131,11 @@ def format_scores_csv(rows: list[dict[str, Any]]) -> str:
 
 
 def write_scores_csv(session_dir: str | os.PathLike[str]) -> Path:
-    """Rebuild `<session>/scores.csv` atomically."""
+    """Rebuild `<session>/scores.csv` atomically (no fsync: it is derived, `export` rebuilds it)."""
     folder = Path(session_dir)
     path = folder / "scores.csv"
-    atomic_write_text(path, format_scores_csv(score_rows(folder)))
+    # derived from the folder (rebuilt by `export`), so atomic but not fsync'ed
+    atomic_write_text(path, format_scores_csv(score_rows(folder)), fsync=False)
     return path
 
 
@@ -186,7 +187,7 @@ def export_xlsx(session_dir: str | os.PathLike[str], path: str | os.PathLike[str
             progress(i + 1, len(trials))
     buf = io.BytesIO()
     wb.save(buf)
-    atomic_write_bytes(out, buf.getvalue())
+    atomic_write_bytes(out, buf.getvalue(), fsync=out.parent.resolve() != folder.resolve())
     return out
 
 
