@@ -15,6 +15,7 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the `replay` subcommand and its options."""
     p = sub.add_parser(
         "replay", help="play an angle trajectory on the robot (SPEC §7)",
         description="Play a SPEC §3 angle trajectory on the robot (simulated by default) and "
@@ -62,6 +63,7 @@ def _log_paths(args: argparse.Namespace) -> tuple[Path, Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Plan or play the trajectory and write the logs; 0 completed, 1 stopped, 2 errors."""
     from zeno_session.errors import InputError, RobotError
     from zeno_session.robot.config import load_robot_config
     from zeno_session.robot.player import (

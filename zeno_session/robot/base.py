@@ -25,6 +25,7 @@ class Clock:
     virtual = False
 
     def now(self) -> float:
+        """Monotonic seconds."""
         return time.monotonic()
 
     def sleep_until(self, t: float) -> None:
@@ -44,14 +45,17 @@ class VirtualClock(Clock):
         self._lock = threading.Lock()
 
     def now(self) -> float:
+        """The simulated time."""
         with self._lock:
             return self._t
 
     def sleep_until(self, t: float) -> None:
+        """Jump to `t` at once (never backwards)."""
         with self._lock:
             self._t = max(self._t, t)
 
     def advance(self, dt: float) -> None:
+        """Move simulated time on by `dt` seconds."""
         with self._lock:
             self._t += max(0.0, dt)
 
@@ -140,6 +144,7 @@ class Robot(ABC):
 
     @property
     def baud(self) -> int:
+        """Bus baud rate the timing budget is computed for."""
         return self.config.bus.baud
 
     def bus_free_at(self) -> float:

@@ -75,6 +75,7 @@ class DynamixelBus:
     # -- port lifecycle --------------------------------------------------------------
     @property
     def is_open(self) -> bool:
+        """True while the port is open (False after close or a `PortLost`)."""
         return self._ser is not None
 
     def open(self) -> None:

@@ -80,6 +80,7 @@ class TimingStats:
         return self.stream_cpu_s / self.stream_wall_s if self.stream_wall_s > 0 else 0.0
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain data (for playback.json and the log sidecars)."""
         return {**vars(self), "cpu_fraction": self.cpu_fraction}
 
 
@@ -100,6 +101,7 @@ class PlaybackPlan:
 
     @property
     def refused(self) -> bool:
+        """True when the plan has problems and must not be played."""
         return bool(self.problems)
 
 
@@ -118,6 +120,7 @@ class PlaybackResult:
 
     @property
     def ok(self) -> bool:
+        """True when the replay completed."""
         return self.status == "completed"
 
 
@@ -326,14 +329,17 @@ class Watchdog:
         self._thread = threading.Thread(target=self._run, name="replay-watchdog", daemon=True)
 
     def start(self) -> Watchdog:
+        """Start watching (a daemon thread)."""
         self._last = time.monotonic()
         self._thread.start()
         return self
 
     def pet(self) -> None:
+        """The stream is alive: reset the stall timer."""
         self._last = time.monotonic()
 
     def stop(self) -> None:
+        """Stop watching."""
         self._done.set()
         if self._thread.is_alive():
             self._thread.join(1.0)

@@ -145,6 +145,7 @@ class StatusPacket:
 
     @property
     def errors(self) -> tuple[str, ...]:
+        """Names of the error bits set."""
         return decode_errors(self.error)
 
 
@@ -162,9 +163,11 @@ class StatusParser:
         self.bad_checksums = 0
 
     def feed(self, data: bytes) -> None:
+        """Append received bytes."""
         self._buf += data
 
     def clear(self) -> None:
+        """Forget buffered bytes."""
         self._buf.clear()
 
     def needed(self) -> int:
@@ -179,6 +182,7 @@ class StatusParser:
         return max(1, i + 4 + length - len(buf))
 
     def next_packet(self) -> StatusPacket | None:
+        """The next valid packet in the buffer, or None until more bytes arrive."""
         buf = self._buf
         while True:
             i = buf.find(HEADER)

@@ -77,6 +77,7 @@ class SimulatedRobot(Robot):
 
     @property
     def clock(self) -> Clock:
+        """The clock the servo model runs on."""
         return self._clock
 
     # -- model ----------------------------------------------------------------------
