@@ -226,14 +226,15 @@ def main() -> int:
     rows = []
     verdicts = []
     period = 1 / 50.0
-    for label, rt in (("zeno player, normal scheduling", False),
-                      ("zeno player, `rt_priority=True` (SCHED_FIFO)", True)):
+    runs = [(f"zeno player, normal scheduling, run {i}", False) for i in (1, 2, 3)]
+    runs += [(f"zeno player, `rt_priority=True` (SCHED_FIFO), run {i}", True) for i in (1, 2, 3)]
+    for label, rt in runs:
         res, host, wire, proc_cpu = play_on_emulator(1_000_000, 10.0, 50.0, rt=rt)
         t = res.timing
         e_host, e_wire = errs_ms(host, period), errs_ms(wire, period)
         lag = (wire - host) * 1e3
         ok = np.median(e_host) <= 1 and pct(e_host, 99) <= 5 and np.median(lag) < 1
-        verdicts.append(f"{label}: {'met' if ok else 'NOT met'}")
+        verdicts.append(f"{label.removeprefix('zeno player, ')}: {'met' if ok else 'NOT met'}")
         rows.append(f"| {label} | {np.median(e_host):.3f} ms | {pct(e_host, 99):.3f} ms | "
                     f"{e_host.max():.2f} ms | {np.median(e_wire):.3f} ms | "
                     f"{pct(e_wire, 99):.3f} ms | {np.median(lag):.3f} / {lag.max():.2f} ms | "
@@ -260,6 +261,7 @@ def main() -> int:
               "|---|---|---|---|---|---|---|---|---|---|---|",
               *rows, "",
               "Goal (median ≤ 1 ms, p99 ≤ 5 ms, no backlog): " + "; ".join(verdicts) + ".",
+              f"Load average after the runs: {os.getloadavg()[0]:.1f}.",
               "",
               "Period error = |interval between consecutive frame writes − 20 ms| at the host; "
               "on the wire = the same for the instants the emulator's wire model starts each "
