@@ -77,16 +77,26 @@ def test_is_video_file_by_content(tmp_path, shared_data):
     w.write(np.zeros((48, 64, 3), np.uint8))
     w.release()
     assert is_video_file(avi.rename(tmp_path / "clip.bin"))  # a video without a video name
+    mkv = tmp_path / "clip.mkv"
+    w = cv2.VideoWriter(str(mkv), cv2.VideoWriter_fourcc(*"FFV1"), 25, (64, 48))
+    w.write(np.zeros((48, 64, 3), np.uint8))
+    w.release()
+    assert is_video_file(mkv.rename(tmp_path / "clip"))  # Matroska (EBML header)
     y4m = tmp_path / "grey"
     _write_y4m_mono(y4m, [np.zeros((5, 7), np.uint8)])
     assert is_video_file(y4m)
+    ts = tmp_path / "stream"  # MPEG-TS: a 0x47 sync byte at the start of every 188-byte packet
+    ts.write_bytes((b"\x47" + bytes(187)) * 3)
+    assert is_video_file(ts)
+    not_ts = tmp_path / "g.txt"  # a text file that merely starts with "G"
+    not_ts.write_text("G" + "x" * 600)
     fake = tmp_path / "fake.mp4"  # a video name on a text file
     fake.write_text("time_s,joint,x,y,z,confidence\n0,nose,0,0,0,1\n")
     png = tmp_path / "x.avi"
     png.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
     empty = tmp_path / "empty.mp4"
     empty.write_bytes(b"")
-    for p in (fake, png, empty, tmp_path, tmp_path / "missing.mp4"):
+    for p in (fake, png, empty, not_ts, tmp_path, tmp_path / "missing.mp4"):
         assert not is_video_file(p)
     csv = next((shared_data / "labanotation-kinect-v2").glob("*.csv"))
     assert not is_video_file(csv)
