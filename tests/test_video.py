@@ -36,6 +36,7 @@ HIGH_WAVE = "a02_s01_e02.mp4"   # 81 frames, 25 fps
 FLAT_WAVE = "a01_s05_e01.mp4"   # 75 frames
 RAISED_M = 0.15  # wrist this far above the shoulder = above the head (the nose is ~0.15 m up)
 J = {name: i for i, name in enumerate(LANDMARK_NAMES)}
+BUNDLE_SHA256_0_10_21 = "fc859ac42e590294f0bdd9c695c949c4f83890a003ac0882116cb6ffed51af64"
 
 
 def _write_y4m_mono(path: Path, frames: list[np.ndarray], fps: int = 25) -> None:
@@ -194,9 +195,14 @@ def test_bundle_built_from_package_files():
     norm = meta.subgraphMetadata[0].inputTensorMetadata[0].processUnits[0].options
     assert list(norm.mean) == [0.0] and list(norm.std) == [255.0]
     assert len(meta.subgraphMetadata[0].outputTensorMetadata) == orig.Subgraphs(0).OutputsLength()
-    # reproducible: same bytes when rebuilt from scratch (cache cleared)
+    # reproducible: same bytes when rebuilt from scratch (cache cleared), and pinned for the
+    # mediapipe 0.10.21 model files (docs/video.md), so a change in the builder is noticed
     pose_model.build_bundle.cache_clear()
     assert hashlib.sha256(pose_model.build_bundle()).digest() == hashlib.sha256(data).digest()
+    import mediapipe
+
+    if mediapipe.__version__ == "0.10.21":
+        assert hashlib.sha256(data).hexdigest() == BUNDLE_SHA256_0_10_21
 
 
 def test_load_model_rejects_bad_task_files(tmp_path):
