@@ -422,8 +422,8 @@ def test_video_and_camera_sources_dispatch_to_the_video_module(monkeypatch, shar
     calls = []
     fake = make_skeleton()
 
-    def extract(source, *, progress=None, cancel=None):
-        calls.append((source, progress, cancel))
+    def extract(source, *, progress=None, cancel=None, stop=None):
+        calls.append((source, progress, cancel, stop))
         return fake
 
     monkeypatch.setattr(video, "extract_skeleton", extract)
@@ -434,5 +434,8 @@ def test_video_and_camera_sources_dispatch_to_the_video_module(monkeypatch, shar
     assert load_skeleton(3, "camera") is fake
     assert [c[0] for c in calls] == [mp4, 2, 0, 3]
     assert calls[0][1] is progress and calls[0][2] is cancel
+    stop = object()
+    assert load_skeleton("camera:1", stop=stop) is fake
+    assert calls[-1][3] is stop
     with pytest.raises(InputError, match="camera"):
         load_skeleton(mp4, "camera")

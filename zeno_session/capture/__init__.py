@@ -46,13 +46,15 @@ def camera_index(source: str | os.PathLike[str] | int) -> int | None:
 
 
 def load_skeleton(source: str | os.PathLike[str] | int, format: str = "auto", *,
-                  progress: Progress = None, cancel: Any = None) -> Skeleton:
+                  progress: Progress = None, cancel: Any = None,
+                  stop: Any = None) -> Skeleton:
     """Read any skeleton source: a recorded file, a video file or a camera ("camera:0" or 0).
 
     `format` is one of `FORMATS` or "auto" (detected from the file's content). Video and
     camera sources go through MediaPipe (`zeno_session.capture.video`), which reports
-    `progress(done, total)` and stops when `cancel` (a threading/multiprocessing Event) is set.
-    Bad input raises `InputError`.
+    `progress(done, total)` and stops when `cancel` (a threading/multiprocessing Event) is set;
+    `stop` (an Event) ends a live recording and keeps the frames so far. Bad input raises
+    `InputError`.
     """
     if format != "auto" and format not in FORMATS:
         raise InputError(str(source), f"unknown format {format!r}; one of auto, "
@@ -62,28 +64,28 @@ def load_skeleton(source: str | os.PathLike[str] | int, format: str = "auto", *,
         if cam is None:
             raise InputError(str(source), "a camera source is an integer device index or "
                                           "'camera:N'")
-        return _video(cam, progress, cancel)
+        return _video(cam, progress, cancel, stop)
     path = Path(source)  # type: ignore[arg-type]
     fmt = detect_format(path) if format == "auto" else format
     if fmt == "video":
         if format == "video" and not path.is_file():
             detect_format(path)  # raises the right "no such file" / "directory" error
-        return _video(path, progress, cancel)
+        return _video(path, progress, cancel, stop)
     return read_skeleton_file(path, fmt)
 
 
-def _video(source: Path | int, progress: Progress, cancel: Any) -> Skeleton:
+def _video(source: Path | int, progress: Progress, cancel: Any, stop: Any = None) -> Skeleton:
     try:
         from zeno_session.capture.video import extract_skeleton
     except ImportError as exc:
         raise InputError(str(source), f"video/camera capture is not available ({exc})") from None
-    return extract_skeleton(source, progress=progress, cancel=cancel)
+    return extract_skeleton(source, progress=progress, cancel=cancel, stop=stop)
 
 
 def angles_from_source(source: str | os.PathLike[str] | int, format: str = "auto", *,
                        side: str = "both", rate_hz: float | None = 30.0, smooth: str = "none",
                        max_gap_s: float = 0.3, progress: Progress = None,
-                       cancel: Any = None) -> tuple[Skeleton, Any]:
+                       cancel: Any = None, stop: Any = None) -> tuple[Skeleton, Any]:
     """Source → (preprocessed `Skeleton`, SPEC §3 `AngleTrajectory`) with all steps in meta.
 
     `rate_hz=None` keeps the native frames; with `smooth="none"` the angles are those of the
@@ -91,7 +93,7 @@ def angles_from_source(source: str | os.PathLike[str] | int, format: str = "auto
     """
     from zeno_session.kinematics import arm_angles
 
-    raw = load_skeleton(source, format, progress=progress, cancel=cancel)
+    raw = load_skeleton(source, format, progress=progress, cancel=cancel, stop=stop)
     if len(raw) < 2:
         raise InputError(str(source), f"only {len(raw)} frame(s); need at least 2")
     sk = preprocess(raw, rate_hz=rate_hz, max_gap_s=max_gap_s, smooth=smooth)

@@ -8,8 +8,12 @@ nothing is written when the input is bad.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 
 FORMAT_CHOICES = ("auto", "kinect2", "msrc12", "msr3d", "utkinect", "generic", "video", "camera")
 
@@ -53,6 +57,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="position smoothing (default none)")
     p.add_argument("--max-gap", type=_gap, default=0.3, metavar="S",
                    help="interpolate tracking gaps up to S seconds; longer stay NaN (default 0.3)")
+    p.add_argument("--duration", type=_gap, default=None, metavar="S",
+                   help="cameras: record S seconds (default: until Ctrl-C, which keeps the "
+                        "recording)")
     p.add_argument("--skeleton-out", metavar="SKEL.csv",
                    help="also write the processed skeleton as generic skeleton CSV")
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="angle CSV to write")
@@ -61,12 +68,14 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from zeno_session.capture import angles_from_source, write_skeleton_csv
+    from zeno_session.capture import angles_from_source, camera_index, write_skeleton_csv
     from zeno_session.trajectory import write_angles_csv
 
     source: str | int = args.source
-    sk, traj = angles_from_source(source, args.format, side=args.side, rate_hz=args.rate,
-                                  smooth=args.smooth, max_gap_s=args.max_gap)
+    live = args.format == "camera" or camera_index(source) is not None
+    with _recording_stop(live, args.duration) as stop:
+        sk, traj = angles_from_source(source, args.format, side=args.side, rate_hz=args.rate,
+                                      smooth=args.smooth, max_gap_s=args.max_gap, stop=stop)
     write_angles_csv(traj, args.output)
     if args.skeleton_out:
         write_skeleton_csv(sk, args.skeleton_out)
@@ -75,3 +84,25 @@ def run(args: argparse.Namespace) -> int:
     print(f"{args.output}: {len(traj)} samples, {traj.duration:.2f} s, arms {','.join(traj.arms)}; "
           f"{len(gaps)} long gap(s), {held} singular sample(s) held", file=sys.stderr)
     return 0
+
+
+@contextlib.contextmanager
+def _recording_stop(live: bool, duration: float | None) -> Iterator[threading.Event | None]:
+    """For a live camera: an Event set after `duration` s or on Ctrl-C (keeping the frames)."""
+    if not live:
+        yield None
+        return
+    stop = threading.Event()
+    timer = threading.Timer(duration, stop.set) if duration else None
+    previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
+    print("recording from the camera: " + (f"{duration:g} s" if duration else
+                                           "press Ctrl-C to stop"), file=sys.stderr)
+    try:
+        if timer:
+            timer.daemon = True
+            timer.start()
+        yield stop
+    finally:
+        if timer:
+            timer.cancel()
+        signal.signal(signal.SIGINT, previous)
