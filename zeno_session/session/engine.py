@@ -64,14 +64,19 @@ class CaptureSettings:
 
 @dataclass(frozen=True)
 class FitParams:
-    """DMP fit parameters (SPEC §4, thesis Table 3.1 defaults)."""
+    """DMP fit parameters (SPEC §4, thesis Table 3.1 defaults).
+
+    `alpha=None` lets `DMP.fit` pick the phase's default (1 for the thesis' linear phase,
+    ln 100 for the exponential one); `method` is the closed-form fit (`forcing` = thesis eq. 6).
+    """
 
     n_basis: int = 25
-    alpha: float = 1.0
+    alpha: float | None = None
     K: float = 100.0
     D: float | None = None
     phase: str = "linear"
     width: float | None = None
+    method: str = "forcing"
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
