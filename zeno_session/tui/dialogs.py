@@ -9,7 +9,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Vertical, VerticalScroll
 from textual.screen import ModalScreen, Screen
-from textual.widgets import DirectoryTree, Input, Label, Markdown, Static
+from textual.widgets import DirectoryTree, Input, Label, Static
 
 
 def bindings_markdown(screen: Screen) -> str:
@@ -38,10 +38,12 @@ class HelpScreen(ModalScreen[None]):
         self._keys = keys_md
 
     def compose(self) -> ComposeResult:
+        from rich.markdown import Markdown  # a Rich renderable: far cheaper than the widget
+
         with VerticalScroll(id="help-box"):
-            yield Markdown(f"# {self._title}\n\n{self._text}\n\n## Keys\n\n{self._keys}\n\n"
-                           "`ctrl+p` opens the command palette with the same actions. "
-                           "Press `escape` to close this help.")
+            yield Static(Markdown(f"# {self._title}\n\n{self._text}\n\n## Keys\n\n{self._keys}"
+                                  "\n\n`ctrl+p` opens the command palette with the same "
+                                  "actions. Press `escape` to close this help."))
 
 
 class ErrorScreen(ModalScreen[None]):
