@@ -434,3 +434,42 @@ def test_setup_refuses_a_real_name_as_subject_code(tmp_path: Path, assets: Path)
 
     asyncio.run(go())
     assert not (tmp_path / "sessions").exists() or not any((tmp_path / "sessions").iterdir())
+
+
+def test_a_servo_alarm_mid_replay_is_a_clear_message_and_the_logs_are_kept(
+        tmp_path: Path, finished: dict[str, Any]) -> None:
+    """The injected robot factory gives a simulated robot whose servo alarms mid-stream."""
+    from zeno_session.robot import SimulatedRobot
+
+    class AlarmingRobot(SimulatedRobot):
+        frames = 0
+
+        def write_goals(self, goals_deg: Any, speeds_dps: Any = None) -> None:
+            super().write_goals(goals_deg, speeds_dps)
+            AlarmingRobot.frames += 1
+            if AlarmingRobot.frames == 40:
+                self.inject_alarm("right_alpha", ("overheating",))
+
+    reopened(finished, tmp_path)
+
+    async def go() -> tuple[Path, list[str]]:
+        app = make_app(tmp_path, finished["assets"],
+                       robot_factory=lambda session: AlarmingRobot(session.robot_config))
+        async with app.run_test(size=SIZE) as pilot:
+            await reopen_first(pilot, app)
+            await press(pilot, app, "p")
+            assert isinstance(app.screen, ReplayScreen)
+            await press(pilot, app, "p")
+            assert isinstance(app.screen, ErrorScreen), app.errors_shown
+            await press(pilot, app, "enter")
+            assert isinstance(app.screen, ReplayScreen)
+            assert "fault" in status_text(app)
+            assert not app.robot_moving
+            return app.session.folder, list(app.errors_shown)
+
+    folder, errors = asyncio.run(go())
+    assert len(errors) == 1 and "overheating" in errors[0]
+    take = json.loads((folder / "trial_001/robot/take_02/take.json").read_text())
+    assert take["status"] == "fault"
+    lines = (folder / "trial_001/robot/take_02/feedback.csv").read_text().splitlines()
+    assert 2 < len(lines) < 60  # the frames up to the alarm, not the whole gesture
