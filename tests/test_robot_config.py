@@ -136,3 +136,28 @@ def test_a_one_arm_config_is_valid():
     cfg = parse_robot_config(d, "one_arm.toml")
     assert list(cfg.joints) == ["right_alpha", "right_beta", "right_gamma", "right_theta"]
     assert cfg.joint_for_id(3) == "right_gamma" and cfg.joint_for_id(9) is None
+
+
+def test_default_config_follows_zeno_assets_and_says_so_when_missing(tmp_path, monkeypatch):
+    import shutil
+
+    from zeno_session import paths
+
+    # ZENO_ASSETS pointing at a copy of the assets folder: that file is the one loaded
+    assets = tmp_path / "assets"
+    assets.mkdir()
+    shutil.copy(SHIPPED, assets / "zeno.toml")
+    monkeypatch.setenv("ZENO_ASSETS", str(assets))
+    assert load_robot_config().source == str(assets / "zeno.toml")
+    # ZENO_ASSETS without the file: the error names the path and the variable
+    monkeypatch.setenv("ZENO_ASSETS", str(tmp_path / "empty"))
+    with pytest.raises(InputError) as e:
+        load_robot_config()
+    assert e.value.source == str(tmp_path / "empty" / "zeno.toml")
+    assert "ZENO_ASSETS=" in e.value.message and "--config" in e.value.message
+    # a non-editable install: no assets/ beside the package and no ZENO_ASSETS
+    monkeypatch.delenv("ZENO_ASSETS")
+    monkeypatch.setattr(paths, "REPO_DIR", tmp_path / "site-packages")
+    with pytest.raises(InputError) as e:
+        load_robot_config()
+    assert "non-editable install" in e.value.message and "set ZENO_ASSETS" in e.value.message

@@ -24,7 +24,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("trajectory", metavar="TRAJ.csv", help="angle trajectory (SPEC §3 CSV)")
     p.add_argument("--robot", choices=("sim", "serial"), default="sim",
                    help="simulated robot (default) or the real one on a serial port")
-    p.add_argument("--config", metavar="TOML", help="robot config (default: assets/zeno.toml)")
+    p.add_argument("--config", metavar="TOML",
+                   help="robot config (default: $ZENO_ASSETS/zeno.toml, else the checkout's "
+                        "assets/zeno.toml)")
     p.add_argument("--port", help="serial port (default: the config's [bus] port)")
     p.add_argument("--baud", type=int, help="bus baud rate (default: the config's)")
     p.add_argument("--rate", type=float, metavar="HZ",

@@ -96,7 +96,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m zeno_session.robot.calibrate",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("action", choices=("scan", "show", "zero"))
-    ap.add_argument("--config", help="robot config (default assets/zeno.toml)")
+    ap.add_argument("--config",
+                    help="robot config (default: $ZENO_ASSETS/zeno.toml or assets/zeno.toml)")
     ap.add_argument("--port", help="serial port (default: the config's)")
     ap.add_argument("--baud", type=int, help="baud rate (default: the config's)")
     ap.add_argument("--limp", action="store_true",

@@ -21,7 +21,8 @@ from zeno_session.trajectory import COLUMNS
 
 #: every joint name a config may hold: the SPEC §3 angle columns plus the torso
 JOINT_NAMES: tuple[str, ...] = (*COLUMNS, "torso")
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "assets" / "zeno.toml"
+#: the shipped config's name inside the assets folder (`$ZENO_ASSETS` or `<repo>/assets`)
+CONFIG_NAME = "zeno.toml"
 STANDARD_BAUDS = (9600, 19200, 57600, 115200, 200000, 250000, 400000, 500000, 1000000)
 
 
@@ -222,9 +223,29 @@ def parse_robot_config(data: dict[str, Any], source: str | os.PathLike[str] = "<
     return RobotConfig(bus, joints, groups, os.fspath(source))
 
 
+def default_config_path() -> Path:
+    """The shipped config: `$ZENO_ASSETS/zeno.toml`, else `<repo>/assets/zeno.toml`.
+
+    `assets/` sits beside the package, not inside it, so a non-editable install has no copy:
+    the single source stays `assets/zeno.toml` and such installs point ZENO_ASSETS at it.
+    """
+    from zeno_session.paths import assets_dir
+
+    return assets_dir() / CONFIG_NAME
+
+
 def load_robot_config(path: str | os.PathLike[str] | None = None) -> RobotConfig:
-    """Load and validate a robot config TOML (default: the shipped `assets/zeno.toml`)."""
-    p = Path(path) if path is not None else DEFAULT_CONFIG
+    """Load and validate a robot config TOML (default: `default_config_path()`)."""
+    if path is None:
+        p = default_config_path()
+        if not p.is_file():
+            env = os.environ.get("ZENO_ASSETS")
+            where = (f"ZENO_ASSETS={env} has no {CONFIG_NAME}" if env else
+                     "the package is not run from a source checkout (non-editable install?)")
+            raise InputError(p, f"default robot config not found: {where}; set ZENO_ASSETS to "
+                                "the project's assets/ folder or pass --config FILE")
+    else:
+        p = Path(path)
     if p.is_dir():
         raise InputError(p, "is a directory, not a robot config (.toml)")
     try:
