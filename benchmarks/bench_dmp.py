@@ -4,7 +4,7 @@ rollout >= 1000x faster than real time).
 Run: /work/venv/bin/python benchmarks/bench_dmp.py  -> writes benchmarks/results/dmp.md
 
 Side by side in the same run: our rollout (the RK4 step of eq. 5 tabulated as an affine map and
-run by scipy's C `lfilter`) against a literal Python loop of `transformation_step` (the
+run as a numpy prefix scan) against a literal Python loop of `transformation_step` (the
 reference the tests compare to), and `movement_primitives` (DMP.imitate / open_loop) when it
 is installed (it is not a project dependency; the row says so when absent). Real-time factor =
 seconds of trajectory produced per second of wall time.
@@ -144,7 +144,7 @@ def main() -> int:
     checks = []
     for n, rate in ((1000, 30.0), (1000, 100.0), (300, 30.0)):
         traj = demo(n, rate)
-        DMP.fit(traj).rollout()  # warm up imports (scipy.signal)
+        DMP.fit(traj).rollout()  # warm up (first-call allocations)
         for method in ("forcing", "trajectory"):
             fb, fm, model = timed(lambda m=method, tr=traj: DMP.fit(tr, method=m), 30)
             rows.append((f"fit 8 joints x {n} samples @ {rate:g} Hz ({method})", fb, fm, None))
@@ -185,7 +185,7 @@ def main() -> int:
         rt_s = "" if rt is None else f"{rt:,.0f}"
         lines.append(f"| {label} | {b * 1e3:.2f} | {m * 1e3:.2f} | {rt_s} |")
     lines += ["", f"Cold start (fresh interpreter: import + first fit + rollout of a 10 s demo): "
-                  f"{cold * 1e3:.0f} ms (mostly numpy/scipy imports).", "",
+                  f"{cold * 1e3:.0f} ms (mostly the numpy import).", "",
               "## Reproduction of real recordings", "",
               "Right arm, SPEC §3 angles through `capture.angles_from_source` (30 Hz; smoothing "
               "none or Savitzky-Golay on the skeleton); cell = max over the 4 joints of the "

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -128,6 +130,46 @@ def test_fast_rollout_equals_a_literal_rk4_loop_of_eq5():
                                          p["K"], p["D"], tau)
         out.append(x.copy())
     assert np.max(np.abs(np.array(out) - ro.trajectory.values)) < 1e-9
+
+
+def test_integrate_affine_is_the_recurrence_and_causal():
+    """The prefix scan equals the literal recurrence z[k+1] = A z[k] + u[k] on a long run
+    (10,000 steps, slow decay), and z[k] does not depend on inputs after k (bit for bit)."""
+    rng = np.random.default_rng(3)
+    A, B = D.step_map(0.001, 100.0, 20.0, 30.0)  # omega h = 3e-4: the slowest decay we meet
+    n, C = 10_000, 3
+    z0, q = rng.normal(size=(2, C)), 50 * rng.normal(size=(2 * n + 1, C))
+    x, v = D.integrate_affine(A, B, z0, q)
+    assert x.shape == v.shape == (n + 1, C)
+    u = B[:, 0, None, None] * q[0:-1:2] + B[:, 1, None, None] * q[1::2] \
+        + B[:, 2, None, None] * q[2::2]
+    z, ref = z0.copy(), [z0.copy()]
+    for k in range(n):
+        z = A @ z + u[:, k]
+        ref.append(z)
+    ref = np.array(ref)  # (n+1, 2, C)
+    scale = np.max(np.abs(ref))
+    assert np.max(np.abs(x - ref[:, 0])) < 1e-12 * scale
+    assert np.max(np.abs(v - ref[:, 1])) < 1e-12 * scale
+    q2 = q.copy()
+    q2[2 * 700 + 1:] += 1e3  # change every input from step 700 on
+    x2, v2 = D.integrate_affine(A, B, z0, q2)
+    assert np.array_equal(x2[:701], x[:701]) and np.array_equal(v2[:701], v[:701])
+    assert not np.allclose(x2[702:], x[702:])
+
+
+def test_fit_and_rollout_do_not_import_scipy():
+    """`zeno-session run` start-up: scipy.signal alone costs about 1 s to import."""
+    code = ("import sys, numpy as np\n"
+            "from zeno_session.dmp import DMP\n"
+            "from zeno_session.trajectory import AngleTrajectory\n"
+            "t = np.arange(90) / 30\n"
+            "for m in ('forcing', 'trajectory'):\n"
+            "    DMP.fit(AngleTrajectory(t, ('a',), np.sin(t)[:, None]), method=m).rollout()\n"
+            "print(sorted(k for k in sys.modules if k.split('.')[0] == 'scipy'))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]"
 
 
 # -- reproduction -------------------------------------------------------------------------------

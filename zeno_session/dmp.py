@@ -195,21 +195,25 @@ def integrate_affine(A: np.ndarray, B: np.ndarray, z0: np.ndarray,
     """Iterate ``z[k+1] = A z[k] + B (q[2k], q[2k+1], q[2k+2])`` from z0 (2, C) for all joints.
 
     q (2n+1, C) is the attractor on the half-step grid. Same result as looping
-    `transformation_step` n times (to rounding), but as two second-order IIR filters
-    (Cayley–Hamilton on the 2x2 A) run by scipy's C `lfilter`. Returns x, v of shape (n+1, C).
+    `transformation_step` n times (to rounding), computed as a prefix scan in numpy
+    (``z[k] = sum_j A^(k-j) e[j]`` built by doubling: log2(n) vectorised passes, each adding
+    ``A^s z[k-s]``), so no scipy import is needed. Causal: z[k] depends only on the inputs up
+    to k, whatever n is. Returns x, v of shape (n+1, C).
     """
-    from scipy.signal import lfilter
-
-    u = B[:, 0, None, None] * q[0:-1:2] + B[:, 1, None, None] * q[1::2] \
-        + B[:, 2, None, None] * q[2::2]                              # (2, n, C)
-    pad = np.zeros_like(z0[:, None, :])
-    ext = np.concatenate([z0[:, None, :], u, pad], axis=1)            # z0 enters as u[-1]
-    den = [1.0, -(A[0, 0] + A[1, 1]), A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]]
-    x = (lfilter([0.0, 1.0, -A[1, 1]], den, ext[0], axis=0)
-         + lfilter([0.0, 0.0, A[0, 1]], den, ext[1], axis=0))
-    v = (lfilter([0.0, 0.0, A[1, 0]], den, ext[0], axis=0)
-         + lfilter([0.0, 1.0, -A[0, 0]], den, ext[1], axis=0))
-    return x[1:], v[1:]
+    z = np.empty((2, q.shape[0] // 2 + 1, q.shape[1]))
+    z[:, 0] = z0
+    z[:, 1:] = B[:, 0, None, None] * q[0:-1:2] + B[:, 1, None, None] * q[1::2] \
+        + B[:, 2, None, None] * q[2::2]                              # e[j] = u[j-1]
+    P = np.array(A, dtype=float)
+    shift = 1
+    while shift < z.shape[1]:
+        a, b = z[0, :-shift], z[1, :-shift]
+        add_x, add_v = P[0, 0] * a + P[0, 1] * b, P[1, 0] * a + P[1, 1] * b
+        z[0, shift:] += add_x
+        z[1, shift:] += add_v
+        P = P @ P
+        shift *= 2
+    return z[0], z[1]
 
 
 # -- demonstration preparation -----------------------------------------------------------------
