@@ -473,3 +473,25 @@ def test_a_servo_alarm_mid_replay_is_a_clear_message_and_the_logs_are_kept(
     assert take["status"] == "fault"
     lines = (folder / "trial_001/robot/take_02/feedback.csv").read_text().splitlines()
     assert 2 < len(lines) < 60  # the frames up to the alarm, not the whole gesture
+
+
+def test_a_damaged_score_file_on_reopen_is_shown_and_the_app_goes_on(
+        tmp_path: Path, finished: dict[str, Any]) -> None:
+    folder = reopened(finished, tmp_path)
+    (folder / "trial_001/score/take_01/score.json").write_text("{ not json", encoding="utf-8")
+
+    async def go() -> list[str]:
+        app = make_app(tmp_path, finished["assets"])
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            await press(pilot, app, "f4")
+            assert isinstance(app.screen, ErrorScreen)
+            await press(pilot, app, "enter")
+            assert isinstance(app.screen, ScoreScreen)
+            # the rest of the session is intact: the operator can retake the subject
+            await press(pilot, app, "s")
+            assert isinstance(app.screen, ImitationScreen)
+            return list(app.errors_shown)
+
+    errors = asyncio.run(go())
+    assert len(errors) == 1 and "score.json" in errors[0] and "unreadable JSON" in errors[0]

@@ -143,13 +143,18 @@ class ZenoApp(App[int]):
             self.show_error(*describe_error(exc))
             return
         self._adopt(session)
-        trials = session.trials
-        if not trials:
-            self.new_trial("wave", "right", 0.0)
+        try:
+            trials = session.trials
+            if not trials:
+                self.new_trial("wave", "right", 0.0)
+                return
+            self.trial = trials[-1]
+            self.subject_source = ("file", self.driver.default_subject(self.trial.gesture))
+            step = self.trial.next_step() or "score"
+        except Exception as exc:  # a damaged trial.json: say which, keep the app
+            self.show_error(*describe_error(exc))
             return
-        self.trial = trials[-1]
-        self.subject_source = ("file", self.driver.default_subject(self.trial.gesture))
-        self.goto(self.trial.next_step() or "score")
+        self.goto(step)
 
     def _adopt(self, session: Any) -> None:
         if self.robot is not None and not self.robot_moving:

@@ -13,7 +13,7 @@ from textual.widgets import ProgressBar
 from zeno_session.tui.dialogs import FilePicker
 from zeno_session.tui.driver import VIDEO_SUFFIXES
 from zeno_session.tui.messages import JobFinished, JobProgress
-from zeno_session.tui.step import JointPlots, StepScreen
+from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
 
 class DemoScreen(StepScreen):
@@ -42,6 +42,7 @@ class DemoScreen(StepScreen):
         yield ProgressBar(total=100, show_eta=False, id="progress")
         yield JointPlots(self.zapp.trial.hand if self.zapp.trial else "right", id="plots")
 
+    @guarded
     def on_mount(self) -> None:
         trial = self.zapp.trial
         if trial is not None and trial.used_take("trainer") is not None:
@@ -50,6 +51,7 @@ class DemoScreen(StepScreen):
             self.capture()
 
     # -- capture -------------------------------------------------------------------------
+    @guarded
     def capture(self) -> None:
         app = self.zapp
         if app.job_running(self.JOB):
@@ -67,6 +69,7 @@ class DemoScreen(StepScreen):
                 bar.update(total=event.total, progress=event.done)
             self.status(f"capturing … {event.done:.0f}/{event.total:.0f} frames")
 
+    @guarded
     def on_job_finished(self, event: JobFinished) -> None:
         if event.job == "fit":
             self.advance("dmp")
@@ -79,6 +82,7 @@ class DemoScreen(StepScreen):
             self.status("capture cancelled; the previous take (if any) is still in use")
         self.show_take()
 
+    @guarded
     def show_take(self) -> None:
         trial = self.zapp.trial
         take = trial.used_take("trainer")
@@ -98,6 +102,7 @@ class DemoScreen(StepScreen):
                     "[b]a[/] accept · [b]r[/] retake")
 
     # -- actions -------------------------------------------------------------------------
+    @guarded
     def action_accept(self) -> None:
         app = self.zapp
         if app.job_running(self.JOB):

@@ -18,7 +18,7 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Input, Label, Static
 
 from zeno_session.tui.messages import JobFinished
-from zeno_session.tui.step import JOINTS, JointPlots, StepScreen
+from zeno_session.tui.step import JOINTS, JointPlots, StepScreen, guarded
 
 PREVIEW_DELAY = 0.15  # seconds of quiet typing before the live re-plot
 
@@ -65,6 +65,7 @@ class DmpScreen(StepScreen):
                 yield Static("", id="fit-error")
             yield JointPlots(self.zapp.trial.hand, id="plots")
 
+    @guarded
     def on_mount(self) -> None:
         self._timer: Any = None
         self._model: Any = None
@@ -83,6 +84,7 @@ class DmpScreen(StepScreen):
 
         self.zapp.run_job("dmp-load", job, self)
 
+    @guarded
     def loaded(self, model: Any, rmse: dict[str, float]) -> None:
         """Fill the fields from the trial (or the proposal being edited) and draw."""
         app = self.zapp
@@ -169,6 +171,7 @@ class DmpScreen(StepScreen):
         self.zapp.run_job("preview", lambda p, c: (params, width, *preview(trial, params, width)),
                           self)
 
+    @guarded
     def on_job_finished(self, event: JobFinished) -> None:
         if event.job == "dmp-load":
             self.loaded(*event.result)
@@ -193,6 +196,7 @@ class DmpScreen(StepScreen):
             self.advance("robot")
 
     # -- actions -------------------------------------------------------------------------
+    @guarded
     def action_accept(self) -> None:
         from zeno_session.errors import InputError
         from zeno_session.session.engine import FitParams
@@ -224,6 +228,7 @@ class DmpScreen(StepScreen):
             return
         self.advance("robot")
 
+    @guarded
     def action_slow(self) -> None:
         from zeno_session.tui.driver import slow_to_limits
 
@@ -240,6 +245,7 @@ class DmpScreen(StepScreen):
         self.query_one("#tau", Input).value = f"{fixed.tau:.3g}"
         self.schedule_preview(0.0)
 
+    @guarded
     def action_reset(self) -> None:
         app = self.zapp
         app.rollout_params = None

@@ -11,6 +11,7 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Static
 
 from zeno_session.tui.plot import LinePlot, Series
+from zeno_session.tui.step import guarded
 
 
 def trial_rows(session: Any) -> list[dict[str, Any]]:
@@ -55,6 +56,7 @@ class HistoryScreen(Screen[None]):
         yield LinePlot("weighted score over trials", x_unit="", id="history-plot")
         yield Footer()
 
+    @guarded
     def on_mount(self) -> None:
         app: Any = self.app
         session = app.session

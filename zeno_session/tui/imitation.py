@@ -19,7 +19,7 @@ from textual.widgets import Input, Label, ProgressBar
 from zeno_session.tui.dialogs import FilePicker
 from zeno_session.tui.driver import VIDEO_SUFFIXES
 from zeno_session.tui.messages import JobFinished, JobProgress
-from zeno_session.tui.step import JointPlots, StepScreen
+from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
 
 class ImitationScreen(StepScreen):
@@ -52,6 +52,7 @@ class ImitationScreen(StepScreen):
         yield ProgressBar(total=100, show_eta=True, id="progress")
         yield JointPlots(self.zapp.trial.hand, id="plots")
 
+    @guarded
     def on_mount(self) -> None:
         trial = self.zapp.trial
         layers = []
@@ -66,6 +67,7 @@ class ImitationScreen(StepScreen):
     def _submitted(self, event: Input.Submitted) -> None:
         self.action_capture()
 
+    @guarded
     def action_capture(self) -> None:
         app = self.zapp
         if app.job_running(self.JOB):
@@ -95,6 +97,7 @@ class ImitationScreen(StepScreen):
         else:
             self.status(f"processing … frame {event.done:.0f} (escape cancels)")
 
+    @guarded
     def on_job_finished(self, event: JobFinished) -> None:
         if event.job != self.JOB:
             return

@@ -17,7 +17,7 @@ from textual.binding import Binding, BindingType
 from textual.widgets import ProgressBar
 
 from zeno_session.tui.messages import JobFinished, JobProgress, RobotSamples
-from zeno_session.tui.step import JOINTS, JointPlots, StepScreen
+from zeno_session.tui.step import JOINTS, JointPlots, StepScreen, guarded
 
 SAMPLE_INTERVAL = 0.05  # at most 20 live samples a second reach the UI
 REDRAW_INTERVAL = 0.1
@@ -79,6 +79,7 @@ class ReplayScreen(StepScreen):
         yield ProgressBar(total=100, show_eta=False, id="progress")
         yield JointPlots(self.zapp.trial.hand, id="plots")
 
+    @guarded
     def on_mount(self) -> None:
         hand = self.zapp.trial.hand
         self._live = _Live(tuple(f"{hand}_{j}" for j in JOINTS))
@@ -89,6 +90,7 @@ class ReplayScreen(StepScreen):
         self.set_interval(REDRAW_INTERVAL, self._redraw)
         self.show_recorded()
 
+    @guarded
     def show_recorded(self) -> None:
         """Draw the command (and feedback) of the robot take in use, if any."""
         trial = self.zapp.trial
@@ -108,6 +110,7 @@ class ReplayScreen(StepScreen):
                     "[b]p[/] play again · [b]n[/] subject")
 
     # -- play ----------------------------------------------------------------------------
+    @guarded
     def action_play(self) -> None:
         app = self.zapp
         if app.job_running(self.JOB):
@@ -165,6 +168,7 @@ class ReplayScreen(StepScreen):
         if event.job == self.JOB and event.total:
             self.query_one(ProgressBar).update(total=event.total, progress=event.done)
 
+    @guarded
     def on_job_finished(self, event: JobFinished) -> None:
         if event.job != self.JOB:
             return
@@ -190,6 +194,7 @@ class ReplayScreen(StepScreen):
         else:
             self.status("the robot is not playing")
 
+    @guarded
     def action_next(self) -> None:
         trial = self.zapp.trial
         if self.zapp.job_running(self.JOB):

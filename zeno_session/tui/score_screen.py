@@ -18,7 +18,7 @@ from textual.widgets import DataTable, Input, Label, Select, Static
 
 from zeno_session.tui.messages import JobFinished
 from zeno_session.tui.setup import GESTURES, LOADS
-from zeno_session.tui.step import JointPlots, StepScreen
+from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
 
 def _fmt(v: Any, spec: str = ".2f") -> str:
@@ -109,6 +109,7 @@ class ScoreScreen(StepScreen):
                 yield Static("", id="proposal")
         yield JointPlots(self.zapp.trial.hand, id="plots")
 
+    @guarded
     def on_mount(self) -> None:
         self.proposal: Any = None
         self.decided: str | None = None
@@ -131,6 +132,7 @@ class ScoreScreen(StepScreen):
                 self.decided = decisions[-1].get("decision")
             self.show()
 
+    @guarded
     def on_job_finished(self, event: JobFinished) -> None:
         if event.job == self.JOB:
             _take, self.proposal = event.result
@@ -140,6 +142,7 @@ class ScoreScreen(StepScreen):
             self.status(f"exported [b]{escape(str(event.result))}[/] (scores.csv is in the "
                         "session folder too)")
 
+    @guarded
     def show(self) -> None:
         """Fill the table, summary, proposal and plots from the score take in use."""
         trial = self.zapp.trial
@@ -213,6 +216,7 @@ class ScoreScreen(StepScreen):
     def action_reject(self) -> None:
         self._decide("reject")
 
+    @guarded
     def action_edit(self) -> None:
         if self.proposal is None:
             self.status("no proposal to edit yet")
@@ -229,10 +233,12 @@ class ScoreScreen(StepScreen):
     def action_replay(self) -> None:
         self.zapp.goto("robot")
 
+    @guarded
     def action_next(self) -> None:
         t = self.zapp.trial
         self.zapp.new_trial(t.gesture, t.hand, t.weight_lb, reuse_trainer=True)
 
+    @guarded
     def action_other(self) -> None:
         t = self.zapp.trial
 

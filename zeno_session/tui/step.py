@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any
+import functools
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 from rich.markup import escape
@@ -25,6 +27,26 @@ def series_of(traj: Any, column: str, label: str, color: str = "") -> Series | N
         return None
     return Series(label, np.asarray(traj.time_s, float), np.asarray(traj.column(column), float),
                   color)
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def guarded(fn: F) -> F:
+    """Run a screen handler; bad input or a robot fault (a damaged file on disk, a lost
+    port) becomes the app's error message instead of an exception that ends the app."""
+    @functools.wraps(fn)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        from zeno_session.errors import InputError, RobotError
+
+        try:
+            return fn(self, *args, **kwargs)
+        except (InputError, RobotError, OSError) as exc:
+            from zeno_session.tui.app import describe_error
+
+            self.app.show_error(*describe_error(exc))
+            return None
+    return wrapper  # type: ignore[return-value]
 
 
 class JointPlots(Grid):
