@@ -164,6 +164,7 @@ class ServoEmulator:
         self.record_frames = record_frames
         self.frames: list[Frame] = []
         self.instructions: list[tuple[int, int]] = []  # (id, instruction) of every packet
+        self.packets: list[tuple[int, int, bytes]] = []  # (id, instruction, params), in order
         self.bad_packets = 0
         # fault injection
         self.drop_replies: dict[int, int] = {}  # id -> how many replies to swallow
@@ -285,6 +286,7 @@ class ServoEmulator:
                 on_wire: float) -> None:
         now = time.monotonic()
         self.instructions.append((sid, inst))
+        self.packets.append((sid, inst, params))
         for s in self.servos.values():
             s.update(now)
         targets = list(self.servos.values()) if sid == 0xFE else (

@@ -84,6 +84,9 @@ class Robot(ABC):
     def __init__(self, config: RobotConfig) -> None:
         self.config = config
         self._estop = threading.Event()
+        # bumped by every emergency stop, so a torque-on in progress can tell one arrived
+        self._estop_gen = 0
+        self._gen_lock = threading.Lock()
 
     # -- lifecycle ------------------------------------------------------------------
     @abstractmethod
@@ -103,8 +106,14 @@ class Robot(ABC):
 
     # -- commands -------------------------------------------------------------------
     @abstractmethod
-    def torque(self, on: bool, joints: Iterable[str] | None = None) -> None:
-        """Switch torque on or off (all joints by default); on also clears an emergency stop."""
+    def torque(self, on: bool, joints: Iterable[str] | None = None, *,
+               rearm: bool = True) -> None:
+        """Switch torque on or off (all joints by default).
+
+        Torque on with `rearm=True` (an operator's explicit choice) clears an emergency stop;
+        with `rearm=False` (the player) an active stop raises `EmergencyStopped`. Either way a
+        stop that arrives while torque is being switched on wins: `EmergencyStopped`.
+        """
 
     @abstractmethod
     def write_goals(self, goals_deg: Mapping[str, float],
@@ -167,6 +176,29 @@ class Robot(ABC):
         if unknown:
             raise KeyError(f"unknown joint(s) {', '.join(unknown)}")
         return names
+
+    def _signal_estop(self) -> None:
+        """First step of every emergency stop: flag it before any bus traffic."""
+        with self._gen_lock:
+            self._estop_gen += 1
+            self._estop.set()
+
+    def _torque_on_token(self, rearm: bool) -> int:
+        """Start switching torque on: the stop generation to hold, or EmergencyStopped."""
+        if not rearm:
+            self._check_armed()
+        with self._gen_lock:
+            return self._estop_gen
+
+    def _check_token(self, token: int, *, rearm: bool = False) -> None:
+        """EmergencyStopped if a stop arrived since `_torque_on_token` returned `token`;
+        otherwise, with `rearm`, clear the stop flag in the same step."""
+        with self._gen_lock:
+            if self._estop_gen != token:
+                raise EmergencyStopped("emergency stop arrived while switching torque on: "
+                                       "torque is off")
+            if rearm:
+                self._estop.clear()
 
     def _check_armed(self) -> None:
         if self._estop.is_set():

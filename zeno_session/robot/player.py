@@ -455,7 +455,8 @@ def _approach(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Cloc
     missing = [j for j in joints if j not in present]
     if missing:
         raise RobotError(f"cannot read the present position of {', '.join(missing)}")
-    robot.torque(True, joints)
+    stop()  # a stop during the reads above must not be undone by switching torque on
+    robot.torque(True, joints, rearm=False)
     start = {j: float(plan.goals[0, i]) for i, j in enumerate(joints)}
     caps = {j: min(start_speed_dps, config.joints[j].max_speed_dps) for j in joints}
     duration = max(abs(start[j] - present[j]) / caps[j] for j in joints)

@@ -124,26 +124,35 @@ class SerialRobot(Robot):
             self._check_reply(name, pkt)
 
     # -- commands -------------------------------------------------------------------
-    def torque(self, on: bool, joints: Iterable[str] | None = None) -> None:
+    def torque(self, on: bool, joints: Iterable[str] | None = None, *,
+               rearm: bool = True) -> None:
         names = self._joints(joints)
-        if on:
+        if not on:
+            if joints is None:
+                self.bus.write(p.BROADCAST_ID, REG["torque_enable"].address, b"\x00")
+            else:
+                for n in names:
+                    self._write(n, REG["torque_enable"].address, b"\x00")
+            return
+        token = self._torque_on_token(rearm)
+        limit = REG["torque_limit"]
+        # one step under the bus lock: an emergency stop from another thread flags itself
+        # first and then waits for this lock, so checking the flag before every write (a goal
+        # write alone switches RX torque on) means nothing is switched on after a stop
+        with self.bus.lock:
             # hold where each joint is before torque comes on, so nothing jumps
             present = self._read_positions_ticks(names, strict=True)
-            limit = REG["torque_limit"]
             for n in names:
                 sid = self.config.joints[n].id
+                self._check_token(token)
                 self._write(n, REG["goal_position"].address,
                             REG["goal_position"].encode(present[n]))
                 # after an alarm shutdown the servo stays limp until Torque Limit is rewritten
                 self._write(n, limit.address, limit.encode(self._max_torque.get(sid, 1023)))
             for n in names:
+                self._check_token(token)
                 self._write(n, REG["torque_enable"].address, b"\x01")
-            self._estop.clear()
-        elif joints is None:
-            self.bus.write(p.BROADCAST_ID, REG["torque_enable"].address, b"\x00")
-        else:
-            for n in names:
-                self._write(n, REG["torque_enable"].address, b"\x00")
+            self._check_token(token, rearm=True)
 
     def write_goals(self, goals_deg: Mapping[str, float],
                     speeds_dps: Mapping[str, float] | None = None) -> None:
@@ -192,7 +201,7 @@ class SerialRobot(Robot):
 
     def emergency_stop(self) -> None:
         """Broadcast torque off twice (a single corrupted frame must not defeat the stop)."""
-        self._estop.set()
+        self._signal_estop()
         self.stop_error = None
         try:
             for _ in range(2):

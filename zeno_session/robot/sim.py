@@ -14,7 +14,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from zeno_session.robot import protocol as p
-from zeno_session.robot.base import Clock, Robot, ServoState
+from zeno_session.robot.base import Clock, EmergencyStopped, Robot, ServoState
 from zeno_session.robot.config import RobotConfig
 from zeno_session.robot.control_table import (
     MAX_SPEED_DPS,
@@ -114,18 +114,29 @@ class SimulatedRobot(Robot):
                 raise p.ServoAlarm(self.config.joints[name].id, s.alarm, name)
 
     # -- commands -------------------------------------------------------------------
-    def torque(self, on: bool, joints: Iterable[str] | None = None) -> None:
+    def torque(self, on: bool, joints: Iterable[str] | None = None, *,
+               rearm: bool = True) -> None:
+        token = self._torque_on_token(rearm) if on else 0
         with self._lock:
             self._check_connected()
             names = self._joints(joints)
             self._advance()
+            if on:
+                # a stop flagged meanwhile waits for this lock to switch torque off: do not
+                # switch anything on, and leave its flag set
+                self._check_token(token)
             for n in names:
                 s = self._servos[n]
                 if on and not s.torque:
                     s.goal = s.present  # switching on holds where the joint is, no jump
                 s.torque = bool(on) and not (set(s.alarm) & p.ALARM_ERRORS)
             if on:
-                self._estop.clear()
+                try:
+                    self._check_token(token, rearm=True)
+                except EmergencyStopped:
+                    for n in names:
+                        self._servos[n].torque = False
+                    raise
 
     def write_goals(self, goals_deg: Mapping[str, float],
                     speeds_dps: Mapping[str, float] | None = None) -> None:
@@ -162,7 +173,7 @@ class SimulatedRobot(Robot):
             return out
 
     def emergency_stop(self) -> None:
-        self._estop.set()
+        self._signal_estop()
         with self._lock:
             self._advance()
             for s in self._servos.values():
