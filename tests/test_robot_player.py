@@ -248,6 +248,26 @@ def test_watchdog_switches_torque_off_when_the_stream_stalls():
     assert robot.estopped and len(res.command) == 4
 
 
+def test_watchdog_fault_when_the_stall_is_inside_a_goal_write():
+    import time
+
+    class Stuck(SimulatedRobot):
+        frames = 0
+
+        def write_goals(self, goals_deg, speeds_dps=None):
+            Stuck.frames += 1
+            if Stuck.frames == 4:  # the approach frame, then frames 0-1 go out; frame 2 hangs
+                time.sleep(0.3)
+            super().write_goals(goals_deg, speeds_dps)
+
+    robot = Stuck(CFG)
+    robot.connect()
+    res = play_trajectory(robot, ramp(), CFG, realtime=False, watchdog_s=0.05)
+    assert res.status == "fault" and "watchdog" in res.message, res.message
+    assert robot.estopped and len(res.command) == 2
+    assert not any(s.torque_on for s in robot.status().values())
+
+
 def test_estopped_robot_and_realtime_false_on_serial_are_refused():
     robot = sim_robot()
     robot.emergency_stop()

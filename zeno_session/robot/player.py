@@ -334,6 +334,12 @@ class Watchdog:
         self._thread.start()
         return self
 
+    @property
+    def message(self) -> str:
+        """What a fired watchdog did, for the replay result."""
+        return (f"watchdog: the command stream stalled for more than "
+                f"{self.timeout_s * 1e3:.0f} ms; torque switched off")
+
     def pet(self) -> None:
         """The stream is alive: reset the stall timer."""
         self._last = time.monotonic()
@@ -500,8 +506,7 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
 
     def check_stop() -> None:
         if watchdog is not None and watchdog.fired:
-            raise _Stop("fault", f"watchdog: the command stream stalled for more than "
-                                 f"{watchdog.timeout_s * 1e3:.0f} ms; torque switched off")
+            raise _Stop("fault", watchdog.message)
         if robot.estopped:
             raise _Stop("stopped", "emergency stop: torque switched off")
         if stop_event is not None and stop_event.is_set():
@@ -580,6 +585,9 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
             _safe_stop(robot)
         return _finish(stop.status, stop.message, k, sent, plan, targets, stats, result, cmd, fb)
     except EmergencyStopped as exc:
+        if watchdog is not None and watchdog.fired:  # the watchdog's stop refused the frame
+            return _finish("fault", watchdog.message, k, sent, plan, targets, stats, result,
+                           cmd, fb)
         return _finish("stopped", str(exc), k, sent, plan, targets, stats, result, cmd, fb)
     except RobotError as exc:
         _safe_stop(robot)
