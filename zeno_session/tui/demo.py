@@ -58,6 +58,10 @@ class DemoScreen(StepScreen):
             self.status("a capture is already running (escape cancels it)")
             return
         kind, source = app.trainer_source
+        if not source.strip():
+            self.status(f"no bundled recording of [b]{escape(app.trial.gesture)}[/]: press "
+                        "[b]f3[/] to pick the trainer's file")
+            return
         self.query_one(ProgressBar).update(total=100, progress=0)
         self.status(f"capturing the trainer from [b]{escape(source)}[/] ({kind}) …")
         app.run_job(self.JOB, app.driver.trainer_job(app.trial, kind, source), self)
