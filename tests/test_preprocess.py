@@ -194,3 +194,35 @@ def test_fill_gaps_does_not_extrapolate_at_the_ends():
     assert filled == 0
     assert np.isnan(out.positions[:3, 2]).all() and np.isnan(out.positions[-2:, 3]).all()
     assert {tuple(g["joints"]) for g in gaps} == {(sk.joints[2],), (sk.joints[3],)}
+
+
+def test_max_gap_zero_keeps_ordinary_frame_steps_and_only_blanks_dropped_frames():
+    # ~30 frames/s with jitter; max_gap_s=0 turns off gap filling, but a normal step between
+    # neighbouring frames is not a gap: resampling must still bridge it (regression: every
+    # resampled sample was NaN and every step was reported as a long gap)
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.uniform(0.030, 0.036, 60))
+    t -= t[0]
+    t = np.delete(t, 30)                       # one dropped frame: a ~67 ms step
+    out = preprocess(linear_skeleton(t), rate_hz=30.0, max_gap_s=0.0)
+    bad = np.isnan(out.positions).any(axis=(1, 2))
+    inside = (out.time_s > t[29] + 1e-9) & (out.time_s < t[30] - 1e-9)
+    assert inside.any() and (bad == inside).all()
+    np.testing.assert_allclose(out.positions[~bad], truth(out.time_s[~bad]), atol=1e-12)
+    assert [g["joints"] for g in out.meta["long_gaps"]] == [["*no frames*"]]
+    assert out.meta["long_gaps"][0]["start_s"] == pytest.approx(t[29], abs=1e-6)
+    # native frames: nothing blanked, only the dropped frame reported
+    native = preprocess(linear_skeleton(t), rate_hz=None, max_gap_s=0.0)
+    assert not np.isnan(native.positions).any() and len(native.meta["long_gaps"]) == 1
+    # the default 0.3 s bridges the dropped frame too
+    assert not np.isnan(preprocess(linear_skeleton(t), rate_hz=30.0).positions).any()
+
+
+def test_max_gap_zero_on_a_real_recording(shared_data):
+    sk = load_skeleton(shared_data / "labanotation-kinect-v2" / "Ges01_wavehand.csv")
+    out = preprocess(sk, rate_hz=30.0, max_gap_s=0.0)
+    steps = np.diff(sk.time_s)
+    dropped = int(np.sum(steps > 0.05))        # the README's 67 ms steps
+    assert len(out.meta["long_gaps"]) == dropped
+    # only resampled samples inside a dropped-frame step are NaN (at most 2 per step)
+    assert np.isnan(out.positions).any(axis=(1, 2)).sum() <= 2 * dropped

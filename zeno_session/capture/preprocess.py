@@ -31,6 +31,17 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
                     strict=True))
 
 
+def bridge_limit_s(t: np.ndarray, max_gap_s: float) -> float:
+    """Longest step between two frames that still counts as consecutive (not a gap).
+
+    `max_gap_s`, but never less than 1.5 × the median frame step: an ordinary step between
+    neighbouring frames is not a gap even with ``max_gap_s=0`` (which only turns off the
+    filling of tracking loss), while one dropped frame (2 steps) is.
+    """
+    step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    return max(max_gap_s, 1.5 * step) + 1e-9
+
+
 def trim_untracked(sk: Skeleton) -> tuple[Skeleton, tuple[int, int]]:
     """Drop leading/trailing frames where none of the required joints is tracked."""
     idx = [sk.joints.index(j) for j in REQUIRED_JOINTS if j in sk.joints]
@@ -80,7 +91,7 @@ def fill_gaps(sk: Skeleton, max_gap_s: float = 0.3) -> tuple[Skeleton, list[dict
                 long_gaps.setdefault((float(t[a - 1]), float(t[b])), []).append(name)
     # stretches with no frames at all (e.g. UTKinect losing the person) longer than max_gap_s
     dt = np.diff(t)
-    for i in np.flatnonzero(dt > max_gap_s + 1e-9):
+    for i in np.flatnonzero(dt > bridge_limit_s(t, max_gap_s)):
         long_gaps.setdefault((float(t[i]), float(t[i + 1])), []).append("*no frames*")
     report = [{"start_s": round(a, 6), "end_s": round(b, 6), "duration_s": round(b - a, 6),
                "joints": sorted(set(names))} for (a, b), names in sorted(long_gaps.items())]
@@ -91,7 +102,8 @@ def resample(sk: Skeleton, rate_hz: float, max_gap_s: float = 0.3) -> Skeleton:
     """Uniform samples at `rate_hz` from the first to the last frame by linear interpolation.
 
     A new sample is NaN when a neighbouring original sample is NaN or the two neighbours are
-    more than `max_gap_s` apart (no frames in between), so resampling never invents data.
+    further apart than `bridge_limit_s` (`max_gap_s`, at least 1.5 frame steps: frames
+    missing in between), so resampling never invents data.
     Confidence is the smaller of the two neighbours'.
     """
     if not (rate_hz > 0 and math.isfinite(rate_hz)):
@@ -115,7 +127,7 @@ def resample(sk: Skeleton, rate_hz: float, max_gap_s: float = 0.3) -> Skeleton:
     conf = np.minimum(sk.confidence[i], sk.confidence[i + 1])
     conf[exact0] = sk.confidence[i][exact0]
     conf[exact1] = sk.confidence[i + 1][exact1]
-    wide = (t[i + 1] - t[i] > max_gap_s + 1e-9) & ~exact0 & ~exact1
+    wide = (t[i + 1] - t[i] > bridge_limit_s(t, max_gap_s)) & ~exact0 & ~exact1
     pos[wide] = np.nan
     bad = np.isnan(pos).any(axis=2)
     pos[bad] = np.nan
