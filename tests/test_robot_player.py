@@ -95,6 +95,8 @@ def test_too_fast_is_refused_unless_stretched():
     res = play_trajectory(robot, fast, CFG, realtime=False, stretch=True)
     assert res.status == "completed"
     assert res.stretch_factor == pytest.approx(2.0, rel=0.01)
+    assert res.rate_hz == pytest.approx(50.0)  # twice the frames, not half the rate
+    assert len(res.command) == pytest.approx(2 * len(fast), abs=2)
     assert res.command.duration == pytest.approx(2.0 * fast.duration, rel=0.01)
     assert np.max(np.abs(np.diff(res.command.column("right_alpha")))
                   / np.diff(res.command.time_s)) <= 180.0 + 1e-6

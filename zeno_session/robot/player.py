@@ -243,7 +243,8 @@ def plan_playback(traj: AngleTrajectory, config: RobotConfig, *, rate_hz: float 
     # rate
     if rate_hz is None:
         native = traj.rate_hz
-        rate = DEFAULT_RATE_HZ if native is None else native / factor
+        # a time-stretched trajectory keeps its sample rate: more frames, not coarser ones
+        rate = DEFAULT_RATE_HZ if native is None else native
         rate = min(rate, DEFAULT_RATE_HZ * 2)
         if rate > limit:
             warnings.append(f"rate lowered from {rate:.1f} to {limit:.1f} Hz: the bus limit for "
