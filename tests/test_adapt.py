@@ -210,3 +210,85 @@ def test_proposal_round_trips(model, config):
     q = Proposal.from_dict(p.to_dict())
     assert (q.id, q.trial, q.status, q.phase, q.params, q.reasons) == \
         (p.id, p.trial, p.status, p.phase, p.params, p.reasons)
+
+
+# -- the bundled wave on the real robot config: the 180°/s cap forces tau ≈ 2.6 ----------------
+@pytest.fixture(scope="module")
+def wave() -> DMP:
+    return DMP.load("assets/gestures/wave/v001/model.json")
+
+
+def test_ideal_is_the_fastest_safe_tau_of_the_demonstration(wave, config):
+    from zeno_session.adapt import ideal_params
+
+    ideal = ideal_params(wave, config)
+    assert (ideal.amplitude, ideal.goal) == (1.0, {})
+    # the wave's demonstration is faster than 180°/s: its ideal is slowed to the cap ...
+    demo = rollout_params(wave, RolloutParams())
+    peak = max(float(np.max(np.abs(np.diff(np.clip(demo.column(c), config.joints[c].min_deg,
+                                                       config.joints[c].max_deg)))
+                                / np.diff(demo.time_s))) / config.joints[c].max_speed_dps
+               for c in demo.columns)
+    assert ideal.tau == pytest.approx(peak * 1.01, rel=1e-9)
+    assert 2.0 < ideal.tau < 3.5
+    # ... exactly the tau the first trial's rollout is stretched to, and it is safe there,
+    # while 3 % faster is not
+    _, used, _, refusals = safe_command(wave, RolloutParams(), config)
+    assert refusals == [] and used.tau == pytest.approx(ideal.tau, rel=1e-9)
+    assert check_params(wave, ideal, config)[0] == []
+    assert any("max speed" in v for v in check_params(wave, RolloutParams(ideal.tau * 0.97),
+                                                      config)[0])
+    # a slow gesture's ideal is the demonstration's own pace
+    assert ideal_params(_gesture(), config) == RolloutParams()
+
+
+def test_subject_faster_than_the_speed_cap_is_not_slowed_down(wave, config):
+    # the trainer imitating its own demonstration: 1/2.6 of the robot's capped duration
+    _, used, _, _ = safe_command(wave, RolloutParams(), config)
+    robot = rollout_params(wave, used)
+    demo = rollout_params(wave, RolloutParams())
+    sc = score_trial(robot, demo, arm="right")
+    assert sc.timing["duration_ratio"] == pytest.approx(1 / used.tau, abs=0.05)
+    p = propose(sc, used, wave, config, arm="right")
+    assert p.status == "ok"
+    assert p.params.tau == pytest.approx(used.tau)  # never slower than before, nor faster
+    assert p.phase == "ideal"  # range matched at the (capped) ideal: nothing left to do
+    assert "as fast as its speed limits allow" in p.reason
+    assert check_params(wave, p.params, config)[0] == []
+
+
+def test_good_scores_walk_back_to_the_capped_ideal_not_to_tau_1(wave, config):
+    from zeno_session.adapt import ideal_params
+
+    ideal = ideal_params(wave, config)
+    current = RolloutParams(tau=5.0, amplitude=0.6,
+                            goal={"right_alpha": wave.goal["right_alpha"] + 12.0})
+    phases, statuses = [], []
+    for _ in range(15):
+        robot = rollout_params(wave, current)
+        p = propose(score_trial(robot, robot, arm="right"), current, wave, config, arm="right")
+        phases.append(p.phase)
+        statuses.append(p.status)
+        assert check_params(wave, p.params, config)[0] == []
+        assert p.params.tau >= ideal.tau - 1e-9  # never asks for an unsafe pace
+        current = p.params
+        if p.phase == "ideal":
+            break
+    assert phases[0] == "step_back" and phases[-1] == "ideal"
+    assert current == ideal  # exactly the trainer's ideal on this robot
+    assert "clamped" not in statuses  # the target itself is safe: no clamping on the way
+
+
+def test_unsafe_range_change_keeps_the_pace_change(model):
+    # alpha may reach 90.5°: a slower subject with a 1.4x range gets the slower pace only
+    tight = _config(right_alpha={"max_deg": 90.5})
+    ideal = rollout_params(model, RolloutParams())
+    big_slow = _about_start(ideal, 1.4)
+    big_slow = AngleTrajectory(big_slow.time_s * 1.4, big_slow.columns, big_slow.values)
+    sc = score_trial(ideal, big_slow, arm="right")
+    p = propose(sc, RolloutParams(), model, tight, arm="right")
+    assert p.status == "clamped"
+    assert p.params.amplitude == 1.0 and p.params.goal == {}
+    assert p.params.tau == pytest.approx(min(1.5, sc.timing["duration_ratio"]), rel=1e-9)
+    assert "Only the pace change is kept" in p.reason
+    assert check_params(model, p.params, tight)[0] == []

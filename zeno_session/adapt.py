@@ -4,10 +4,12 @@ Teaching strategy (thesis §1.3, §6.2): first *meet the subject where they are*
 subject's pace or range differs from the robot's by more than a tolerance, re-time (tau)
 and re-scale (amplitude, goal) the robot towards what the subject did; then, while the
 subject keeps up (timing and range matched and the per-step cost at most `good_cost`),
-*step back towards the trainer's ideal* (tau 1, amplitude 1, the demonstrated goal) by a
-fraction of the remaining distance per trial. Every proposal is rolled out and checked
-against the robot's joint and speed limits: an unsafe change is clamped (the largest safe
-fraction of the step, found by bisection) or refused, with the reason in words.
+*step back towards the trainer's ideal* (the demonstrated range and goal at the
+demonstration's pace, or at the fastest pace the robot's speed limits allow when that is
+slower: `ideal_params`) by a fraction of the remaining distance per trial. Every proposal
+is rolled out and checked against the robot's joint and speed limits: an unsafe change is
+slowed down, clamped (the largest safe fraction of the step, found by bisection; or only its
+pace part) or refused, with the reason in words.
 All thresholds and step sizes are fields of `AdaptConfig` (documented in docs/session.md).
 """
 
@@ -140,6 +142,11 @@ class Proposal:
 
 
 # -- rollout + limit check -----------------------------------------------------------------
+#: tau is enlarged to this factor times the exact speed-limit tau, so the stretched rollout
+#: clears the limit despite rounding (the same factor everywhere: rollout, proposals, ideal)
+SPEED_MARGIN = 1.01
+
+
 def rollout_params(model: Any, params: RolloutParams) -> AngleTrajectory:
     """The DMP rolled out with `params` (goal overrides for joints the model has)."""
     goal = {k: v for k, v in params.goal.items() if k in model.columns}
@@ -239,8 +246,25 @@ def _peak_speed_ratio(traj: AngleTrajectory, robot_config: Any) -> float:
     return worst
 
 
+def fastest_tau(model: Any, params: RolloutParams, robot_config: Any, *,
+                margin: float = SPEED_MARGIN) -> float:
+    """The smallest tau at which `params`' amplitude and goal keep every joint within its
+    max speed (DMP time scaling is exact, SPEC §4: speeds scale by 1/tau)."""
+    traj = rollout_params(model, replace(params, tau=1.0))
+    return _peak_speed_ratio(traj, robot_config) * margin
+
+
+def ideal_params(model: Any, robot_config: Any) -> RolloutParams:
+    """The trainer's ideal on this robot: the demonstrated range and goal (amplitude 1, no
+    goal override) at the demonstration's pace (tau 1), or at the fastest pace the robot's
+    speed limits allow when the demonstration is too fast for it (the tau every rollout of
+    the ideal is stretched to anyway, `safe_command`)."""
+    return RolloutParams(tau=max(1.0, fastest_tau(model, RolloutParams(), robot_config)))
+
+
 def stretch_for_speed(model: Any, params: RolloutParams, robot_config: Any, *,
-                      arm: str | None = None, margin: float = 1.02) -> RolloutParams | None:
+                      arm: str | None = None, margin: float = SPEED_MARGIN,
+                      ) -> RolloutParams | None:
     """The same params with tau enlarged just enough for the speed limits, else None.
 
     DMP time scaling is exact (SPEC §4): speeds scale by 1/tau, positions do not change, so
@@ -304,13 +328,15 @@ def propose(score: Any, current: RolloutParams, model: Any, robot_config: Any, *
 
     `current` are the params the robot ran with; `subject_end`/`robot_end` (degrees per
     joint, optional) are the final poses used for goal adaptation. `history` (earlier scores
-    of the same gesture) is only reported in the metrics.
+    of the same gesture) is only reported in the metrics. The ideal stepped back to is
+    `ideal_params` (tau 1, or the fastest tau the speed limits allow if that is larger).
     """
     cfg = config or AdaptConfig()
     m = score_metrics(score, arm)
     m["history_weighted"] = [_num(s.weighted) for s in (history or [])]
+    ideal = ideal_params(model, robot_config)
+    m["ideal_tau"] = ideal.tau
     dr, ar, cost = m["duration_ratio"], m["amplitude_ratio"], m["cost_per_step"]
-    reasons: list[str] = []
     timing_off = math.isfinite(dr) and abs(dr - 1.0) > cfg.timing_tol
     range_off = math.isfinite(ar) and abs(ar - 1.0) > cfg.amplitude_tol
     goal_moves: dict[str, float] = {}
@@ -321,66 +347,104 @@ def propose(score: Any, current: RolloutParams, model: Any, robot_config: Any, *
                 if abs(d) > cfg.goal_tol_deg:
                     goal_moves[c] = d
     tau, amp, goal = current.tau, current.amplitude, dict(current.goal)
-    if timing_off or range_off or goal_moves:
+    pace_reasons: list[str] = []
+    shape_reasons: list[str] = []
+    if range_off:
+        want = current.amplitude * (1.0 + cfg.meet_fraction * (ar - 1.0))
+        amp = _limit(want, current.amplitude, cfg.max_amplitude_factor, cfg.amplitude_min,
+                     cfg.amplitude_max)
+        size = "smaller" if ar < 1 else "larger"
+        shape_reasons.append(f"The subject's range was {size} than the robot's (amplitude "
+                             f"ratio {ar:.2f}, tolerance ±{cfg.amplitude_tol:.2f}): amplitude "
+                             f"{current.amplitude:.2f} → {amp:.2f} to match their range.")
+    for c, d in goal_moves.items():
+        base = goal.get(c, model.goal[c])
+        step = max(-cfg.max_goal_step_deg, min(cfg.max_goal_step_deg, cfg.meet_fraction * d))
+        goal[c] = base + step
+        shape_reasons.append(f"The subject ended {c} {abs(d):.0f}° "
+                             f"{'above' if d > 0 else 'below'} the robot: goal {base:.1f}° → "
+                             f"{goal[c]:.1f}°.")
+    pace_pinned = False  # the subject is faster than the robot can safely go
+    if timing_off:
+        want = current.tau * (1.0 + cfg.meet_fraction * (dr - 1.0))
+        tau = _limit(want, current.tau, cfg.max_tau_factor, cfg.tau_min, cfg.tau_max)
+        pace = "slower" if dr > 1 else "faster"
+        said = (f"The subject moved {pace} than the robot (duration ratio {dr:.2f}, "
+                f"tolerance ±{cfg.timing_tol:.2f})")
+        floor = fastest_tau(model, RolloutParams(1.0, amp, goal), robot_config)
+        if dr < 1 and tau < floor:
+            if floor >= current.tau - cfg.snap_tau:
+                pace_pinned = True
+                tau = max(current.tau, floor)
+                pace_reasons.append(
+                    f"{said}, but the robot already runs this gesture as fast as its speed "
+                    f"limits allow (tau {floor:.2f} at amplitude {amp:.2f}): pace kept at tau "
+                    f"{tau:.2f}.")
+            else:
+                tau = floor
+                pace_reasons.append(
+                    f"{said}: tau {current.tau:.2f} → {tau:.2f}, the fastest the robot's speed "
+                    f"limits allow (matching their pace would need tau {max(want, 1e-9):.2f}).")
+        else:
+            pace_reasons.append(f"{said}: tau {current.tau:.2f} → {tau:.2f} to match their "
+                                "pace.")
+    reasons = pace_reasons + shape_reasons
+    if (timing_off and not pace_pinned) or range_off or goal_moves:
         phase = "meet"
-        if timing_off:
-            want = current.tau * (1.0 + cfg.meet_fraction * (dr - 1.0))
-            tau = _limit(want, current.tau, cfg.max_tau_factor, cfg.tau_min, cfg.tau_max)
-            pace = "slower" if dr > 1 else "faster"
-            reasons.append(f"The subject moved {pace} than the robot (duration ratio "
-                           f"{dr:.2f}, tolerance ±{cfg.timing_tol:.2f}): tau "
-                           f"{current.tau:.2f} → {tau:.2f} to match their pace.")
-        if range_off:
-            want = current.amplitude * (1.0 + cfg.meet_fraction * (ar - 1.0))
-            amp = _limit(want, current.amplitude, cfg.max_amplitude_factor, cfg.amplitude_min,
-                         cfg.amplitude_max)
-            size = "smaller" if ar < 1 else "larger"
-            reasons.append(f"The subject's range was {size} than the robot's (amplitude ratio "
-                           f"{ar:.2f}, tolerance ±{cfg.amplitude_tol:.2f}): amplitude "
-                           f"{current.amplitude:.2f} → {amp:.2f} to match their range.")
-        for c, d in goal_moves.items():
-            base = goal.get(c, model.goal[c])
-            step = max(-cfg.max_goal_step_deg, min(cfg.max_goal_step_deg,
-                                                   cfg.meet_fraction * d))
-            goal[c] = base + step
-            reasons.append(f"The subject ended {c} {abs(d):.0f}° {'above' if d > 0 else 'below'}"
-                           f" the robot: goal {base:.1f}° → {goal[c]:.1f}°.")
     else:
         good = cfg.good_cost is None or (math.isfinite(cost) and cost <= cfg.good_cost)
-        matched = ("The subject matched the robot's pace and range"
-                   + (f" (duration ratio {dr:.2f}, amplitude ratio {ar:.2f})"
-                      if math.isfinite(dr) and math.isfinite(ar) else ""))
+        if pace_pinned:
+            matched = ("The subject matched the robot's range"
+                       + (f" (amplitude ratio {ar:.2f})" if math.isfinite(ar) else ""))
+        else:
+            matched = ("The subject matched the robot's pace and range"
+                       + (f" (duration ratio {dr:.2f}, amplitude ratio {ar:.2f})"
+                          if math.isfinite(dr) and math.isfinite(ar) else ""))
+        ideal_words = (f"tau {ideal.tau:.2f}, amplitude 1.00, the demonstrated goal"
+                       + (" — tau above 1 because the demonstration is faster than the robot's "
+                          "speed limits allow" if ideal.tau > 1.0 else ""))
         if not good:
             phase = "hold"
             reasons.append(f"{matched}, but the per-step cost {cost:.2f} is above the good "
                            f"threshold {cfg.good_cost}: keep the same parameters.")
-        elif current.is_ideal(model, goal_tol_deg=cfg.snap_goal_deg):
+        elif _near_ideal(current, ideal, model, cfg):
             phase = "ideal"
-            reasons.append(f"{matched} at the trainer's ideal parameters: keep them.")
+            tau, amp, goal = ideal.tau, 1.0, {}
+            reasons.append(f"{matched} at the trainer's ideal parameters ({ideal_words}): "
+                           "keep them.")
         else:
             phase = "step_back"
-            tau = current.tau + cfg.step_back * (1.0 - current.tau)
+            tau = current.tau + cfg.step_back * (ideal.tau - current.tau)
             amp = current.amplitude + cfg.step_back * (1.0 - current.amplitude)
-            if abs(tau - 1.0) <= cfg.snap_tau:
-                tau = 1.0
+            if abs(tau - ideal.tau) <= cfg.snap_tau:
+                tau = ideal.tau
             if abs(amp - 1.0) <= cfg.snap_amplitude:
                 amp = 1.0
             for c, v in list(goal.items()):
-                ideal = model.goal.get(c, v)
-                nv = v + cfg.step_back * (ideal - v)
-                if abs(nv - ideal) <= cfg.snap_goal_deg:
+                target = model.goal.get(c, v)
+                nv = v + cfg.step_back * (target - v)
+                if abs(nv - target) <= cfg.snap_goal_deg:
                     goal.pop(c)
                 else:
                     goal[c] = nv
-            reasons.append(f"{matched}: step back {cfg.step_back:.0%} of the way towards the "
-                           f"trainer's ideal (tau {current.tau:.2f} → {tau:.2f}, amplitude "
-                           f"{current.amplitude:.2f} → {amp:.2f}).")
+            why = (f", and the per-step cost {cost:.2f} is good (at most {cfg.good_cost})"
+                   if cfg.good_cost is not None and math.isfinite(cost) else "")
+            reasons.append(f"{matched}{why}: step back {cfg.step_back:.0%} of the way towards "
+                           f"the trainer's ideal ({ideal_words}): tau {current.tau:.2f} → "
+                           f"{tau:.2f}, amplitude {current.amplitude:.2f} → {amp:.2f}.")
     candidate = RolloutParams(tau=tau, amplitude=amp, goal=goal)
     status, params, violations, preview = _checked(model, current, candidate, robot_config,
                                                    cfg, arm, reasons)
     return Proposal(trial=trial, status=status, phase=phase, params=params, previous=current,
                     reasons=reasons, violations=violations, metrics=m, config=cfg.to_dict(),
                     preview=preview)
+
+
+def _near_ideal(p: RolloutParams, ideal: RolloutParams, model: Any, cfg: AdaptConfig) -> bool:
+    """True when `p` is within the snap tolerances of `ideal` (goals: of the demonstrated)."""
+    if abs(p.tau - ideal.tau) > cfg.snap_tau or abs(p.amplitude - 1.0) > cfg.snap_amplitude:
+        return False
+    return all(abs(v - model.goal.get(k, v)) <= cfg.snap_goal_deg for k, v in p.goal.items())
 
 
 def _blend(a: RolloutParams, b: RolloutParams, f: float, model: Any) -> RolloutParams:
@@ -404,9 +468,9 @@ def _checked(model: Any, current: RolloutParams, candidate: RolloutParams, robot
     stretched = stretch_for_speed(model, candidate, robot_config, arm=arm)
     if stretched is not None and stretched.tau <= cfg.tau_max:
         _, prev2 = check_params(model, stretched, robot_config, arm=arm)
-        reasons.append(f"Clamped: as proposed it breaks the robot limits "
-                       f"({'; '.join(violations)}); tau raised to {stretched.tau:.2f} so every "
-                       "joint stays within its speed limit.")
+        reasons.append(f"Slowed down for the robot's speed limits: as proposed, "
+                       f"{'; '.join(violations)}; tau {candidate.tau:.2f} → {stretched.tau:.2f}, "
+                       "the fastest safe pace for this range and goal.")
         return "clamped", stretched, violations, prev2
     cur_violations, _ = check_params(model, current, robot_config, arm=arm)
     if not cur_violations:
@@ -424,6 +488,17 @@ def _checked(model: Any, current: RolloutParams, candidate: RolloutParams, robot
             _, prev2 = check_params(model, safe, robot_config, arm=arm)
             reasons.append(f"Clamped to {lo:.0%} of the proposed change: the full change breaks "
                            f"the robot limits ({'; '.join(violations)}).")
+            return "clamped", safe, violations, prev2
+    pace_only = replace(current, tau=candidate.tau)
+    if abs(candidate.tau - current.tau) > cfg.snap_tau and (
+            candidate.amplitude != current.amplitude or candidate.goal != current.goal):
+        # a pace change never moves a position: keep it when the range/goal change is unsafe
+        safe = stretch_for_speed(model, pace_only, robot_config, arm=arm)
+        if safe is not None and safe.tau <= cfg.tau_max:
+            _, prev2 = check_params(model, safe, robot_config, arm=arm)
+            reasons.append(f"Only the pace change is kept (tau {safe.tau:.2f}; amplitude and "
+                           f"goal stay as they were): the range/goal change breaks the robot "
+                           f"limits ({'; '.join(violations)}).")
             return "clamped", safe, violations, prev2
     reasons.append(f"Refused: the adapted trajectory breaks the robot limits "
                    f"({'; '.join(violations)}) and no safe part of the change was found.")
@@ -456,8 +531,8 @@ def safe_command(model: Any, params: RolloutParams, robot_config: Any, *,
         if not time_stretch:
             return traj, params, notes, [p.text for p in problems if p.kind == "speed"]
         ratio = _peak_speed_ratio(traj, robot_config)
-        new = replace(params, tau=params.tau * ratio * 1.01)
-        notes.append(f"tau {params.tau:.3f} → {new.tau:.3f} (×{ratio * 1.01:.2f}) so every "
+        new = replace(params, tau=params.tau * ratio * SPEED_MARGIN)
+        notes.append(f"tau {params.tau:.3f} → {new.tau:.3f} (×{ratio * SPEED_MARGIN:.2f}) so every "
                      "joint stays within its max speed: "
                      + "; ".join(p.text for p in problems if p.kind == "speed"))
         params = new
