@@ -259,6 +259,31 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
     assert "emergency_stop" in actions
 
 
+def test_quit_while_the_robot_moves_stops_it_first(tmp_path: Path,
+                                                    finished: dict[str, Any]) -> None:
+    folder = reopened(finished, tmp_path)
+
+    async def go() -> Any:
+        app = make_app(tmp_path, finished["assets"], realtime=True)
+        async with app.run_test(size=SIZE) as pilot:
+            await reopen_first(pilot, app)
+            await press(pilot, app, "p")
+            await pilot.press("p")
+            await pilot.pause(0.3)
+            assert app.robot_moving
+            robot = app.robot
+            await pilot.press("ctrl+q")
+            await pilot.pause()
+        return robot
+
+    t0 = time.monotonic()
+    robot = asyncio.run(go())
+    assert time.monotonic() - t0 < 15
+    assert robot.estopped
+    take = json.loads((folder / "trial_001/robot/take_02/take.json").read_text())
+    assert take["status"] == "stopped"
+
+
 def test_a_damaged_file_shows_an_error_and_keeps_the_session(tmp_path: Path,
                                                               assets: Path) -> None:
     bad = tmp_path / "damaged.csv"
@@ -383,6 +408,11 @@ def test_f1_help_and_the_palette_on_every_screen(tmp_path: Path,
             await check()  # DMP
             await press(pilot, app, "f4")
             await check()  # trainer
+            # a palette entry runs its action: "History" opens the history
+            cmd = next(c for c in app.get_system_commands(app.screen) if c.title == "History")
+            cmd.callback()
+            await settle(pilot, app)
+            assert isinstance(app.screen, HistoryScreen)
         return seen
 
     seen = asyncio.run(go())

@@ -290,6 +290,18 @@ class ZenoApp(App[int]):
         self.notify("EMERGENCY STOP — torque off" if stopped else "E-STOP (no robot connected)",
                     severity="error", timeout=6)
 
+    async def action_quit(self) -> None:
+        """Leave the app: a moving robot is stopped first, running jobs are cancelled."""
+        if self.robot_moving:
+            self.action_estop()
+        for worker, cancel, _owner in self._jobs.values():
+            if worker.state in (WorkerState.PENDING, WorkerState.RUNNING):
+                cancel.set()
+        if self.robot is not None:
+            with contextlib.suppress(Exception):
+                self.robot.close()
+        self.exit(0)
+
     def action_estop_key(self) -> None:
         self.action_estop()
 

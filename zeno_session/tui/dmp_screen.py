@@ -168,15 +168,18 @@ class DmpScreen(StepScreen):
             self.status(f"[b yellow]{escape(str(exc))}[/]")
             return
         trial = self.zapp.trial
-        self.zapp.run_job("preview", lambda p, c: (params, width, *preview(trial, params, width)),
-                          self)
+        self._preview_seq = seq = getattr(self, "_preview_seq", 0) + 1
+        self.zapp.run_job("preview",
+                          lambda p, c: (seq, params, width, *preview(trial, params, width)), self)
 
     @guarded
     def on_job_finished(self, event: JobFinished) -> None:
         if event.job == "dmp-load":
             self.loaded(*event.result)
         elif event.job == "preview":
-            params, width, model, traj, violations = event.result
+            seq, params, width, model, traj, violations = event.result
+            if seq != self._preview_seq:
+                return  # an older edit's rollout finished late: the newer one will draw
             self._violations = violations
             demo = model.demonstration
             self.query_one(JointPlots).show([(demo, "original", "cyan"),
