@@ -78,6 +78,7 @@ def bad_inputs(tmp_path: Path, shared_data: Path) -> dict[str, tuple[list[str], 
         "binary.dat": bytes(range(256)) * 16,
         "truncated.csv": laban[:5000],
         "text.txt": b"not a skeleton at all\n",
+        "angles.csv": (SPEC_HEADER + "\n0.000000" + ",1.0" * 8 + "\n").encode(),
     }
     cases = {}
     for name, data in files.items():
@@ -100,6 +101,44 @@ def test_bad_input_exit_2_one_line_no_output(tmp_path, shared_data, capsys):
         assert err.count("\n") == 1 and "Traceback" not in err
         assert not out.exists() and not Path(str(out) + ".skel.csv").exists()
         assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_unwritable_outputs_exit_2_and_leave_nothing(tmp_path, shared_data, capsys):
+    src = shared_data / "msr-action3d" / "a01_s01_e01_skeleton3D.txt"
+    (tmp_path / "a_dir").mkdir()
+    (tmp_path / "a_file").write_text("x")
+    copy = tmp_path / "copy.txt"
+    copy.write_bytes(src.read_bytes())
+    out = tmp_path / "o.csv"
+    blocked = tmp_path / "a_file" / "skel.csv"   # its folder is a file: cannot be created
+    cases = [  # (argv, the file the one error line must name, words)
+        ([str(src), "-o", str(tmp_path / "a_dir")], tmp_path / "a_dir", "is a directory"),
+        ([str(src), "-o", str(out), "--skeleton-out", str(blocked)], blocked, "not a folder"),
+        ([str(src), "-o", str(out), "--skeleton-out", str(out)], out, "overwrite"),
+        ([str(copy), "-o", str(copy)], copy, "overwrite this source"),
+    ]
+    for argv, named, words in cases:
+        code, err = run(argv, capsys)
+        assert code == 2 and err.startswith(f"error: {named}: ") and words in err, err
+        assert err.count("\n") == 1
+        assert not out.exists() and not out.with_suffix(".meta.json").exists()
+    assert copy.read_bytes() == src.read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_dir", "a_file", "copy.txt"]
+
+
+def test_a_failed_second_write_removes_the_first(tmp_path, shared_data, capsys, monkeypatch):
+    # the skeleton write fails after the angle CSV (and its meta) were written: both go
+    import zeno_session.capture as capture
+
+    def broken(sk, path, **kw):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(capture, "write_skeleton_csv", broken)
+    src = shared_data / "msr-action3d" / "a01_s01_e01_skeleton3D.txt"
+    out, skel = tmp_path / "o.csv", tmp_path / "s.csv"
+    code, err = run([str(src), "-o", str(out), "--skeleton-out", str(skel)], capsys)
+    assert code == 2 and err == f"error: {skel}: cannot write: No space left on device\n"
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_bad_option_values_are_usage_errors(tmp_path, shared_data, capsys):

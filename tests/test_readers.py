@@ -439,3 +439,10 @@ def test_video_and_camera_sources_dispatch_to_the_video_module(monkeypatch, shar
     assert calls[-1][3] is stop
     with pytest.raises(InputError, match="camera"):
         load_skeleton(mp4, "camera")
+
+
+def test_an_angle_csv_is_named_as_such_not_read_as_a_skeleton(tmp_path):
+    p = tmp_path / "angles.csv"
+    p.write_text("time_s,right_alpha,right_beta,right_gamma,right_theta\n0,1,2,3,4\n")
+    with pytest.raises(InputError, match="arm-angle CSV"):
+        load_skeleton(p)

@@ -66,6 +66,7 @@ MSR3D_JOINTS: tuple[str, ...] = (
 
 GENERIC_HEADER: tuple[str, ...] = ("time_s", "joint", "x", "y", "z", "confidence")
 _JOINT_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
+_ANGLE_COLUMN = re.compile(r"^(right|left)_(alpha|beta|gamma|theta)$")
 
 # magic bytes of video containers (detected from content, not the file name)
 _VIDEO_MAGIC = "MP4/MOV (ftyp), AVI (RIFF…AVI), Matroska/WebM (EBML)"
@@ -212,7 +213,10 @@ def detect_format(path: str | os.PathLike[str]) -> str:
             raise InputError(path, "not text (not UTF-8) and not a known video container") from None
         text = head[: exc.start].decode("utf-8-sig")
     line = _first_data_line(text)
-    if line.split(",")[0].strip().lower() == "time_s":
+    header = [f.strip().lower() for f in line.split(",")]
+    if header[0] == "time_s":
+        if len(header) > 1 and all(_ANGLE_COLUMN.match(f) for f in header[1:]):
+            raise InputError(path, "is an arm-angle CSV (SPEC §3), not a skeleton source")
         return "generic"
     fmt = _format_of_line(line)
     if fmt is None:
@@ -438,7 +442,7 @@ def read_generic(path: str | os.PathLike[str]) -> Skeleton:
     pos[bad] = np.nan
     conf[bad] = 0.0
     meta: dict[str, Any] = {}
-    meta_file = _meta_path(path)
+    meta_file = meta_path(path)
     if meta_file.is_file():
         import json
 
@@ -484,7 +488,9 @@ def read_skeleton_file(path: str | os.PathLike[str], format: str = "auto") -> Sk
 
 
 # -- generic CSV writing ------------------------------------------------------------------------
-def _meta_path(path: Path) -> Path:
+def meta_path(path: str | os.PathLike[str]) -> Path:
+    """The `<name>.meta.json` sidecar of a CSV (the same rule as the angle CSV's)."""
+    path = Path(path)
     if path.suffix == ".csv":
         return path.with_suffix(".meta.json")
     return Path(str(path) + ".meta.json")
@@ -517,4 +523,4 @@ def write_skeleton_csv(sk: Skeleton, path: str | os.PathLike[str], *,
     path = Path(path)
     atomic_write_text(path, format_skeleton_csv(sk))
     if write_meta and sk.meta:
-        atomic_write_json(_meta_path(path), sk.meta)
+        atomic_write_json(meta_path(path), sk.meta)

@@ -10,10 +10,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
 
 FORMAT_CHOICES = ("auto", "kinect2", "msrc12", "msr3d", "utkinect", "generic", "video", "camera")
 
@@ -72,13 +75,16 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.trajectory import write_angles_csv
 
     source: str | int = args.source
+    outputs = _check_outputs(source, args.output, args.skeleton_out)  # before any long work
     live = args.format == "camera" or camera_index(source) is not None
-    with _recording_stop(live, args.duration) as stop:
+    with _recording_stop(live, args.duration) as (stop, started):
         sk, traj = angles_from_source(source, args.format, side=args.side, rate_hz=args.rate,
-                                      smooth=args.smooth, max_gap_s=args.max_gap, stop=stop)
-    write_angles_csv(traj, args.output)
-    if args.skeleton_out:
-        write_skeleton_csv(sk, args.skeleton_out)
+                                      smooth=args.smooth, max_gap_s=args.max_gap, stop=stop,
+                                      progress=started)
+    with _all_or_nothing(outputs):
+        _write(args.output, write_angles_csv, traj)
+        if args.skeleton_out:
+            _write(args.skeleton_out, write_skeleton_csv, sk)
     gaps = sk.meta.get("long_gaps", [])
     held = sum(len(v) for v in traj.meta.get("singular", {}).values())
     print(f"{args.output}: {len(traj)} samples, {traj.duration:.2f} s, arms {','.join(traj.arms)}; "
@@ -86,22 +92,82 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_outputs(source: str, output: str, skeleton_out: str | None) -> list[Path]:
+    """Every file this run may write (CSVs and their .meta.json), refused early if unwritable
+    or if it would overwrite the source or one another."""
+    from zeno_session.capture.readers import meta_path
+    from zeno_session.errors import InputError
+
+    named = [Path(output)] + ([Path(skeleton_out)] if skeleton_out else [])
+    files = [f for p in named for f in (p, meta_path(p))]
+    resolved = [f.resolve() for f in files]
+    if len(set(resolved)) != len(resolved):
+        raise InputError(skeleton_out or output, "the skeleton output would overwrite the "
+                                                 "angle output (give two different names)")
+    if Path(source).resolve() in resolved:
+        raise InputError(source, "an output file would overwrite this source")
+    for f in files:
+        if f.is_dir():
+            raise InputError(f, "is a directory, not an output file")
+        folder = f.parent
+        while not folder.exists() and folder != folder.parent:
+            folder = folder.parent
+        if not folder.is_dir():
+            raise InputError(f, f"cannot write here: {folder} is not a folder")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise InputError(f, f"cannot write here: no permission in {folder}")
+    return files
+
+
+def _write(path: str, writer: Callable[[Any, str], None], data: Any) -> None:
+    """`writer(data, path)`; a failed write is an InputError naming `path`."""
+    from zeno_session.errors import InputError
+
+    try:
+        writer(data, path)
+    except OSError as exc:
+        raise InputError(path, f"cannot write: {exc.strerror or exc}") from None
+
+
 @contextlib.contextmanager
-def _recording_stop(live: bool, duration: float | None) -> Iterator[threading.Event | None]:
-    """For a live camera: an Event set after `duration` s or on Ctrl-C (keeping the frames)."""
+def _all_or_nothing(files: list[Path]) -> Iterator[None]:
+    """If the block fails, remove those of `files` that it created: no partial output."""
+    existed = {f for f in files if f.exists()}
+    try:
+        yield
+    except BaseException:
+        for f in files:
+            if f not in existed:
+                with contextlib.suppress(OSError):
+                    f.unlink()
+        raise
+
+
+@contextlib.contextmanager
+def _recording_stop(live: bool, duration: float | None
+                    ) -> Iterator[tuple[threading.Event | None, Callable[..., None] | None]]:
+    """For a live camera: (stop Event, progress callback). The first frames from the camera
+    print the notice and start the `duration` timer; Ctrl-C sets the stop (frames are kept)."""
     if not live:
-        yield None
+        yield None, None
         return
     stop = threading.Event()
     timer = threading.Timer(duration, stop.set) if duration else None
-    previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
-    print("recording from the camera: " + (f"{duration:g} s" if duration else
-                                           "press Ctrl-C to stop"), file=sys.stderr)
-    try:
+    started = threading.Event()
+
+    def on_frames(done: int, total: int | None) -> None:
+        if started.is_set():
+            return
+        started.set()
+        print("recording from the camera: " + (f"{duration:g} s" if duration else
+                                               "press Ctrl-C to stop"), file=sys.stderr)
         if timer:
             timer.daemon = True
             timer.start()
-        yield stop
+
+    previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        yield stop, on_frames
     finally:
         if timer:
             timer.cancel()
