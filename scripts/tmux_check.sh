@@ -66,6 +66,12 @@ wait_for "press p to play" 30 "4 robot replay ready"
 key p
 wait_for "robot moving" 15 "5 robot streaming"
 wait_for "p play again" 120 "6 robot played"
+if tmux capture-pane -p -t "$NAME" | grep -qF "Robot fault"; then
+    # e.g. the player's watchdog on a heavily loaded machine: shown as a message, the take
+    # is kept with status "fault", and the trial can go on
+    echo "tmux_check: note: the replay ended with a robot fault (shown in the app)" | tee -a "$OUT"
+    key Enter
+fi
 key n
 wait_for "Subject source" 15 "7 subject imitation"
 if [ -n "$VIDEO" ]; then
