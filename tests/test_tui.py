@@ -525,3 +525,58 @@ def test_a_damaged_score_file_on_reopen_is_shown_and_the_app_goes_on(
 
     errors = asyncio.run(go())
     assert len(errors) == 1 and "score.json" in errors[0] and "unreadable JSON" in errors[0]
+
+
+def test_dmp_edits_replot_live_and_save_nothing_until_f5(tmp_path: Path,
+                                                         finished: dict[str, Any]) -> None:
+    """tau stretches the learned curve exactly (SPEC §4), a goal edit moves its end, a limit
+    break cannot be sent, and only F5 with a new width makes a new DMP take."""
+    from zeno_session.tui.plot import LinePlot
+
+    folder = reopened(finished, tmp_path)
+    trial_dir = folder / "trial_001"
+
+    def files() -> set[Path]:
+        return {p for p in trial_dir.rglob("*") if p.is_file()}
+
+    async def set_field(pilot: Any, app: ZenoApp, field: str, value: str) -> None:
+        app.screen.query_one(f"#{field}").value = value
+        await pilot.pause(0.3)  # past the 150 ms typing debounce
+        await settle(pilot, app)
+
+    def learned(app: ZenoApp, joint: str) -> Any:
+        plot = app.screen.query_one(f"#plot-{joint}", LinePlot)
+        return next(s for s in plot.series if s.label == "learned")
+
+    async def go() -> tuple[float, float, float, float, str, bool]:
+        app = make_app(tmp_path, finished["assets"])
+        async with app.run_test(size=SIZE) as pilot:
+            await reopen_first(pilot, app)
+            await press(pilot, app, "p", "b")
+            assert isinstance(app.screen, DmpScreen)
+            await settle(pilot, app)
+            before = files()
+            await set_field(pilot, app, "tau", "2")
+            d2 = float(learned(app, "alpha").x[-1])
+            await set_field(pilot, app, "tau", "3")
+            d3 = float(learned(app, "alpha").x[-1])
+            await set_field(pilot, app, "goal-theta", "30")
+            end_theta = float(learned(app, "theta").y[-1])
+            await set_field(pilot, app, "tau", "0.5")
+            refused = status_text(app)
+            await press(pilot, app, "f5")
+            still_dmp = isinstance(app.screen, DmpScreen)
+            assert files() == before  # nothing saved by editing
+            await set_field(pilot, app, "tau", "3")
+            width = float(app.screen.query_one("#width").value) / 2
+            await set_field(pilot, app, "width", f"{width:g}")
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, ReplayScreen), status_text(app)
+            return d2, d3, end_theta, width, refused, still_dmp
+
+    d2, d3, end_theta, width, refused, still_dmp = asyncio.run(go())
+    assert d3 / d2 == pytest.approx(1.5, rel=0.02)
+    assert end_theta == pytest.approx(30.0, abs=0.5)
+    assert "cannot run" in refused and still_dmp
+    refit = json.loads((trial_dir / "dmp/take_02/take.json").read_text())
+    assert refit["params"]["width"] == pytest.approx(width, rel=1e-6)

@@ -119,6 +119,7 @@ def render_plot(series: Sequence[Series], width: int, height: int, title: str = 
     for s, c in zip(series, colors, strict=True):
         head.append("  ━ ", style=c)
         head.append(s.label)
+    head.truncate(max(width, 1), overflow="ellipsis")
     out.append_text(head)
     body_h = max(height - 2, 1)
     body_w = max(width - 9, 1)
