@@ -90,6 +90,7 @@ def tmux_start_times(n: int = 3) -> list[float]:
                         out.append(time.monotonic() - t0)
                         break
                     if time.monotonic() - t0 > 20:
+                        out.append(float("inf"))  # counted, shown as a timeout
                         break
                     time.sleep(0.01)
             finally:
@@ -237,7 +238,8 @@ def main() -> int:
                       ("`zeno-session` in a tmux pane → setup screen drawn", tm)):
         if xs:
             lines.append(f"| {label} | {len(xs)} | {statistics.median(xs):.2f} | "
-                         f"{max(xs):.2f} |")
+                         f"{max(xs):.2f} |" + (" (a run timed out after 20 s)"
+                                               if max(xs) == float("inf") else ""))
     keys, helps = asyncio.run(latencies())
     lines += ["", "## Key press handled: key sent → its action has updated the status line "
               "(target ≤ 100 ms)", "",
