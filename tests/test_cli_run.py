@@ -46,7 +46,7 @@ def test_run_on_kinect_recordings(shared_data, tmp_path, capsys, trainer, subjec
     _complete(out, 1)
     row = _rows(out)[0]
     assert (row["subject"], row["Type of Motion"], row["Weight Lifted"], row["Human Weight"]) \
-        == ("P-07", "wave", "5.0", "140.0")
+        == ("P-07", "R wave", "5.0", "140.0")
     assert float(row["Weighted"]) > 0 and float(row["Speed"]) >= 1.0
     text = capsys.readouterr().out
     assert "trial 1:" in text and "weighted" in text
@@ -198,3 +198,64 @@ def test_a_missing_serial_port_is_one_line_and_keeps_the_folder(tmp_path, shared
     t = Session.open(out).trial(1)
     assert t.next_step() == "replay"  # trainer, DMP and rollout are kept
     assert json.loads((out / "session.json").read_text())["robot"]["kind"] == "serial"
+
+
+def test_bad_option_values_and_an_unusable_trainer_make_no_folder(tmp_path, shared_data,
+                                                                   capsys):
+    trainer = str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv")
+    subject = str(shared_data / "msr-action3d/a01_s01_e01_skeleton3D.txt")
+    truncated = tmp_path / "truncated.csv"
+    truncated.write_bytes(Path(trainer).read_bytes()[:5000])  # cut inside line 7
+    out = tmp_path / "s"
+    cases = [
+        (["--trainer", trainer, "--weight-lb", "-3"], "--weight-lb"),
+        (["--trainer", trainer, "--weight-lb", "nan"], "--weight-lb"),
+        (["--trainer", trainer, "--body-weight-lb", "inf"], "--body-weight-lb"),
+        (["--trainer", trainer, "--joints", "beta,elbow"], "--joints: unknown joint 'elbow'"),
+        (["--trainer", trainer, "--gesture", "a/b"], "--gesture"),
+        (["--trainer", str(truncated)], str(truncated)),  # found unusable while loading
+    ]
+    for extra, what in cases:
+        assert main(["run", *extra, "--subject", subject, "--fast", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: ") and what in err[0], err
+        assert "kept in" not in err[0]  # nothing was completed, so nothing is kept
+        assert not out.exists()
+    # an empty --out folder given by the user stays, empty
+    out.mkdir()
+    assert main(["run", "--trainer", str(truncated), "--subject", subject, "--fast",
+                 "--out", str(out)]) == 2
+    assert out.is_dir() and not any(out.iterdir())
+
+
+def test_export_reports_damaged_takes_and_unwritable_paths(tmp_path, shared_data, capsys):
+    from openpyxl import load_workbook
+
+    out = tmp_path / "s"
+    wave = str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv")
+    subject = str(shared_data / "msr-action3d/a01_s01_e01_skeleton3D.txt")
+    assert main(["run", "--trainer", wave, "--subject", subject, "--subject", subject,
+                 "--fast", "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    (out / "trial_001/score/take_01/score.json").write_text("{not json")
+    angles = out / "trial_002/subject/take_01/angles.csv"
+    angles.write_text(angles.read_text()[:120])
+    assert main(["export", str(out), "-o", str(tmp_path / "x.xlsx")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("warning: ") for e in err)
+    assert "trial 1 score take 1" in err[0] and "trial 2 subject take 1" in err[1]
+    wb = load_workbook(tmp_path / "x.xlsx", read_only=True)
+    trials = list(wb["Trials"].iter_rows(values_only=True))
+    assert [r[2] for r in trials[1:]] == [2]  # trial 1's row is missing, and said so
+    assert len(list(wb["Problems"].iter_rows(values_only=True))) == 3
+    header = list(wb["Trial 002"].iter_rows(values_only=True))[1]
+    assert header[0] == "robot time_s" and not any("subject" in str(h) for h in header)
+    # an output path that cannot be written: one line naming it (not a temp file), no file
+    (tmp_path / "a_file").write_text("")
+    bad = tmp_path / "a_file" / "y.xlsx"
+    assert main(["export", str(out), "-o", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {bad}: "), err
+    assert main(["export", wave, "-o", str(tmp_path / "z.xlsx")]) == 2
+    assert "is a file, not a session folder" in capsys.readouterr().err
+    assert not (tmp_path / "z.xlsx").exists()

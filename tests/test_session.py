@@ -141,7 +141,8 @@ def test_full_chain_saves_every_step(tmp_path, recs):
     tau = json.loads((f / "robot/take_01/take.json").read_text())["params"]["tau"]
     assert row["session"] == s.session_id and row["subject"] == "S02"
     assert (row["trial"], row["take"], row["used"]) == ("1", "1", "1")
-    assert row["Type of Motion"] == row["gesture"] == "raise" and row["hand"] == "right"
+    assert row["gesture"] == "raise" and row["hand"] == "right"
+    assert row["Type of Motion"] == "R raise"  # as in thesis Table 5.1 ("R Hand Wave")
     assert float(row["Human Weight"]) == 150.0 and float(row["Weight Lifted"]) == 5.0
     assert float(row["Speed"]) == pytest.approx(tau, rel=1e-5)
     for col, j in (("Theta", "theta"), ("Gamma", "gamma"), ("Beta", "beta"), ("Alpha", "alpha")):

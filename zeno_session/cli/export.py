@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from zeno_session.errors import InputError
@@ -26,14 +27,19 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.session.export import export_xlsx, write_scores_csv
 
     folder = Path(args.session_dir)
-    if not folder.is_dir():
+    if not folder.exists():
         raise InputError(folder, "no such session folder")
+    if not folder.is_dir():
+        raise InputError(folder, "is a file, not a session folder")
     if not store.is_session_dir(folder):
         raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
     if args.output and Path(args.output).is_dir():
         raise InputError(args.output, "is a folder; give a file name ending in .xlsx")
     if args.scores_csv:
         write_scores_csv(folder)
-    out = export_xlsx(folder, args.output)
+    problems: list[str] = []
+    out = export_xlsx(folder, args.output, problems=problems)
+    for text in problems:
+        print(f"warning: {folder}: {text}", file=sys.stderr)
     print(out)
     return 0

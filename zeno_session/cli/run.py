@@ -13,6 +13,7 @@ import argparse
 import re
 import sys
 from pathlib import Path
+from typing import Any
 
 from zeno_session.errors import InputError, RobotError
 
@@ -104,6 +105,41 @@ def _check_sources(args: argparse.Namespace) -> None:
             detect_format(p)
 
 
+def _check_options(args: argparse.Namespace) -> None:
+    """Refuse bad option values before any folder is made (same rules as the engine)."""
+    from zeno_session.score import parse_joints
+    from zeno_session.session.engine import _nonneg, validate_gesture
+
+    validate_gesture(_default_gesture(args), source="--gesture")
+    _nonneg("--weight-lb", args.weight_lb)
+    if args.body_weight_lb is not None:
+        _nonneg("--body-weight-lb", args.body_weight_lb)
+    try:
+        parse_joints(args.hand, args.joints)
+    except ValueError as exc:
+        raise InputError("--joints", str(exc)) from None
+
+
+def _discard_if_empty(session: Any, created: bool) -> bool:
+    """Remove a session folder in which no step completed (nothing to keep); True if so."""
+    import shutil
+
+    from zeno_session.session import store
+
+    if any(t.used_take(step) for t in session.trials for step in store.STEPS):
+        return False
+    folder = session.folder
+    if created:
+        shutil.rmtree(folder, ignore_errors=True)
+    else:
+        for child in folder.iterdir():
+            if child.is_dir():
+                shutil.rmtree(child)
+            else:
+                child.unlink()
+    return True
+
+
 def _say(args: argparse.Namespace, text: str) -> None:
     if not args.quiet:
         print(text, flush=True)
@@ -122,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
     joints: str | tuple[str, ...] = args.joints
     if args.joints not in ("all", "auto"):
         joints = tuple(j.strip() for j in args.joints.split(",") if j.strip())
+    _check_options(args)
     _check_sources(args)
     if args.gesture_name:
         from zeno_session.session.library import find_gesture
@@ -131,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
     if out is not None and out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise InputError(out, "exists and is not an empty folder (a session is never "
                               "written over another)")
+    created = out is None or not out.exists()
     capture = CaptureSettings(format=args.format, rate_hz=args.rate, smooth=args.smooth)
     score = ScoreParams(joints=joints, normalize=args.normalize)
     session = Session.create(args.root, args.subject_id, operator=args.operator,
@@ -178,10 +216,14 @@ def run(args: argparse.Namespace) -> int:
                                f"{proposal.params.amplitude:.2f} ({proposal.phase}): "
                                f"{proposal.reason}")
     except InputError as exc:
+        if _discard_if_empty(session, created):
+            raise
         session.log("headless_run_failed", error=str(exc))
         raise InputError(exc.source, f"{exc.message} (completed steps are kept in "
                                      f"{session.folder})") from None
     except RobotError as exc:
+        if _discard_if_empty(session, created):
+            raise
         session.log("headless_run_failed", error=f"robot: {exc}")
         raise RobotError(f"{exc} (completed steps are kept in {session.folder})") from None
     path = session.export_xlsx()

@@ -335,10 +335,7 @@ class Session:
         The params come from `params` if given, else from the last accepted/edited proposal
         for the same gesture and hand in this session, else the ideal (tau 1, amplitude 1).
         """
-        gesture = str(gesture).strip()
-        if not gesture or len(gesture) > 64 or any(ch in gesture for ch in "\r\n\t/\\"):
-            raise InputError("gesture", f"{gesture!r}: give a one-line name (at most 64 "
-                                        "characters, no slashes)")
+        gesture = validate_gesture(gesture)
         if hand not in ARMS:
             raise InputError("hand", f"must be right or left, not {hand!r}")
         weight = _nonneg("weight_lb", weight_lb)
@@ -1036,6 +1033,15 @@ def _end_pose(traj: AngleTrajectory, arm: str, fraction: float = 0.1) -> dict[st
         if col.size:
             out[c] = float(np.median(col))
     return out
+
+
+def validate_gesture(gesture: str, *, source: str = "gesture") -> str:
+    """A trial's gesture name, stripped: one line, 1-64 characters, no slashes."""
+    gesture = str(gesture).strip()
+    if not gesture or len(gesture) > 64 or any(ch in gesture for ch in "\r\n\t/\\"):
+        raise InputError(source, f"{gesture!r}: give a one-line name (at most 64 "
+                                 "characters, no slashes)")
+    return gesture
 
 
 def _nonneg(name: str, value: Any) -> float:

@@ -49,8 +49,18 @@ def _fmt(v: Any) -> Any:
     return v
 
 
-def score_rows(session_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """One row per scored subject take (its latest score), trials and takes in order."""
+def type_of_motion(gesture: str, hand: str) -> str:
+    """Thesis Table 5.1's "Type of Motion": the hand's initial and the gesture ("R wave")."""
+    return f"{'L' if hand == 'left' else 'R'} {gesture}".strip()
+
+
+def score_rows(session_dir: str | os.PathLike[str], *,
+               problems: list[str] | None = None) -> list[dict[str, Any]]:
+    """One row per scored subject take (its latest score), trials and takes in order.
+
+    A score take whose score.json cannot be read gives no row; it is described in
+    `problems` (when a list is given) so the caller can say so instead of losing it silently.
+    """
     folder = Path(session_dir)
     if not store.is_session_dir(folder):
         raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
@@ -71,7 +81,9 @@ def score_rows(session_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
             sc = latest[sn]
             try:
                 doc = store.read_json(sc.file("score.json"))
-            except InputError:
+            except InputError as exc:
+                if problems is not None:
+                    problems.append(f"trial {n} score take {sc.number}: no row ({exc})")
                 continue
             score = doc.get("score", {})
             joints = score.get("joints", {})
@@ -94,7 +106,7 @@ def score_rows(session_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
                 "subject": info.get("subject_code", ""),
                 "trial": n, "take": sn, "used": int(used.get("subject") == sn),
                 "gesture": trial.get("gesture", ""), "hand": hand,
-                "Type of Motion": trial.get("gesture", ""),
+                "Type of Motion": type_of_motion(trial.get("gesture", ""), hand),
                 "Human Weight": trial.get("body_weight_lb"),
                 "Weight Lifted": trial.get("weight_lb"),
                 "Speed": params.get("tau"),
@@ -153,17 +165,32 @@ def _flatten(d: Any, prefix: str = "") -> list[tuple[str, Any]]:
 
 def export_xlsx(session_dir: str | os.PathLike[str], path: str | os.PathLike[str] | None = None,
                 *, progress: Progress | None = None,
-                cancel: threading.Event | None = None) -> Path:
-    """Write the session workbook (default `<session>/session.xlsx`) atomically."""
+                cancel: threading.Event | None = None,
+                problems: list[str] | None = None) -> Path:
+    """Write the session workbook (default `<session>/session.xlsx`) atomically.
+
+    Damaged files inside the folder (an unreadable score or angles file) do not stop the
+    export: what they would have given is left out, and each is described on a "Problems"
+    sheet and appended to `problems` (when a list is given).
+    """
     from openpyxl import Workbook
 
     folder = Path(session_dir)
-    rows = score_rows(folder)
+    found: list[str] = []
+    rows = score_rows(folder, problems=found)
     info = store.read_json(folder / store.SESSION_FILE)
     out = Path(path) if path is not None else folder / "session.xlsx"
     if out.suffix.lower() != ".xlsx":
         raise InputError(out, "the workbook name must end in .xlsx")
     trials = store.trial_dirs(folder)
+    # read every trial's data before the (streaming, write-only) workbook is opened
+    sheets = []
+    for i, (n, tdir) in enumerate(trials):
+        if cancel is not None and cancel.is_set():
+            raise InputError(out, "export cancelled; nothing written")
+        sheets.append(_trial_data(n, tdir, found))
+        if progress:
+            progress(i + 1, len(trials))
     wb = Workbook(write_only=True)
     ws = wb.create_sheet("Trials")
     ws.append(list(COLUMNS))
@@ -179,26 +206,29 @@ def export_xlsx(session_dir: str | os.PathLike[str], path: str | os.PathLike[str
         rest = {k: v for k, v in ev.items() if k not in ("time", "action", "trial")}
         ws.append([ev.get("time"), ev.get("action"), ev.get("trial"),
                    json.dumps(rest, ensure_ascii=False)[:32000]])
-    for i, (n, tdir) in enumerate(trials):
-        if cancel is not None and cancel.is_set():
-            raise InputError(out, "export cancelled; nothing written")
-        _trial_sheet(wb, n, tdir)
-        if progress:
-            progress(i + 1, len(trials))
+    for data in sheets:
+        _trial_sheet(wb, *data)
+    if found:
+        ws = wb.create_sheet("Problems")
+        ws.append(["problem"])
+        for text in found:
+            ws.append([text])
     buf = io.BytesIO()
     wb.save(buf)
-    atomic_write_bytes(out, buf.getvalue(), fsync=out.parent.resolve() != folder.resolve())
+    try:
+        atomic_write_bytes(out, buf.getvalue(), fsync=out.parent.resolve() != folder.resolve())
+    except OSError as exc:
+        raise InputError(out, f"cannot write: {exc.strerror or exc}") from None
+    if problems is not None:
+        problems.extend(found)
     return out
 
 
-def _trial_sheet(wb: Any, n: int, tdir: Path) -> None:
-    """Robot command (take in use) and subject angles (take in use) side by side."""
+def _trial_data(n: int, tdir: Path, problems: list[str]) -> tuple[int, dict[str, Any], list]:
+    """A trial's header data and its (label, trajectory) blocks: robot command and subject
+    angles of the takes in use; an unreadable file is left out and noted in `problems`."""
     trial = store.read_json(tdir / store.TRIAL_FILE)
     used = trial.get("used", {})
-    ws = wb.create_sheet(f"Trial {n:03d}")
-    ws.append([f"trial {n}", trial.get("gesture"), trial.get("hand"),
-               f"load {trial.get('weight_lb')} lb", f"robot take {used.get('robot')}",
-               f"subject take {used.get('subject')}"])
     blocks = []
     for step, fname, label in (("robot", "command.csv", "robot"),
                                ("subject", "angles.csv", "subject")):
@@ -206,10 +236,24 @@ def _trial_sheet(wb: Any, n: int, tdir: Path) -> None:
                     None)
         if take is None or not take.file(fname).is_file():
             continue
-        traj = read_angles_csv(take.file(fname))
+        try:
+            traj = read_angles_csv(take.file(fname))
+        except InputError as exc:
+            problems.append(f"trial {n} {label} take {take.number}: left out ({exc})")
+            continue
         if step == "subject" and trial.get("hand") in traj.arms:
             traj = traj.arm(trial["hand"])
         blocks.append((label, traj))
+    return n, trial, blocks
+
+
+def _trial_sheet(wb: Any, n: int, trial: dict[str, Any], blocks: list) -> None:
+    """Robot command (take in use) and subject angles (take in use) side by side."""
+    used = trial.get("used", {})
+    ws = wb.create_sheet(f"Trial {n:03d}")
+    ws.append([f"trial {n}", trial.get("gesture"), trial.get("hand"),
+               f"load {trial.get('weight_lb')} lb", f"robot take {used.get('robot')}",
+               f"subject take {used.get('subject')}"])
     header: list[Any] = []
     for label, traj in blocks:
         header += [f"{label} time_s", *(f"{label} {c}" for c in traj.columns), None]
