@@ -237,9 +237,10 @@ def main() -> int:
                       ("bare Textual app (Header + Footer), same method (floor)", bare),
                       ("`zeno-session` in a tmux pane → setup screen drawn", tm)):
         if xs:
+            if max(xs) == float("inf"):
+                label += " (inf = no screen within 20 s)"
             lines.append(f"| {label} | {len(xs)} | {statistics.median(xs):.2f} | "
-                         f"{max(xs):.2f} |" + (" (a run timed out after 20 s)"
-                                               if max(xs) == float("inf") else ""))
+                         f"{max(xs):.2f} |")
     keys, helps = asyncio.run(latencies())
     lines += ["", "## Key press handled: key sent → its action has updated the status line "
               "(target ≤ 100 ms)", "",
