@@ -241,6 +241,7 @@ def test_high_wave_person_frames_and_raised_right_wrist(high_wave):
     assert len(skel) == 81 and skel.meta["frames_with_person"] >= 79
     np.testing.assert_allclose(skel.time_s, np.arange(81) / 25.0)  # container fps, 25
     assert skel.meta["fps"] == 25.0 and skel.meta["frame_size"] == [640, 480]
+    assert skel.meta["format"] == skel.meta["source_kind"] == "video"
     # the waving (right) wrist is above the head in a good share of frames; the left never
     assert _raised(skel, "right").mean() >= 0.3
     assert not _raised(skel, "left").any()
@@ -408,3 +409,92 @@ def test_native_logs_stay_off_the_terminal(shared_data, tmp_path, capfd, monkeyp
     assert out == "" and err == ""
     text = log.read_text()
     assert "XNNPACK" in text and "pose worker" in text
+
+
+# --- video angles against the Kinect recordings; tracking loss end to end --------------
+
+def _elevation(tr, side: str) -> np.ndarray:
+    """Upper arm's angle from hanging straight down: cos = cos(alpha)·cos(beta)."""
+    a, b = np.radians(tr.column(f"{side}_alpha")), np.radians(tr.column(f"{side}_beta"))
+    return np.degrees(np.arccos(np.cos(a) * np.cos(b)))
+
+
+def _raise_curve(tr) -> np.ndarray:
+    """Right-arm elevation over the raised part of the take (elevation > 45°), on 50 points."""
+    el = _elevation(tr, "right")
+    idx = np.flatnonzero(el > 45)
+    seg = el[idx[0]: idx[-1] + 1]
+    return np.interp(np.linspace(0, 1, 50), np.linspace(0, 1, seg.size), seg)
+
+
+@pytest.mark.slow
+def test_kard_video_angles_match_kinect_recordings_of_the_high_wave(high_wave, shared_data):
+    """The same gesture from MediaPipe video and from depth-camera skeletons must give SPEC §3
+    angles of the same sign and shape; this is what checks the world-frame conversion.
+
+    KARD a02 and MSR Action3D a01 are both the right-hand "high arm wave", the Labanotation
+    wave is a right-hand wave overhead. For every source: the right upper arm starts and ends
+    hanging (< 30°), passes the horizontal, the left arm stays low; while raised it is
+    abducted (beta > 0, away from the body); at rest the bent forearm points forward
+    (|gamma| < 90°; with the depth axis flipped it would be ~180°). The raise-and-lower curve
+    of the video correlates with the MSR takes' (> 0.8). Alpha's sign is not compared: in
+    KARD the arm rises in the frontal plane, where alpha is ill-defined.
+    """
+    from zeno_session.capture import angles_from_source, preprocess
+    from zeno_session.kinematics import arm_angles
+
+    skel, _, _ = high_wave
+    sources = {"kard a02_s01_e02": arm_angles(preprocess(skel))}
+    msr = ("s01_e01", "s03_e01", "s05_e01", "s06_e01")
+    for take in msr:
+        path = shared_data / "msr-action3d" / f"a01_{take}_skeleton3D.txt"
+        sources[f"msr {take}"] = angles_from_source(path)[1]
+    laban = shared_data / "labanotation-kinect-v2" / "Ges01_wavehand.csv"
+    sources["labanotation wave"] = angles_from_source(laban)[1]
+    for name, tr in sources.items():
+        el = _elevation(tr, "right")
+        assert el[0] < 30 and el[-1] < 30, name
+        assert np.nanmax(el) > 90 and np.nanmax(_elevation(tr, "left")) < 45, name
+        raised = el > 60
+        assert (tr.column("right_beta")[raised] > 0).all(), name
+        rest = slice(0, int(np.argmax(el > 45)))
+        assert np.nanmedian(np.abs(tr.column("right_gamma")[rest])) < 90, name
+    video = _raise_curve(sources["kard a02_s01_e02"])
+    for take in msr:
+        assert np.corrcoef(video, _raise_curve(sources[f"msr {take}"]))[0, 1] > 0.8, take
+
+
+@pytest.mark.slow
+def test_lost_person_is_nan_end_to_end_into_the_angle_csv(tmp_path, shared_data, capsys):
+    """15 blank frames (0.6 s, longer than the 0.3 s gap limit) in a real clip: the angle CSV
+    has empty cells there (never zeros), the gap is reported, the skeleton CSV is empty too."""
+    import csv
+    import json
+
+    import cv2
+
+    from zeno_session.cli.main import main
+
+    cap = cv2.VideoCapture(str(shared_data / KARD / HIGH_WAVE))
+    path = tmp_path / "lost.avi"
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25, (640, 480))
+    for i in range(60):
+        ok, frame = cap.read()
+        assert ok
+        out.write(np.full_like(frame, 60) if 30 <= i < 45 else frame)
+    out.release()
+    angles, skel_csv = tmp_path / "lost.csv", tmp_path / "lost_skel.csv"
+    assert main(["angles", str(path), "-o", str(angles), "--skeleton-out", str(skel_csv)]) == 0
+    capsys.readouterr()
+    rows = list(csv.reader(angles.open()))[1:]
+    times = np.array([float(r[0]) for r in rows])
+    lost = (times > 29 / 25 + 1e-6) & (times < 45 / 25 - 1e-6)   # between the tracked frames
+    assert lost.sum() >= 17
+    for r, is_lost in zip(rows, lost, strict=True):
+        assert all(c == "" for c in r[1:]) if is_lost else all(c != "" for c in r[1:]), r
+    gaps = json.loads(angles.with_suffix(".meta.json").read_text())["skeleton"]["long_gaps"]
+    assert len(gaps) == 1 and "right_wrist" in gaps[0]["joints"]
+    assert gaps[0]["start_s"] == pytest.approx(29 / 25) and gaps[0]["end_s"] == pytest.approx(1.8)
+    skel_rows = [r for r in csv.reader(skel_csv.open()) if r[1] == "right_wrist"][1:]
+    lost_skel = [r for r in skel_rows if 1.2 < float(r[0]) < 1.76]
+    assert lost_skel and all(r[2:5] == ["", "", ""] and r[5] == "0" for r in lost_skel)

@@ -176,7 +176,8 @@ def run_capture(spec: CaptureSpec, *,
     data = {k: np.concatenate([b[k] for b in batches]) for k in batches[0]}
     timings = {**info.get("timings", {}), **done.get("timings", {}),
                "wall_s": time.perf_counter() - t_start}
-    meta = {"source": spec.label, "source_kind": "camera" if spec.live else "video",
+    kind = "camera" if spec.live else "video"
+    meta = {"source": spec.label, "format": kind, "source_kind": kind,
             "fps": info.get("fps"), "frame_size": list(info.get("frame_size", ())),
             "mediapipe_version": info.get("mediapipe_version"),
             "model": model_path or "built-in (pose_landmark_full from the mediapipe package)",
