@@ -74,6 +74,7 @@ def test_refused_replay_writes_no_logs(tmp_path, capsys):
 @pytest.mark.parametrize("args,needle", [
     (["--fast", "--robot", "serial"], "error: --fast: only with --robot sim"),
     (["--baud", "3000000"], "error: --baud: 3000000 is outside"),
+    (["--baud", "300000"], "error: --baud: 300000 is not a rate the RX-28 can run at"),
     (["--rate", "-5"], "error: --rate: must be a rate in Hz above 0"),
     (["--start-speed", "0"], "error: --start-speed: must be a positive speed"),
     (["--config", "/nonexistent/zeno.toml"], "error: /nonexistent/zeno.toml: no such robot config"),
@@ -85,6 +86,25 @@ def test_bad_arguments_fail_in_one_line(tmp_path, capsys, args, needle):
     assert main(["replay", str(traj), *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith(needle) and err.count("\n") == 1
+
+
+def test_unwritable_log_paths_are_refused_before_the_robot_moves(tmp_path, capsys):
+    traj = _traj(tmp_path / "t.csv", duration=0.2)
+    a_file = tmp_path / "taken"
+    a_file.write_text("x", encoding="utf-8")
+    (tmp_path / "adir").mkdir()
+    servos = [EmulatedServo(j.id, position=512) for j in load_robot_config().joints.values()]
+    with ServoEmulator(servos) as emu:
+        for opts, needle in ((["-o", str(a_file / "sub")], f"{a_file}: is a file, not a folder"),
+                             (["-o", str(a_file)], f"{a_file}: is a file, not a folder"),
+                             (["--command-log", str(tmp_path / "adir")], "is a directory"),
+                             (["-o", "/proc/zeno-logs"], "/proc: cannot write the logs there")):
+            code = main(["replay", str(traj), "--robot", "serial", "--port", emu.port, *opts])
+            err = capsys.readouterr().err
+            assert code == 2 and err.startswith("error: ") and needle in err, err
+            assert err.count("\n") == 1
+        assert emu.instructions == []  # not even a PING: refused before connecting
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "t.csv", "taken"]
 
 
 def test_bad_trajectory_file_is_one_line_exit_2_without_traceback(tmp_path):

@@ -86,6 +86,18 @@ def test_plan_resamples_clamps_and_holds_nan():
     assert np.allclose(plan.speeds[1:, 0], 50.0)
 
 
+def test_a_sparse_trajectory_is_streamed_at_the_default_rate():
+    # two samples one second apart: streamed at 50 Hz on the straight line between them
+    t = np.array([0.0, 1.0])
+    v = np.array([[10.0, 0, 0, 10], [100.0, 0, 0, 10]])
+    plan = plan_playback(AngleTrajectory(t, RIGHT, v), CFG)
+    assert plan.rate_hz == 50.0 and len(plan.times) == 51
+    assert np.allclose(plan.goals[:, 0], 10.0 + 90.0 * plan.times)
+    assert np.allclose(plan.speeds[:, 0], 90.0)
+    dense = plan_playback(ramp(rate=12.0), CFG)  # 12 Hz is kept as it is
+    assert dense.rate_hz == pytest.approx(12.0)
+
+
 def test_too_fast_is_refused_unless_stretched():
     fast = ramp(duration=1.0, speed=(360.0, 0.0, 0.0, 0.0), start=(-40.0, 0, 0, 0))
     robot = sim_robot()

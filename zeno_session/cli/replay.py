@@ -64,10 +64,30 @@ def _log_paths(args: argparse.Namespace) -> tuple[Path, Path]:
     return cmd, fb
 
 
+def _check_writable(path: Path) -> None:
+    """InputError unless `path` can be written (its folder exists or can be made, writable)."""
+    import tempfile
+
+    from zeno_session.errors import InputError
+
+    if path.is_dir():
+        raise InputError(path, "is a directory, not a log file")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(parent, "is a file, not a folder for the logs")
+    try:  # a real probe (permissions, read-only or pseudo file systems), leaving nothing behind
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as exc:
+        raise InputError(parent, f"cannot write the logs there: {exc.strerror or exc}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     """Plan or play the trajectory and write the logs; 0 completed, 1 stopped, 2 errors."""
     from zeno_session.errors import InputError, RobotError
-    from zeno_session.robot.config import load_robot_config
+    from zeno_session.robot.config import baud_problem, load_robot_config
     from zeno_session.robot.player import (
         DEFAULT_START_SPEED_DPS,
         plan_playback,
@@ -79,8 +99,8 @@ def run(args: argparse.Namespace) -> int:
     traj = read_angles_csv(args.trajectory)
     if args.fast and args.robot != "sim":
         raise InputError("--fast", "only with --robot sim (a real robot plays in real time)")
-    if args.baud is not None and not 7343 <= args.baud <= 1_000_000:
-        raise InputError("--baud", f"{args.baud} is outside the RX-28's 7343..1000000 bps")
+    if args.baud is not None and baud_problem(args.baud):
+        raise InputError("--baud", str(baud_problem(args.baud)))
     if args.rate is not None and not 0 < args.rate <= 1000:
         raise InputError("--rate", f"must be a rate in Hz above 0 (and at most 1000), "
                                    f"not {args.rate:g}")
@@ -89,6 +109,9 @@ def run(args: argparse.Namespace) -> int:
     start_speed = args.start_speed or DEFAULT_START_SPEED_DPS
     baud = args.baud or config.bus.baud
     cmd_path, fb_path = _log_paths(args)
+    if not args.dry_run:  # before anything moves: a replay whose logs cannot be kept is refused
+        for path in (cmd_path, fb_path):
+            _check_writable(path)
 
     if args.dry_run:
         plan = plan_playback(traj, config, rate_hz=args.rate, stretch=args.stretch, baud=baud)

@@ -16,14 +16,30 @@ from pathlib import Path
 from typing import Any
 
 from zeno_session.errors import InputError
-from zeno_session.robot.control_table import MAX_SPEED_DPS, POSITION_RANGE_DEG
+from zeno_session.robot.control_table import (
+    BAUD_TOLERANCE,
+    MAX_SPEED_DPS,
+    POSITION_RANGE_DEG,
+    servo_baud,
+)
 from zeno_session.trajectory import COLUMNS
 
 #: every joint name a config may hold: the SPEC §3 angle columns plus the torso
 JOINT_NAMES: tuple[str, ...] = (*COLUMNS, "torso")
 #: the shipped config's name inside the assets folder (`$ZENO_ASSETS` or `<repo>/assets`)
 CONFIG_NAME = "zeno.toml"
-STANDARD_BAUDS = (9600, 19200, 57600, 115200, 200000, 250000, 400000, 500000, 1000000)
+
+
+def baud_problem(baud: int) -> str | None:
+    """Why `baud` cannot drive RX-28 servos (outside 7343..1M, or no register value within
+    3 %: the servo runs at 2 Mbps / (value + 1)), or None when it can."""
+    if not 7343 <= baud <= 1_000_000:
+        return f"{baud} is outside the RX-28's 7343..1000000 bps"
+    value, bps, err = servo_baud(baud)
+    if err > BAUD_TOLERANCE:
+        return (f"{baud} is not a rate the RX-28 can run at (2 Mbps / (value + 1); nearest: "
+                f"{bps:.0f} bps, register value {value}, {100 * err:.1f} % off)")
+    return None
 
 
 @dataclass(frozen=True)
@@ -116,8 +132,9 @@ def _parse_bus(path: Path, raw: Any) -> BusConfig:
         kw["port"] = raw["port"]
     if "baud" in raw:
         baud = int(_num(path, "[bus] baud", raw["baud"], integer=True))
-        if not 7343 <= baud <= 1_000_000:
-            raise InputError(path, f"[bus] baud {baud} outside the RX-28's 7343..1000000 bps")
+        problem = baud_problem(baud)
+        if problem:
+            raise InputError(path, f"[bus] baud {problem}")
         kw["baud"] = baud
     if "return_delay_us" in raw:
         v = _num(path, "[bus] return_delay_us", raw["return_delay_us"])

@@ -61,6 +61,17 @@ def baud_from_value(value: int) -> float:
     return 2_000_000 / (value + 1)
 
 
+#: largest mismatch between host and servo baud that 8N1 framing tolerates reliably
+BAUD_TOLERANCE = 0.03
+
+
+def servo_baud(baud: float) -> tuple[int, float, float]:
+    """(Baud Rate register value, the servo's real bps, relative error) nearest to `baud`."""
+    value = max(0, min(254, round(2_000_000 / baud - 1)))
+    bps = baud_from_value(value)
+    return value, bps, abs(bps - baud) / baud
+
+
 def _identity(x: float) -> float:
     return x
 

@@ -34,6 +34,8 @@ BUS_SHARE = 0.8
 #: reads may go on until this fraction of the frame (measured times, not the plan's)
 READ_UNTIL = 0.9
 DEFAULT_RATE_HZ = 50.0
+#: a trajectory sampled more sparsely than this is streamed at DEFAULT_RATE_HZ
+MIN_NATIVE_RATE_HZ = 10.0
 MAX_RATE_HZ = 500.0
 DEFAULT_START_SPEED_DPS = 30.0
 #: a joint counts as at the start pose within this many degrees
@@ -243,8 +245,10 @@ def plan_playback(traj: AngleTrajectory, config: RobotConfig, *, rate_hz: float 
     # rate
     if rate_hz is None:
         native = traj.rate_hz
-        # a time-stretched trajectory keeps its sample rate: more frames, not coarser ones
-        rate = DEFAULT_RATE_HZ if native is None else native
+        # a time-stretched trajectory keeps its sample rate: more frames, not coarser ones;
+        # a sparse one is streamed at the default rate (interpolated), so feedback and the
+        # watchdog work at frame scale rather than once a second
+        rate = DEFAULT_RATE_HZ if native is None or native < MIN_NATIVE_RATE_HZ else native
         rate = min(rate, DEFAULT_RATE_HZ * 2)
         if rate > limit:
             warnings.append(f"rate lowered from {rate:.1f} to {limit:.1f} Hz: the bus limit for "
