@@ -431,8 +431,8 @@ def test_video_and_camera_sources_dispatch_to_the_video_module(monkeypatch, shar
     mp4 = shared_data / "kard-rgb-video" / "a02_s01_e01.mp4"
     assert load_skeleton(mp4, progress=progress, cancel=cancel) is fake
     assert load_skeleton("camera:2") is fake and load_skeleton(0) is fake
-    assert load_skeleton(3, "camera") is fake
-    assert [c[0] for c in calls] == [mp4, 2, 0, 3]
+    assert load_skeleton(3, "camera") is fake and load_skeleton("4", "camera") is fake
+    assert [c[0] for c in calls] == [mp4, 2, 0, 3, 4]
     assert calls[0][1] is progress and calls[0][2] is cancel
     stop = object()
     assert load_skeleton("camera:1", stop=stop) is fake

@@ -60,6 +60,8 @@ def load_skeleton(source: str | os.PathLike[str] | int, format: str = "auto", *,
         raise InputError(str(source), f"unknown format {format!r}; one of auto, "
                                       f"{', '.join(FORMATS)}")
     cam = camera_index(source)
+    if format == "camera" and cam is None and isinstance(source, str) and source.isdigit():
+        cam = int(source)  # "--format camera 0": a bare number names the device
     if format == "camera" or (format == "auto" and cam is not None):
         if cam is None:
             raise InputError(str(source), "a camera source is an integer device index or "
