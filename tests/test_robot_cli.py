@@ -146,3 +146,32 @@ def test_serial_fault_keeps_logs_and_exits_2(tmp_path, capsys):
     assert warning == "warning: right_beta: servo id 2 reports overload"  # seen at connect
     assert error.startswith("error: robot: servo 2 (right_beta) reports overload")
     assert (tmp_path / "o" / "feedback.csv").is_file()
+
+
+def test_ctrl_c_is_an_emergency_stop_that_keeps_the_logs(tmp_path):
+    import signal
+    import time
+
+    cfg = load_robot_config()
+    traj = _traj(tmp_path / "long.csv", duration=3.0, rate=50.0, speed=5.0)
+    servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
+    with ServoEmulator(servos) as emu:
+        proc = subprocess.Popen([sys.executable, "-m", "zeno_session", "replay", str(traj),
+                                 "--robot", "serial", "--port", emu.port, "-o",
+                                 str(tmp_path / "o")],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 30.0
+        while len(emu.frames) < 10 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.01)  # streaming has begun (the approach frame plus some)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 1, (out, err)
+        assert "stopped: emergency stop: torque switched off" in out
+        assert "Traceback" not in err
+        n_frames = len(emu.frames)
+        time.sleep(0.1)
+        assert len(emu.frames) == n_frames  # nothing after the stop
+        assert not any(s.torque_on for s in emu.servos.values())
+    cmd = read_angles_csv(tmp_path / "o" / "command.csv")
+    assert 5 <= len(cmd) < 151 and cmd.meta["status"] == "stopped"
+    assert read_angles_csv(tmp_path / "o" / "feedback.csv").time_s.size == len(cmd)

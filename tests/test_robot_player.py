@@ -249,6 +249,7 @@ def test_emergency_stop_from_another_thread_during_a_realtime_replay():
     timer.join()
     assert res.status == "stopped" and "emergency stop" in res.message
     assert 0 < len(res.command) < 150
+    assert 0 < res.timing.stream_wall_s < 3.0  # a stopped stream still reports its timing
     assert not any(s.torque_on for s in robot.status().values())
 
 

@@ -136,22 +136,29 @@ def run(args: argparse.Namespace) -> int:
     robot.connect()
     for w in getattr(robot, "warnings", []):
         print(f"warning: {w}", file=sys.stderr)
-    stop = threading.Event()
     previous = None
+    stoppers: list[threading.Thread] = []
 
     def on_sigint(signum: int, frame: object) -> None:
-        stop.set()
-        robot.emergency_stop()
+        # the stop runs on its own thread: the handler may have interrupted this (main) thread
+        # in the middle of a bus transaction, and the bus lock is re-entrant, so a torque-off
+        # sent from here could collide with a status reply on the half-duplex line; the
+        # thread flags the stop at once and sends it as soon as the transaction ends
+        t = threading.Thread(target=robot.emergency_stop, name="replay-estop")
+        stoppers.append(t)
+        t.start()
 
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGINT, on_sigint)
     try:
         result = play_trajectory(robot, traj, config, rate_hz=args.rate,
-                                 realtime=not args.fast, stop_event=stop, stretch=args.stretch,
+                                 realtime=not args.fast, stretch=args.stretch,
                                  start_speed_dps=start_speed, rt_priority=args.rt_priority)
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
+        for t in stoppers:  # the torque-off must be sent before the port is closed
+            t.join(2.0)
         robot.close()
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)

@@ -508,6 +508,8 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
     period = 1.0 / plan.rate_hz
     watchdog: Watchdog | None = None
     k = -1
+    wall0: float | None = None
+    cpu0 = 0.0
 
     def check_stop() -> None:
         if watchdog is not None and watchdog.fired:
@@ -579,8 +581,6 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
                                          "without an answer)")
             if progress is not None:
                 progress(k, n, goals, present)
-        stats.stream_wall_s = time.monotonic() - wall0
-        stats.stream_cpu_s = time.thread_time() - cpu0
         _period_stats(sent, plan.times, targets, stats)
         msg = (f"played {stats.frames_sent} frames at {plan.rate_hz:.1f} Hz"
                + (f" ({stats.frames_skipped} late frames dropped)" if stats.frames_skipped else ""))
@@ -604,6 +604,9 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
     finally:
         if watchdog is not None:
             watchdog.stop()
+        if wall0 is not None:  # the result holds this `stats`: a stopped stream's CPU counts too
+            stats.stream_wall_s = time.monotonic() - wall0
+            stats.stream_cpu_s = time.thread_time() - cpu0
 
 
 def _finish(status: str, message: str, k: int, sent: np.ndarray, plan: PlaybackPlan,
