@@ -29,7 +29,7 @@ from zeno_session.study import (
     write_plots,
     write_xlsx,
 )
-from zeno_session.study.report import json_text
+from zeno_session.study.report import json_text, summary_text
 
 SCORE_HEADER = ["session", "subject", "trial", "take", "used", "gesture", "hand",
                 "Type of Motion", "Human Weight", "Weight Lifted", "Speed", "Theta", "Gamma",
@@ -566,8 +566,18 @@ def test_duplicates_are_averaged_and_reported(tmp_path):
     table = result.tables[0]
     assert table.values[5.0]["S1"] == 20.0
     [p] = result.problems
-    assert p.text() == (f"{path}: column beta: subject S1 has 2 beta values for wave (right) at "
+    assert p.kind == "averaged"
+    assert p.text() == (f"{path}: column beta: subject S1 has 2 values for wave (right) at "
                         f"5 lb ({path} row 3; {path} row 12); their mean is used")
+    # several joints of the same rows: one note naming them all, not one per joint
+    rows += [(r[0], r[1], r[2], r[3], "theta", r[5] + 1.0) for r in rows]
+    result = run_study([write_long(tmp_path / "d2.csv", rows)])
+    [p] = result.problems
+    assert p.column == "beta, theta" and "S1 has 2 values" in p.message
+    assert p.message.count(" row ") == 4  # both joints' rows
+    assert result.tables[1].values[5.0]["S1"] == 21.0
+    text = summary_text(result)
+    assert "averaged: 1 cell group(s)" in text and "skipped input" not in text
 
 
 def test_semicolon_table_and_bad_used_flags(tmp_path):

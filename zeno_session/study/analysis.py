@@ -194,7 +194,12 @@ class StudyResult:
 
 def _cells(observations: Iterable[Observation], problems: list[Problem]
            ) -> dict[tuple[str, str, str], dict[float, dict[str, float]]]:
-    """(gesture, hand, joint) -> load -> subject -> DTW; duplicates averaged and reported."""
+    """(gesture, hand, joint) -> load -> subject -> DTW; duplicates averaged and reported.
+
+    Several values in one cell (e.g. two trials at one load) are averaged; one note per
+    subject × gesture × hand × load and set of rows names every joint it concerns.
+    """
+    merged: dict[tuple, list[str]] = {}
     raw: dict[tuple[str, str, str], dict[float, dict[str, list[Observation]]]] = {}
     for o in observations:
         raw.setdefault((o.gesture, o.hand, o.joint), {}).setdefault(o.weight_lb, {}) \
@@ -209,13 +214,20 @@ def _cells(observations: Iterable[Observation], problems: list[Problem]
                     col[subject] = obs[0].dtw
                     continue
                 col[subject] = math.fsum(o.dtw for o in obs) / len(obs)
-                where = "; ".join(f"{o.source} row {o.row}" for o in obs)
-                problems.append(Problem(
-                    obs[0].source,
-                    f"subject {subject} has {len(obs)} {key[2]} values for {key[0]} ({key[1]}) "
-                    f"at {load_label(load)} lb ({where}); their mean is used", column=key[2]))
+                joints, where = merged.setdefault(
+                    (obs[0].source, subject, len(obs), key[0], key[1], load), ([], []))
+                joints.append(key[2])
+                where.extend(f"{o.source} row {o.row}" for o in obs
+                             if f"{o.source} row {o.row}" not in where)
             out_load[load] = col
         cells[key] = out_load
+    for (source, subject, count, gesture, hand, load), (joints, where) in merged.items():
+        names = ", ".join(joints)
+        problems.append(Problem(
+            source, f"subject {subject} has {count} values for {gesture} ({hand}) at "
+                    f"{load_label(load)} lb ({'; '.join(where)}); their mean is used",
+            column=names,
+            kind="averaged"))
     return cells
 
 

@@ -59,6 +59,7 @@ class Problem:
     message: str
     rows: tuple[int, ...] = ()
     column: str | None = None
+    kind: str = "skipped"  # or "averaged": the values were used (their mean), not skipped
 
     def text(self) -> str:
         """One line: `<file>: row 3, column Alpha: <message>`."""
@@ -73,7 +74,7 @@ class Problem:
 
     def to_json(self) -> dict[str, object]:
         return {"source": self.source, "rows": list(self.rows), "column": self.column,
-                "message": self.message, "text": self.text()}
+                "message": self.message, "kind": self.kind, "text": self.text()}
 
 
 @dataclass

@@ -165,7 +165,8 @@ def workbook_bytes(result: StudyResult) -> bytes:
     ws = wb.create_sheet(_sheet_title("skipped", taken))
     ws.append(["kind", "where", "rows", "column", "message"])
     for p in result.problems:
-        ws.append(["input", p.source, ", ".join(map(str, p.rows)), p.column, p.message])
+        ws.append(["input" if p.kind == "skipped" else p.kind, p.source,
+                   ", ".join(map(str, p.rows)), p.column, p.message])
     for f in result.refused:
         ws.append(["refused", f"{f.gesture} ({f.hand})",
                    None if f.weight_lb is None else f"{load_label(f.weight_lb)} lb",
@@ -239,11 +240,16 @@ def summary_text(result: StudyResult) -> str:
             lines.append("  " + "  ".join(str(v).ljust(wd) for v, wd in zip(r, widths,
                                                                            strict=True)))
     lines.append(f"removed by the IQR rule: {len(result.removed)} value(s)")
-    if result.problems:
-        lines.append(f"skipped input: {len(result.problems)} problem(s)")
-        lines += [f"  {p.text()}" for p in result.problems[:10]]
-        if len(result.problems) > 10:
-            lines.append(f"  … {len(result.problems) - 10} more (see the 'skipped' sheet)")
+    for kind, title in (("skipped", "skipped input: {} problem(s)"),
+                        ("averaged", "averaged: {} cell group(s) with several values (the "
+                                     "mean is used)")):
+        found = [p for p in result.problems if p.kind == kind]
+        if found:
+            lines.append(title.format(len(found)))
+            lines += [f"  {p.text()}" for p in found[:10 if kind == "skipped" else 3]]
+            if len(found) > (10 if kind == "skipped" else 3):
+                lines.append(f"  … {len(found) - (10 if kind == 'skipped' else 3)} more (see "
+                             "the 'skipped' sheet)")
     if result.refused:
         lines.append(f"refused: {len(result.refused)} step(s)")
         lines += [f"  {f.text()}" for f in result.refused[:10]]
