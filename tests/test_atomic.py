@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import errno
+import os
+import stat
+
 import pytest
 
 from zeno_session.atomic import append_line, atomic_open, atomic_write_json, atomic_write_text
@@ -25,3 +29,36 @@ def test_json_nan_becomes_null_and_append_line(tmp_path):
     assert (tmp_path / "e.jsonl").read_text() == '{"a": 1}\n{"a": 2}\n'
     with pytest.raises(ValueError):
         append_line(tmp_path / "e.jsonl", "two\nlines")
+
+
+def test_refuses_folders_devices_and_pipes_naming_the_target(tmp_path):
+    """A rename over a FIFO or device would replace it (as root even /dev/null)."""
+    folder = tmp_path / "dir"
+    folder.mkdir()
+    with pytest.raises(IsADirectoryError) as ei:
+        atomic_write_text(folder, "x")
+    assert ei.value.filename == str(folder)
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(PermissionError, match="not a regular file") as ei:
+        atomic_write_text(fifo, "x")
+    assert ei.value.filename == str(fifo) and stat.S_ISFIFO(os.stat(fifo).st_mode)
+    afile = tmp_path / "a.txt"
+    afile.write_text("keep")
+    with pytest.raises(NotADirectoryError, match="is a file, not a folder") as ei:
+        atomic_write_text(afile / "sub" / "x.txt", "x")
+    assert ei.value.filename == str(afile / "sub" / "x.txt") and afile.read_text() == "keep"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "dir", "pipe"]
+
+
+def test_write_errors_name_the_target_not_the_temporary_file(tmp_path, monkeypatch):
+    target = tmp_path / "out.csv"
+
+    def full(*_a):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(OSError, match="No space left") as ei:
+        atomic_write_text(target, "data")
+    assert ei.value.filename == str(target) and ei.value.errno == errno.ENOSPC
+    assert list(tmp_path.iterdir()) == []

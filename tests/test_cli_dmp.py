@@ -160,8 +160,24 @@ def test_bad_inputs_exit_2_with_one_line_and_no_output(angles_csv: Path, tmp_pat
     write_angles_csv(AngleTrajectory(t, arm_columns("left"), vals), nan_csv)
     _bad(["fit", str(nan_csv), "-o", str(out_model)], capsys, expect_source=str(nan_csv),
          expect="left_beta has no tracked samples")
+    # parameters that would make no model or no rollout: one line, not a crash
+    for extra, what in [(["--n-basis", "100000"], "at most 500"),
+                        (["--alpha", "1.5"], "at most 1 for the linear phase"),
+                        (["--alpha", "1e6", "--phase", "exponential"], "centres coincide")]:
+        _bad(["fit", str(angles_csv), *extra, "-o", str(out_model)], capsys,
+             expect_source=str(angles_csv), expect=what)
+    for extra in (["--dt", "1e-7"], ["--max-time-factor", "1e9", "--settle-tol", "0"]):
+        _bad(["rollout", str(model), *extra, "-o", str(out)], capsys, expect_source=str(model),
+             expect="integration steps (limit 1,000,000)")
+    # output paths that cannot take a file name the output path, not a temporary file
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    _bad(["rollout", str(model), "-o", str(folder)], capsys, expect_source=str(folder),
+         expect="is a folder")
+    _bad(["fit", str(angles_csv), "-o", str(model / "x.json")], capsys,
+         expect_source=str(model / "x.json"), expect="is a file, not a folder")
     assert not out.exists() and not out_model.exists()
-    assert not list(tmp_path.glob(".*tmp"))
+    assert not list(tmp_path.glob(".*tmp")) and not list(folder.iterdir())
 
 
 def test_cli_via_subprocess_has_no_traceback(tmp_path: Path, angles_csv: Path):

@@ -2,12 +2,16 @@
 
 Every file the package writes goes through here: data goes to a temporary file in the
 same folder, is flushed and fsync'ed, then renamed over the target (atomic on POSIX), and
-the folder is fsync'ed so the rename survives a power cut.
+the folder is fsync'ed so the rename survives a power cut. Only regular files are
+replaced: a target that is a folder, a device or a pipe is refused (as root, renaming over
+``/dev/null`` would replace the device). Every OSError raised here names the target path,
+never the temporary file.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import tempfile
@@ -29,21 +33,50 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def _about(target: Path, exc: OSError, what: str = "") -> OSError:
+    """The same kind of OSError, naming `target` (not a temporary file)."""
+    reason = exc.strerror or str(exc)
+    return OSError(exc.errno, f"{what}{reason}" if what else reason, str(target))
+
+
+def _check_target(target: Path) -> None:
+    """Refuse targets an atomic replace must not touch; create missing parent folders."""
+    if target.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a folder, not a file", str(target))
+    if target.exists() and not target.is_file():
+        raise PermissionError(errno.EPERM, "is not a regular file (a device, pipe or socket); "
+                                           "refusing to replace it", str(target))
+    for parent in target.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise NotADirectoryError(errno.ENOTDIR, f"{parent} is a file, not a folder",
+                                         str(target))
+            break
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _about(target, exc, f"cannot create the folder {target.parent}: ") from None
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w", *, fsync: bool = True,
                 **kwargs: Any) -> Iterator[IO[Any]]:
     """Open `path` for writing through a temporary file that replaces it on success only.
 
-    If the body raises, the temporary file is removed and `path` is left as it was.
+    If the body raises, the temporary file is removed and `path` is left as it was. OSErrors
+    of the write itself (disk full, no permission) name `path`.
     """
     if mode not in ("w", "wb"):
         raise ValueError("atomic_open supports modes 'w' and 'wb' only")
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    _check_target(target)
     if mode == "w":
         kwargs.setdefault("encoding", "utf-8")
         kwargs.setdefault("newline", "")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    except OSError as exc:
+        raise _about(target, exc, f"cannot create a file in {target.parent}: ") from None
     try:
         with os.fdopen(fd, mode, **kwargs) as fh:
             yield fh
@@ -51,6 +84,12 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", *, fsync: bool = 
             if fsync:
                 os.fsync(fh.fileno())
         os.replace(tmp, target)
+    except OSError as exc:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        if exc.filename in (None, tmp):  # ours (write, flush, replace), not the body's own I/O
+            raise _about(target, exc) from None
+        raise
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)

@@ -52,6 +52,11 @@ MIN_SAMPLES = 5
 MAX_NAN_FRACTION = 0.5
 #: RK4 sub-steps are chosen so that omega * h stays below this (omega = sqrt(K) / tau)
 MAX_OMEGA_H = 0.1
+#: more basis functions than this is a typing error, not a model (memory grows as N^2)
+MAX_N_BASIS = 500
+#: a rollout may take at most this many RK4 sub-steps (8 joints: about 0.4 GB peak);
+#: an absurd dt or max_time_factor is refused instead of exhausting memory
+MAX_STEPS = 1_000_000
 
 
 # -- the equations (pure functions) ----------------------------------------------------------
@@ -102,7 +107,12 @@ def basis_widths(centers: np.ndarray, width: float) -> np.ndarray:
         return np.full(n, float(width))
     gaps = np.abs(np.diff(c))
     spacing = np.append(gaps, gaps[-1])
-    return width * (1.0 / (n - 1) / spacing) ** 2
+    with np.errstate(divide="ignore", over="ignore"):
+        h = width * (1.0 / (n - 1) / spacing) ** 2
+    if not np.all(np.isfinite(h)):
+        raise ValueError("the basis centres coincide (alpha too small or too large for this "
+                         "phase): the basis widths are not finite")
+    return h
 
 
 def basis(s: np.ndarray, centers: np.ndarray, widths: np.ndarray) -> np.ndarray:
@@ -273,11 +283,17 @@ def _check_params(n_basis: int, alpha: float, K: float, D: float, phase_kind: st
                   width: float) -> None:
     if not isinstance(n_basis, (int, np.integer)) or isinstance(n_basis, bool) or n_basis < 1:
         raise ValueError(f"n_basis must be a positive integer, not {n_basis}")
+    if n_basis > MAX_N_BASIS:
+        raise ValueError(f"n_basis must be at most {MAX_N_BASIS}, not {n_basis}")
     for name, val in (("alpha", alpha), ("K", K), ("D", D), ("width", width)):
         if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be a positive finite number, not {val!r}")
     if phase_kind not in PHASES:
         raise ValueError(f"phase must be one of {', '.join(PHASES)}, not {phase_kind!r}")
+    if phase_kind == "linear" and alpha > 1.0:
+        raise ValueError(f"alpha must be at most 1 for the linear phase, not {alpha:g}: the "
+                         "phase would reach 0 (no forcing) before the demonstration ends")
+    basis_widths(basis_centers(int(n_basis), alpha, phase_kind), width)  # centres must differ
 
 
 # -- the model -----------------------------------------------------------------------------------
@@ -459,6 +475,10 @@ class DMP:
                              f"({cap:g} s = max_time_factor x tau x duration)")
         n_out = math.floor(cap / dt + 1e-9) + 1
         m = _substeps(dt, tau_s, K, p["n_basis"], alpha)
+        if (n_out - 1) * m > MAX_STEPS:
+            raise ValueError(f"the rollout would take {(n_out - 1) * m:,} integration steps "
+                             f"(limit {MAX_STEPS:,}): dt = {dt:g} s is too small or "
+                             f"max_time_factor = {max_time_factor:g} too large")
         h = dt / m
         A, B = step_map(h, K, D, tau_s)
         w_amp = self.weights * amp[None, :]

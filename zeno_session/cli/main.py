@@ -16,7 +16,8 @@ from zeno_session import __version__
 from zeno_session.errors import InputError, RobotError
 
 #: subcommand name -> module under zeno_session.cli (each owns its parser and handler)
-COMMANDS: tuple[str, ...] = ("angles", "fit", "rollout", "score", "replay", "run", "export", "study")
+COMMANDS: tuple[str, ...] = ("angles", "fit", "rollout", "score", "replay", "run", "export",
+                             "study")
 
 
 class NotBuiltError(Exception):
@@ -62,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"{args.command}: not built yet: {exc}")
     except KeyboardInterrupt:
         return _fail("interrupted", 130)
-    except (FileNotFoundError, IsADirectoryError, PermissionError, NotADirectoryError) as exc:
+    except OSError as exc:  # a file that cannot be read or written (missing, full disk, ...)
         return _fail(f"{exc.filename or '?'}: {exc.strerror or exc}")
     except Exception as exc:  # a bug, not bad input: still one line unless debugging
         if os.environ.get("ZENO_DEBUG"):
