@@ -69,7 +69,9 @@ def test_table_left_arm_and_options(pair, capsys):
 @pytest.mark.parametrize(("args", "message"), [
     (["--joints", "elbow"], "error: --joints: unknown joint 'elbow'"),
     (["--window", "-3"], "error: --window: must be >= 0"),
-    (["--rate", "0"], "error: --rate: must be a positive"),
+    (["--rate", "0"], "error: --rate: must be a number of Hz in (0, 1000]"),
+    (["--rate", "inf"], "error: --rate: must be a number of Hz in (0, 1000]"),
+    (["--rate", "1e9"], "error: --rate: must be a number of Hz in (0, 1000]"),
 ])
 def test_bad_options_exit_2(pair, capsys, args, message):
     r, s = pair

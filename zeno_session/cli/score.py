@@ -8,6 +8,9 @@ import sys
 
 from zeno_session.errors import InputError
 
+#: above this the DTW matrices of a few-second trial get huge (1e9 Hz asked for 38 GiB)
+MAX_RATE_HZ = 1000.0
+
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser(
@@ -63,8 +66,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--window", f"must be >= 0 samples, not {args.window}")
     options = {}
     if args.rate is not None:
-        if not args.rate > 0:
-            raise InputError("--rate", f"must be a positive number of Hz, not {args.rate}")
+        if not 0 < args.rate <= MAX_RATE_HZ:  # also refuses nan and inf
+            raise InputError("--rate", f"must be a number of Hz in (0, {MAX_RATE_HZ:g}], "
+                                       f"not {args.rate}")
         options["rate_hz"] = args.rate
     robot = read_angles_csv(args.robot)
     subject = read_angles_csv(args.subject)
