@@ -57,10 +57,7 @@ wait_for "Start session" 20 "1 setup (embedded defaults)"
 key F5
 wait_for "Accept" 30 "2 trainer demonstration"
 key a
-wait_for "fit error" 60 "3 DMP"
-key F7
-sleep 1.5
-snap "3b DMP slowed to the speed limits"
+wait_for "within the robot limits" 60 "3 DMP (tau already raised to the speed limits)"
 key F5
 wait_for "press p to play" 30 "4 robot replay ready"
 key p
@@ -76,9 +73,10 @@ key n
 wait_for "Subject source" 15 "7 subject imitation"
 if [ -n "$VIDEO" ]; then
     # replace the prefilled skeleton file by the bundled video, then enter starts the capture
+    sleep 1  # let the source field take focus (a loaded machine can be slow to)
     tmux send-keys -t "$NAME" End C-u
     tmux send-keys -t "$NAME" -l "$VIDEO"
-    sleep 0.3
+    wait_for "$(basename "$VIDEO")" 10 "7b video path typed"
     key Enter
     wait_for "processing" 60 "8 video being processed (MediaPipe child process)"
 else

@@ -94,9 +94,6 @@ async def run_trial(pilot: Any, app: ZenoApp) -> None:
     assert app.trial.used_take("trainer") is not None
     await press(pilot, app, "a")
     assert isinstance(app.screen, DmpScreen), app.errors_shown
-    # a fast demonstration may break the servo speed limits: F7 slows it just enough
-    await press(pilot, app, "f7")
-    await pilot.pause(0.3)
     await settle(pilot, app)
     await press(pilot, app, "f5")
     assert isinstance(app.screen, ReplayScreen), status_text(app)
@@ -228,11 +225,8 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
         async with app.run_test(size=SIZE) as pilot:
             await settle(pilot, app)
             await press(pilot, app, "f5", "a")
-            await press(pilot, app, "f7")
-            await pilot.pause(0.3)
-            await settle(pilot, app)
             await press(pilot, app, "f5")
-            assert isinstance(app.screen, ReplayScreen)
+            assert isinstance(app.screen, ReplayScreen), status_text(app)
             await pilot.press("p")
             await pilot.pause(0.4)
             assert app.robot_moving and app.job_running("replay")
@@ -566,6 +560,12 @@ def test_dmp_edits_replot_live_and_save_nothing_until_f5(tmp_path: Path,
             refused = status_text(app)
             await press(pilot, app, "f5")
             still_dmp = isinstance(app.screen, DmpScreen)
+            # F7 raises tau just enough for the speed limits
+            await press(pilot, app, "f7")
+            await pilot.pause(0.3)
+            await settle(pilot, app)
+            assert float(app.screen.query_one("#tau").value) > 0.5
+            assert "within the robot limits" in status_text(app)
             assert files() == before  # nothing saved by editing
             await set_field(pilot, app, "tau", "3")
             width = float(app.screen.query_one("#width").value) / 2

@@ -71,28 +71,42 @@ class DmpScreen(StepScreen):
         self._model: Any = None
         self._violations: list[str] = []
         self._learned_width: float | None = None
+        self._note = ""
         self.load()
 
     def load(self) -> None:
         """Load the DMP in use and its fit error in a worker (the first rollout is slow)."""
-        trial = self.zapp.trial
+        from zeno_session.tui.driver import preview, slow_to_limits
+
+        app = self.zapp
+        trial = app.trial
+        chosen = app.rollout_params or (app.pending_edit.params if app.pending_edit else None)
         self.status("loading the DMP …")
 
         def job(progress: Any, cancel: Any) -> Any:
             model = trial.model()
-            return model, model.fit_rmse_deg
+            params, raised = chosen or trial.planned_params, None
+            if chosen is None:
+                # the planned pace may be faster than the servos allow (the bundled wave is):
+                # start from the same movement slowed just enough, and say so
+                _m, _t, violations = preview(trial, params)
+                if violations and all("max speed" in v for v in violations):
+                    fixed = slow_to_limits(trial, params)
+                    if fixed is not None:
+                        raised, params = params.tau, fixed
+            return model, model.fit_rmse_deg, params, raised
 
-        self.zapp.run_job("dmp-load", job, self)
+        app.run_job("dmp-load", job, self)
 
     @guarded
-    def loaded(self, model: Any, rmse: dict[str, float]) -> None:
+    def loaded(self, model: Any, rmse: dict[str, float], params: Any,
+               raised_from: float | None) -> None:
         """Fill the fields from the trial (or the proposal being edited) and draw."""
         app = self.zapp
-        trial = app.trial
         self._model = model
         self._learned_width = float(model.params["width"])
-        params = app.rollout_params or (app.pending_edit.params if app.pending_edit else None)
-        params = params or trial.planned_params
+        self._note = (f"tau raised from {raised_from:g} to {params.tau:.3g} so the servos' "
+                      "speed limits hold (F6 resets) — " if raised_from is not None else "")
         self._fill(params, model)
         self.query_one("#fit-error", Static).update(
             "fit error (RMSE):\n" + "\n".join(f"  {c.split('_', 1)[1]:>5}: {v:6.2f}°"
@@ -191,9 +205,9 @@ class DmpScreen(StepScreen):
                 self.status("[b red]cannot run[/]: " + escape("; ".join(violations)) + hint)
             elif traj is not None:
                 settle = traj.meta.get("settled_s")
-                self.status(f"rollout {traj.duration:.2f} s"
+                self.status(self._note + f"rollout {traj.duration:.2f} s"
                             + (f" (settled at {settle:.2f} s)" if settle else "")
-                            + f", tau {params.tau:g}, amplitude {params.amplitude:g}, "
+                            + f", tau {params.tau:.3g}, amplitude {params.amplitude:.3g}, "
                             f"width {width:g} — within the robot limits; F5 to use")
         elif event.job == "refit":
             self.advance("robot")
@@ -252,6 +266,7 @@ class DmpScreen(StepScreen):
     def action_reset(self) -> None:
         app = self.zapp
         app.rollout_params = None
+        self._note = ""
         if self._model is not None:
             self._fill(app.trial.planned_params, self._model)
         self.schedule_preview(0.0)

@@ -61,6 +61,7 @@ class ImitationScreen(StepScreen):
         if trial.used_take("subject") is not None:
             layers.append((trial.subject_angles(), "subject", "green"))
         self.query_one(JointPlots).show(layers)
+        self.query_one("#source", Input).focus()
         self.status("F5 captures the subject from the source above (F3 picks a file)")
 
     @on(Input.Submitted, "#source")
