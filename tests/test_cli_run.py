@@ -259,3 +259,26 @@ def test_export_reports_damaged_takes_and_unwritable_paths(tmp_path, shared_data
     assert main(["export", wave, "-o", str(tmp_path / "z.xlsx")]) == 2
     assert "is a file, not a session folder" in capsys.readouterr().err
     assert not (tmp_path / "z.xlsx").exists()
+
+
+def test_no_path_reaches_the_folder_so_a_name_in_a_path_stays_out(tmp_path, shared_data):
+    """A recording in a folder named after the patient: the session keeps file names and
+    SHA-256 only (take.json, the skeleton/angles/model metadata, the logged command line)."""
+    named = tmp_path / "Jane Roe"
+    named.mkdir()
+    rec = named / "wave.txt"
+    rec.write_bytes((shared_data / "msr-action3d/a01_s01_e01_skeleton3D.txt").read_bytes())
+    trainer = named / "trainer.csv"
+    trainer.write_bytes((shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv").read_bytes())
+    out = named / "session"
+    assert main(["run", "--trainer", str(trainer), "--subject", str(rec), "--fast",
+                 "--out", str(out), "--quiet"]) == 0
+    hits = [p.relative_to(out) for p in out.rglob("*") if p.is_file()
+            and b"Jane" in p.read_bytes()]
+    assert hits == []
+    man = json.loads((out / "trial_001/subject/take_01/take.json").read_text())
+    assert man["source"] == man["source_name"] == "wave.txt" and len(man["sha256"]) == 64
+    run_event = next(e for e in Session.open(out).events() if e["action"] == "headless_run")
+    opts = run_event["options"]
+    assert (opts["subject"], opts["trainer"], opts["out"]) == (["wave.txt"], "trainer.csv",
+                                                               "session")

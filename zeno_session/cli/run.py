@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import re
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -140,6 +139,17 @@ def _discard_if_empty(session: Any, created: bool) -> bool:
     return True
 
 
+def _options_without_paths(args: argparse.Namespace) -> dict[str, Any]:
+    """The parsed options as logged in the folder, paths reduced to their last part (a path
+    can carry a person's name; the recordings are identified by name and SHA-256)."""
+    def name(v: Any) -> Any:
+        if isinstance(v, list):
+            return [name(x) for x in v]
+        return Path(v).name if isinstance(v, str) and ("/" in v or "\\" in v) else v
+
+    return {k: name(v) for k, v in sorted(vars(args).items()) if not callable(v)}
+
+
 def _say(args: argparse.Namespace, text: str) -> None:
     if not args.quiet:
         print(text, flush=True)
@@ -175,7 +185,8 @@ def run(args: argparse.Namespace) -> int:
                              robot=args.robot, port=args.port, baud=args.baud,
                              robot_config=args.robot_config, capture=capture, score=score,
                              folder=out)
-    session.log("headless_run", argv=sys.argv[1:], adapt=args.adapt, fast=args.fast)
+    session.log("headless_run", options=_options_without_paths(args), adapt=args.adapt,
+                fast=args.fast)
     _say(args, f"session {session.folder}")
     gesture = _default_gesture(args)
     first = None

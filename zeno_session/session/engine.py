@@ -20,6 +20,8 @@ Typical use::
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import hashlib
 import os
 import shutil
@@ -204,7 +206,7 @@ class Session:
             "created": created,
             "app_version": __version__,
             "robot": {"kind": robot, "port": port or cfg.bus.port,
-                      "baud": int(baud or cfg.bus.baud), "config": cfg.to_dict()},
+                      "baud": int(baud or cfg.bus.baud), "config": _config_named(cfg)},
             "capture": (capture or CaptureSettings()).to_dict(),
             "score": (score or ScoreParams()).to_dict(),
             "adapt": (adapt or AdaptConfig()).to_dict(),
@@ -463,7 +465,8 @@ class Session:
         from zeno_session.session.export import export_xlsx
 
         out = export_xlsx(self.folder, path, progress=progress, cancel=cancel)
-        self.log("exported", path=str(out))
+        inside = out.resolve().parent == self.folder.resolve()
+        self.log("exported", path=out.name, inside_folder=inside)  # a name only, no path
         return out
 
 
@@ -975,11 +978,15 @@ class Trial:
                                               max_gap_s=settings.max_gap_s, progress=progress,
                                               cancel=cancel)
         _check_cancel(cancel, str(source))
+        if src is not None:  # the folder keeps the file's name and hash, never its path
+            skeleton = dataclasses.replace(skeleton, meta=_path_to_name(skeleton.meta, src))
+            angles = AngleTrajectory(angles.time_s, angles.columns, angles.values,
+                                     _path_to_name(angles.meta, src))
         n, folder = store.new_take_dir(self.folder, step)
         write_skeleton_csv(skeleton, folder / "skeleton.csv")
         write_angles_csv(angles, folder / "angles.csv")
         manifest = {"step": step, "take": n, "kind": "recording" if cam is None else "camera",
-                    "source": str(src) if src is not None else f"camera:{cam}",
+                    "source": src.name if src is not None else f"camera:{cam}",
                     "source_name": src.name if src is not None else f"camera:{cam}",
                     "sha256": _sha256(src) if src is not None and src.is_file() else None,
                     "format": skeleton.meta.get("format"), "settings": settings.to_dict(),
@@ -1035,6 +1042,24 @@ def _end_pose(traj: AngleTrajectory, arm: str, fraction: float = 0.1) -> dict[st
     return out
 
 
+def _path_to_name(obj: Any, path: Path) -> Any:
+    """`obj` (metadata) with every string naming `path` replaced by the file's name alone.
+
+    Full paths can carry a person's name (a home folder, a folder per patient); the session
+    folder keeps only the recording's file name and its SHA-256 (SPEC §8 pseudonyms).
+    """
+    spelled = {str(path), os.fspath(path.absolute())}
+    with contextlib.suppress(OSError):
+        spelled.add(str(path.resolve()))
+    if isinstance(obj, dict):
+        return {k: _path_to_name(v, path) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(_path_to_name(v, path) for v in obj)
+    if isinstance(obj, str) and obj in spelled:
+        return path.name
+    return obj
+
+
 def validate_gesture(gesture: str, *, source: str = "gesture") -> str:
     """A trial's gesture name, stripped: one line, 1-64 characters, no slashes."""
     gesture = str(gesture).strip()
@@ -1052,6 +1077,14 @@ def _nonneg(name: str, value: Any) -> float:
     if not (v >= 0 and v < 1e4):
         raise InputError(name, f"must be between 0 and 10000 lb, not {value!r}")
     return v
+
+
+def _config_named(cfg: Any) -> dict[str, Any]:
+    """The robot config as stored in session.json: whole, its source as a file name only."""
+    d = cfg.to_dict()
+    if isinstance(d.get("source"), str):
+        d["source"] = Path(d["source"]).name
+    return d
 
 
 def _load_robot_config(path: str | os.PathLike[str] | None) -> Any:
