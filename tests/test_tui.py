@@ -241,6 +241,15 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
             assert not app.robot_moving
             await press(pilot, app, "escape")
             assert isinstance(app.screen, ReplayScreen)
+            # after an e-stop, p must be pressed twice before torque goes on again
+            await press(pilot, app, "p")
+            assert "E-stop is active" in status_text(app) and not app.robot_moving
+            await pilot.press("p")
+            await pilot.pause(0.4)
+            assert app.robot_moving and not app.robot.estopped
+            await pilot.press("s")  # the soft stop: torque stays on
+            await settle(pilot, app)
+            assert not app.robot_moving and not app.robot.estopped
             return app.session.folder, took, estopped
 
     folder, took, estopped = asyncio.run(go())
@@ -249,6 +258,8 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
     take = json.loads((folder / "trial_001/robot/take_01/take.json").read_text())
     assert take["status"] == "stopped"
     assert "emergency stop" in take["playback_message"]
+    again = json.loads((folder / "trial_001/robot/take_02/take.json").read_text())
+    assert again["status"] == "stopped" and "on request" in again["playback_message"]
     actions = [json.loads(line)["action"] for line in (folder / "events.jsonl").open()]
     assert "emergency_stop" in actions
 
