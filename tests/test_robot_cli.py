@@ -35,6 +35,7 @@ def test_replay_fast_on_the_sim_writes_both_logs(tmp_path, capsys):
     assert np.allclose(fb.time_s, cmd.time_s)
     assert not np.isnan(fb.values).any()
     assert cmd.meta["status"] == "completed" and "timing" in cmd.meta
+    assert cmd.meta["warnings"] == []
     assert sorted(p.name for p in out.iterdir()) == ["command.csv", "command.meta.json",
                                                     "feedback.csv", "feedback.meta.json"]
 
@@ -175,3 +176,15 @@ def test_ctrl_c_is_an_emergency_stop_that_keeps_the_logs(tmp_path):
     cmd = read_angles_csv(tmp_path / "o" / "command.csv")
     assert 5 <= len(cmd) < 151 and cmd.meta["status"] == "stopped"
     assert read_angles_csv(tmp_path / "o" / "feedback.csv").time_s.size == len(cmd)
+
+
+def test_clamping_is_reported_on_stderr_and_in_the_log_sidecars(tmp_path, capsys):
+    t = np.array([0.0, 1.0])
+    v = np.array([[10.0, 20, 30, 40], [300.0, 20, 30, 40]])  # right_alpha's limit is 180
+    write_angles_csv(AngleTrajectory(t, arm_columns("right"), v), tmp_path / "lim.csv")
+    assert main(["replay", str(tmp_path / "lim.csv"), "--fast", "-o", str(tmp_path / "o")]) == 0
+    want = "clamped: right_alpha: 300.0° at t=1.00 s is above the limit 180°"
+    assert f"warning: {want}" in capsys.readouterr().err
+    cmd = read_angles_csv(tmp_path / "o" / "command.csv")
+    assert want in cmd.meta["warnings"]
+    assert cmd.column("right_alpha").max() == 180.0  # the log holds what was sent

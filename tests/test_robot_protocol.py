@@ -20,6 +20,19 @@ def test_emanual_example_packets():
     assert p.write_packet(1, 0x0C, bytes([0x64, 0xAA])) == bytes.fromhex("FFFF0105030C64AADC")
     assert p.ping_packet(1) == bytes.fromhex("FFFF010201FB")
     assert p.checksum(bytes([0x01, 0x02, 0x00])) == 0xFC
+    # e-Manual READ_DATA example: internal temperature (0x2B, 1 byte) of id 1, and its answer
+    # "FF FF 01 03 00 20 DB" (32 °C, no error)
+    assert p.read_packet(1, 0x2B, 1) == bytes.fromhex("FFFF0104022B01CC")
+    parser = p.StatusParser()
+    parser.feed(bytes.fromhex("FFFF01030020DB"))
+    assert parser.next_packet() == p.StatusPacket(1, 0, b"\x20")
+    # e-Manual SYNC_WRITE example: goal position + moving speed (0x1E, 4 bytes) for ids 0-3
+    emanual = bytes.fromhex("FFFFFE1883 1E04 0010005001 0120026003 0230007001 0320028003 12"
+                            .replace(" ", ""))
+    assert p.sync_write_packet(0x1E, 4, {0: bytes.fromhex("10005001"),
+                                         1: bytes.fromhex("20026003"),
+                                         2: bytes.fromhex("30007001"),
+                                         3: bytes.fromhex("20028003")}) == emanual
     # READ 2 bytes of present position (36 = 0x24) from id 1: sum 1+4+2+0x24+2 = 0x2D -> D2
     assert p.read_packet(1, 36, 2) == bytes.fromhex("FFFF0104022402D2")
 

@@ -164,9 +164,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: {w}", file=sys.stderr)
     if result.status == "refused":
         raise InputError(args.trajectory, f"refused: {result.message}")
-    timing = result.timing.to_dict()
-    write_angles_csv(result.command.with_meta(log="command", timing=timing), cmd_path)
-    write_angles_csv(result.feedback.with_meta(log="feedback", timing=timing), fb_path)
+    extra = {"timing": result.timing.to_dict(), "warnings": list(result.warnings)}
+    write_angles_csv(result.command.with_meta(log="command", **extra), cmd_path)
+    write_angles_csv(result.feedback.with_meta(log="feedback", **extra), fb_path)
     if result.status == "fault":
         raise RobotError(f"{result.message} (logs so far: {cmd_path}, {fb_path})")
     t = result.timing
