@@ -101,9 +101,37 @@ def peer_movement_primitives(traj: AngleTrajectory):
     return fb, fm, rb, rm, float(tt[-1])
 
 
+def _pct(model: DMP) -> float:
+    """Max over joints of the tau = 1 rollout's RMSE as % of the joint's range."""
+    err = np.array(list(model.fit_rmse_deg.values()))
+    return float(np.max(100 * err / np.ptp(model.demo_values, axis=0)))
+
+
+def _forcing_fit_sg_derivatives(model: DMP, window: int = 11) -> DMP:
+    """The thesis' eq. (6) fit with Savitzky-Golay (cubic) derivatives instead of central
+    differences: the 'better derivative estimate' experiment (same model otherwise)."""
+    from scipy.signal import savgol_filter
+
+    t, x, p = model.demo_time_s, model.demo_values, model.params
+    dt, tau = model.dt, model.duration
+    xd = savgol_filter(x, window, 3, deriv=1, delta=dt, axis=0)
+    xdd = savgol_filter(x, window, 3, deriv=2, delta=dt, axis=0)
+    s = D.phase(t, tau, p["alpha"], p["phase"])
+    f_t = D.forcing_target(x, xd, xdd, s, x[0], x[-1], p["K"], p["D"], tau)
+    w = D.fit_weights(s, f_t, model.centers, model.widths)
+    return DMP(model.columns, p, w, t, x, model.meta)
+
+
 def reproduction_table() -> list[str]:
     """Reproduction of real recordings (max over the right arm's joints, % of each joint's
-    range), through the project's own angle pipeline; empty when ../shared/data is absent."""
+    range), through the project's own angle pipeline; empty when ../shared/data is absent.
+
+    Besides the fit configurations: the thesis fit with Savitzky-Golay derivatives, the
+    trajectory fit's best over basis widths h x 1/8 ... x 8 at N = 25 (the least-squares
+    optimum of the reproduction error for each h, so a lower bound for any fit of the
+    weights), the sensor-noise floor (RMSE of raw minus smoothed angles, % of range, max
+    over joints) and the smallest N at which the trajectory fit reaches 3 %.
+    """
     data = HERE.parent.parent / "shared" / "data"
     if not (data / "README.md").is_file():
         return ["(real recordings not available: ../shared/data is absent)"]
@@ -116,15 +144,28 @@ def reproduction_table() -> list[str]:
                ("trajectory", 25, "savgol"), ("forcing", 50, "savgol"),
                ("trajectory", 50, "savgol"))
     head = " | ".join(f"{m} N={n} {s}" for m, n, s in configs)
-    out = [f"| recording | {head} |", "|---|" + "---:|" * len(configs)]
+    extra = ("forcing N=25 savgol, SG derivatives | trajectory N=25 savgol, best h | "
+             "noise floor | N for 3 % (trajectory savgol)")
+    out = [f"| recording | s | {head} | {extra} |", "|---|---:|" + "---:|" * (len(configs) + 4)]
     for f in files:
         cells = []
+        trajs = {sm: angles_from_source(f, side="right", rate_hz=30.0, smooth=sm)[1]
+                 for sm in ("none", "savgol")}
         for method, n, smooth in configs:
-            _, traj = angles_from_source(f, side="right", rate_hz=30.0, smooth=smooth)
-            model = DMP.fit(traj, n_basis=n, method=method)
-            err = np.array(list(model.fit_rmse_deg.values()))
-            cells.append(f"{np.max(100 * err / np.ptp(model.demo_values, axis=0)):.1f}")
-        out.append(f"| {f.name} | " + " | ".join(cells) + " |")
+            cells.append(f"{_pct(DMP.fit(trajs[smooth], n_basis=n, method=method)):.1f}")
+        sg = trajs["savgol"]
+        cells.append(f"{_pct(_forcing_fit_sg_derivatives(DMP.fit(sg))):.1f}")
+        best = min(_pct(DMP.fit(sg, method="trajectory", width=D.default_width(25) * k))
+                   for k in (0.125, 0.25, 0.5, 1, 2, 4, 8))
+        cells.append(f"{best:.1f}")
+        raw, smv = trajs["none"].values, sg.values
+        ok = np.isfinite(raw).all(axis=1) & np.isfinite(smv).all(axis=1)
+        noise = np.sqrt(np.mean((raw[ok] - smv[ok]) ** 2, axis=0)) / np.ptp(smv[ok], axis=0)
+        cells.append(f"{100 * np.max(noise):.1f}")
+        n_ok = next((n for n in range(25, 105, 5)
+                     if _pct(DMP.fit(sg, n_basis=n, method="trajectory")) <= 3.0), None)
+        cells.append("> 100" if n_ok is None else str(n_ok))
+        out.append(f"| {f.name} | {sg.duration:.1f} | " + " | ".join(cells) + " |")
     return out
 
 
