@@ -135,6 +135,23 @@ def test_missing_joint_key_and_bad_groups_and_bus():
     _fails(d, "status_return_level must be 0, 1 or 2")
 
 
+@pytest.mark.parametrize("key,bad,good,match", [
+    ("return_delay_us", 509, 508, r"return_delay_us must be 0\.\.508 \(the servo's range\)"),
+    ("return_delay_us", -1, 0, "return_delay_us must be 0..508"),
+    ("latency_ms", 100.5, 16, "latency_ms must be 0..100"),
+    ("timeout_ms", 0.4, 0.5, r"timeout_ms must be 0\.5\.\.1000"),
+    ("retries", 11, 10, "retries must be 0..10"),
+    ("retries", 1.5, 0, "retries must be an integer"),
+    ("latency_ms", "1", 1, "latency_ms must be a number"),
+])
+def test_bus_numbers_are_range_checked(key, bad, good, match):
+    d = shipped_data()
+    d["bus"][key] = bad
+    _fails(d, match)
+    d["bus"][key] = good
+    assert getattr(parse_robot_config(d, "robot.toml").bus, key) == good
+
+
 def test_a_one_arm_config_is_valid():
     d = shipped_data()
     for name in [n for n in d["joints"] if n.startswith("left") or n == "torso"]:

@@ -104,6 +104,13 @@ class RobotConfig:
 
 
 _BUS_KEYS = {f for f in BusConfig.__dataclass_fields__}
+#: numeric [bus] keys: (key, lowest, highest, integer?, note for the error message)
+_BUS_RANGES: tuple[tuple[str, float, float, bool, str], ...] = (
+    ("return_delay_us", 0, 508, False, " (the servo's range)"),
+    ("latency_ms", 0, 100, False, ""),
+    ("timeout_ms", 0.5, 1000, False, ""),
+    ("retries", 0, 10, True, ""),
+)
 _JOINT_REQUIRED = ("id", "offset_deg", "direction", "min_deg", "max_deg", "max_speed_dps")
 _JOINT_KEYS = set(_JOINT_REQUIRED) | {"rest_deg"}
 
@@ -136,26 +143,12 @@ def _parse_bus(path: Path, raw: Any) -> BusConfig:
         if problem:
             raise InputError(path, f"[bus] baud {problem}")
         kw["baud"] = baud
-    if "return_delay_us" in raw:
-        v = _num(path, "[bus] return_delay_us", raw["return_delay_us"])
-        if not 0 <= v <= 508:
-            raise InputError(path, "[bus] return_delay_us must be 0..508 (the servo's range)")
-        kw["return_delay_us"] = float(v)
-    if "latency_ms" in raw:
-        v = _num(path, "[bus] latency_ms", raw["latency_ms"])
-        if not 0 <= v <= 100:
-            raise InputError(path, "[bus] latency_ms must be 0..100")
-        kw["latency_ms"] = float(v)
-    if "timeout_ms" in raw:
-        v = _num(path, "[bus] timeout_ms", raw["timeout_ms"])
-        if not 0.5 <= v <= 1000:
-            raise InputError(path, "[bus] timeout_ms must be 0.5..1000")
-        kw["timeout_ms"] = float(v)
-    if "retries" in raw:
-        v = int(_num(path, "[bus] retries", raw["retries"], integer=True))
-        if not 0 <= v <= 10:
-            raise InputError(path, "[bus] retries must be 0..10")
-        kw["retries"] = v
+    for key, lo, hi, integer, what in _BUS_RANGES:
+        if key in raw:
+            v = _num(path, f"[bus] {key}", raw[key], integer=integer)
+            if not lo <= v <= hi:
+                raise InputError(path, f"[bus] {key} must be {lo:g}..{hi:g}{what}")
+            kw[key] = int(v) if integer else float(v)
     if "status_return_level" in raw:
         v = int(_num(path, "[bus] status_return_level", raw["status_return_level"], integer=True))
         if v not in (0, 1, 2):
