@@ -260,9 +260,12 @@ def test_detection_ignores_the_file_name(tmp_path, shared_data):
         "video": shared_data / "kard-rgb-video" / "a02_s01_e01.mp4",
     }
     for fmt, src in cases.items():
-        dst = tmp_path / f"misleading_{fmt}_skeleton3D.csv"
-        shutil.copy(src, dst)
-        assert detect_format(dst) == fmt
+        for name in (f"misleading_{fmt}_skeleton3D.csv", f"misleading_{fmt}.mp4", f"{fmt}"):
+            dst = tmp_path / name
+            shutil.copy(src, dst)
+            assert detect_format(dst) == fmt, name
+    sk = load_skeleton(tmp_path / "misleading_kinect2.mp4")  # read as Kinect, not as video
+    assert sk.meta["format"] == "kinect2" and len(sk) == 154
 
 
 def make_skeleton(T: int = 12) -> Skeleton:

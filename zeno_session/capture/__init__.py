@@ -8,7 +8,6 @@ The one pipeline the CLI, the session engine and the app use:
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -23,27 +22,16 @@ from zeno_session.capture.readers import (
     write_skeleton_csv,
 )
 from zeno_session.capture.skeleton import REQUIRED_JOINTS, Skeleton
+from zeno_session.capture.video import camera_index
 from zeno_session.errors import InputError
 
 __all__ = [
-    "FORMATS", "REQUIRED_JOINTS", "Skeleton", "angles_from_source", "detect_format",
+    "FORMATS", "REQUIRED_JOINTS", "Skeleton", "angles_from_source", "camera_index",
+    "detect_format",
     "load_skeleton", "preprocess", "write_skeleton_csv",
 ]
 
 Progress = Callable[[int, int | None], Any] | None
-
-_CAMERA = re.compile(r"^camera:(\d+)$")
-
-
-def camera_index(source: str | os.PathLike[str] | int) -> int | None:
-    """The OpenCV device index if `source` names a camera (an int or "camera:N"), else None."""
-    if isinstance(source, bool):
-        return None
-    if isinstance(source, int):
-        return source
-    m = _CAMERA.match(str(source).strip()) if isinstance(source, str) else None
-    return int(m.group(1)) if m else None
-
 
 def load_skeleton(source: str | os.PathLike[str] | int, format: str = "auto", *,
                   progress: Progress = None, cancel: Any = None,
@@ -77,11 +65,9 @@ def load_skeleton(source: str | os.PathLike[str] | int, format: str = "auto", *,
 
 
 def _video(source: Path | int, progress: Progress, cancel: Any, stop: Any = None) -> Skeleton:
-    try:
-        from zeno_session.capture.video import extract_skeleton
-    except ImportError as exc:
-        raise InputError(str(source), f"video/camera capture is not available ({exc})") from None
-    return extract_skeleton(source, progress=progress, cancel=cancel, stop=stop)
+    from zeno_session.capture import video  # looked up at call time (tests replace it)
+
+    return video.extract_skeleton(source, progress=progress, cancel=cancel, stop=stop)
 
 
 def angles_from_source(source: str | os.PathLike[str] | int, format: str = "auto", *,

@@ -68,8 +68,6 @@ GENERIC_HEADER: tuple[str, ...] = ("time_s", "joint", "x", "y", "z", "confidence
 _JOINT_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 _ANGLE_COLUMN = re.compile(r"^(right|left)_(alpha|beta|gamma|theta)$")
 
-# magic bytes of video containers (detected from content, not the file name)
-_VIDEO_MAGIC = "MP4/MOV (ftyp), AVI (RIFF…AVI), Matroska/WebM (EBML)"
 
 
 # -- reading bytes ------------------------------------------------------------------------
@@ -85,24 +83,6 @@ def _read_bytes(path: Path) -> bytes:
     if not raw.strip():
         raise InputError(path, "empty file")
     return raw
-
-
-def is_video_bytes(head: bytes) -> bool:
-    """True if `head` (the first bytes of a file) starts a MP4/MOV, AVI or Matroska container."""
-    if len(head) >= 12 and head[4:8] == b"ftyp":
-        return True
-    if head[:4] == b"RIFF" and head[8:12] == b"AVI ":
-        return True
-    return head[:4] == b"\x1a\x45\xdf\xa3"
-
-
-def _video_module_says_video(path: Path) -> bool:
-    """The video module's wider container check (MPEG-PS/TS, FLV, Ogg, …) when it is present."""
-    try:
-        from zeno_session.capture.video import is_video_file
-    except ImportError:
-        return False
-    return bool(is_video_file(path))
 
 
 def _text(path: Path, raw: bytes, what: str) -> str:
@@ -201,11 +181,13 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
     if not head.strip():
         raise InputError(path, "empty file")
-    if is_video_bytes(head) or _video_module_says_video(path):
+    from zeno_session.capture.video import is_video_file
+
+    if is_video_file(path):
         return "video"
     if b"\x00" in head:
-        raise InputError(path, "binary data: not a known skeleton format nor a video "
-                               f"({_VIDEO_MAGIC})")
+        raise InputError(path, "binary data: not a known skeleton format nor a known video "
+                               "container")
     try:
         text = head.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

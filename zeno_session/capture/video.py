@@ -69,18 +69,26 @@ class CaptureSpec:
     label: str  # how errors and metadata name the source ("camera:0" or the path)
 
 
+def camera_index(source: str | os.PathLike[str] | int) -> int | None:
+    """The OpenCV device index if `source` names a camera (an int or "camera:N"), else None."""
+    if isinstance(source, bool):
+        return None
+    if isinstance(source, int):
+        return source
+    m = _CAMERA_RE.fullmatch(source.strip()) if isinstance(source, str) else None
+    return int(m.group(1)) if m else None
+
+
 def parse_source(source: str | os.PathLike[str] | int) -> CaptureSpec:
     """A camera (int or "camera:N") or a video file path, checked to exist and be a video."""
     if isinstance(source, bool):
         raise InputError(str(source), "not a video file or camera index")
-    if isinstance(source, int):
-        if source < 0:
+    cam = camera_index(source)
+    if cam is not None:
+        if cam < 0:
             raise InputError(str(source), "camera index must be >= 0")
-        return CaptureSpec(source, True, f"camera:{source}")
-    text = os.fspath(source)
-    m = _CAMERA_RE.fullmatch(text.strip()) if isinstance(text, str) else None
-    if m:
-        return CaptureSpec(int(m.group(1)), True, f"camera:{m.group(1)}")
+        return CaptureSpec(cam, True, f"camera:{cam}")
+    text = os.fspath(source)  # type: ignore[arg-type]
     path = Path(text)
     if not path.exists():
         raise InputError(path, "file not found")
