@@ -166,9 +166,11 @@ def test_bad_inputs_exit_2_with_one_line_and_no_output(angles_csv: Path, tmp_pat
                         (["--alpha", "1e6", "--phase", "exponential"], "centres coincide")]:
         _bad(["fit", str(angles_csv), *extra, "-o", str(out_model)], capsys,
              expect_source=str(angles_csv), expect=what)
-    for extra in (["--dt", "1e-7"], ["--max-time-factor", "1e9", "--settle-tol", "0"]):
+    _bad(["rollout", str(model), "--max-time-factor", "1e9", "--settle-tol", "0", "-o",
+          str(out)], capsys, expect_source=str(model), expect="integration steps (limit 1,000,000)")
+    for extra in (["--dt", "1e-7"], ["--tau", "1e-9"]):  # the CSV would repeat its times
         _bad(["rollout", str(model), *extra, "-o", str(out)], capsys, expect_source=str(model),
-             expect="integration steps (limit 1,000,000)")
+             expect="is below 1e-05 s")
     # output paths that cannot take a file name the output path, not a temporary file
     folder = tmp_path / "folder"
     folder.mkdir()

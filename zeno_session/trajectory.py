@@ -52,7 +52,8 @@ class AngleTrajectory:
             v = v.reshape(-1, 1)
         cols = tuple(self.columns)
         if v.shape != (t.size, len(cols)):
-            raise ValueError(f"values shape {v.shape} does not match {t.size} times x {len(cols)} columns")
+            raise ValueError(f"values shape {v.shape} does not match {t.size} times x "
+                             f"{len(cols)} columns")
         if len(set(cols)) != len(cols):
             raise ValueError(f"duplicate columns in {cols}")
         if t.size and not np.all(np.isfinite(t)):
@@ -124,10 +125,10 @@ class AngleTrajectory:
             raise ValueError(f"rate must be a positive number of Hz, not {rate_hz}")
         if len(self) < 2:
             return self.with_meta(rate_hz=rate_hz)
-        n = int(math.floor(self.duration * rate_hz + 1e-9)) + 1
+        n = math.floor(self.duration * rate_hz + 1e-9) + 1
         t_new = self.time_s[0] + np.arange(n) / rate_hz
-        return AngleTrajectory(t_new, self.columns, interp_nan_aware(self.time_s, self.values, t_new),
-                               {**self.meta, "rate_hz": rate_hz})
+        values = interp_nan_aware(self.time_s, self.values, t_new)
+        return AngleTrajectory(t_new, self.columns, values, {**self.meta, "rate_hz": rate_hz})
 
     @property
     def rate_hz(self) -> float | None:
@@ -145,7 +146,8 @@ class AngleTrajectory:
 
 
 def interp_nan_aware(t: np.ndarray, values: np.ndarray, t_new: np.ndarray) -> np.ndarray:
-    """Linear interpolation of each column of `values` (T, C) at `t_new`; NaN-contaminated spans stay NaN."""
+    """Linear interpolation of each column of `values` (T, C) at `t_new`; spans touching a NaN
+    stay NaN."""
     t = np.asarray(t, float)
     v = np.asarray(values, float)
     t_new = np.asarray(t_new, float)
@@ -163,7 +165,9 @@ def interp_nan_aware(t: np.ndarray, values: np.ndarray, t_new: np.ndarray) -> np
 
 # -- CSV ------------------------------------------------------------------------
 def _meta_path(path: Path) -> Path:
-    return path.with_suffix(".meta.json") if path.suffix == ".csv" else Path(str(path) + ".meta.json")
+    if path.suffix == ".csv":
+        return path.with_suffix(".meta.json")
+    return Path(str(path) + ".meta.json")
 
 
 def format_angles_csv(traj: AngleTrajectory) -> str:
@@ -217,7 +221,8 @@ def read_angles_csv(path: str | os.PathLike[str]) -> AngleTrajectory:
     cols = tuple(header[1:])
     unknown = [c for c in cols if c not in COLUMNS]
     if unknown:
-        raise InputError(path, f"unknown column(s) {', '.join(unknown)}; expected {', '.join(COLUMNS)}")
+        raise InputError(path, f"unknown column(s) {', '.join(unknown)}; expected "
+                               f"{', '.join(COLUMNS)}")
     if len(set(cols)) != len(cols):
         raise InputError(path, "duplicate columns in header")
     if not cols:
@@ -245,7 +250,8 @@ def read_angles_csv(path: str | os.PathLike[str]) -> AngleTrajectory:
                 data[i, j] = float(cell)
             except ValueError:
                 name = TIME_COLUMN if j == 0 else cols[j - 1]
-                raise InputError(path, f"row {i + 2}, column {name}: not a number: {cell[:30]!r}") from None
+                raise InputError(path, f"row {i + 2}, column {name}: not a number: "
+                                       f"{cell[:30]!r}") from None
     t = data[:, 0]
     if not np.all(np.isfinite(t)):
         raise InputError(path, "time_s must be finite")
