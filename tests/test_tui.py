@@ -591,3 +591,27 @@ def test_dmp_edits_replot_live_and_save_nothing_until_f5(tmp_path: Path,
     assert "cannot run" in refused and still_dmp
     refit = json.loads((trial_dir / "dmp/take_02/take.json").read_text())
     assert refit["params"]["width"] == pytest.approx(width, rel=1e-6)
+
+
+def test_a_robot_that_does_not_answer_is_reported_at_start(tmp_path: Path,
+                                                           assets: Path) -> None:
+    from zeno_session.errors import RobotError
+    from zeno_session.robot import SimulatedRobot
+
+    class Unplugged(SimulatedRobot):
+        def connect(self) -> None:
+            raise RobotError("/dev/ttyUSB0: no answer from servo id 1 (is the robot on?)")
+
+    async def go() -> None:
+        app = make_app(tmp_path, assets,
+                       robot_factory=lambda session: Unplugged(session.robot_config))
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, ErrorScreen)
+            assert "no answer from servo id 1" in app.errors_shown[-1]
+            await press(pilot, app, "enter")
+            assert isinstance(app.screen, DemoScreen)  # the session goes on
+            assert app.trial.used_take("trainer") is not None and app.robot is None
+
+    asyncio.run(go())

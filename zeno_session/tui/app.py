@@ -13,7 +13,7 @@ import contextlib
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -44,7 +44,6 @@ class AppConfig:
     robot_factory: Callable[..., Any] | None = None
     #: play the robot trajectory in real time (False = as fast as the simulator allows)
     realtime: bool = True
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def resolved_sessions_root(self) -> Path:
         from zeno_session.paths import sessions_dir
@@ -122,7 +121,11 @@ class ZenoApp(App[int]):
         return self.driver.recordings_dir()
 
     def start_session(self, choice: Any) -> None:
-        """Create the session from the setup form, connect the robot, open the first trial."""
+        """Create the session from the setup form, connect the robot, open the first trial.
+
+        A robot that does not answer (a wrong port) is reported now; the session goes on
+        and the replay screen tries again when the operator plays.
+        """
         try:
             session = self.driver.create_session(choice.subject_code, choice.operator,
                                                  choice.robot, choice.port, choice.baud)
@@ -130,10 +133,17 @@ class ZenoApp(App[int]):
             self.show_error(*describe_error(exc))
             return
         self._adopt(session)
+        robot_error = None
+        try:
+            self.ensure_robot()
+        except Exception as exc:
+            robot_error = exc
         self.trainer_source = (choice.source_kind, choice.source)
         self.subject_source = ("file", self.driver.default_subject(choice.gesture,
                                                                    choice.source))
         self.new_trial(choice.gesture, choice.hand, choice.weight_lb)
+        if robot_error is not None:  # over the trainer screen, so switching does not hide it
+            self.show_error(*describe_error(robot_error))
 
     def reopen_session(self, folder: Path) -> None:
         """Reopen an earlier session and go to where its last trial stopped."""
@@ -149,6 +159,7 @@ class ZenoApp(App[int]):
                 self.new_trial("wave", "right", 0.0)
                 return
             self.trial = trials[-1]
+            self.trainer_source = self.driver.default_trainer(self.trial.gesture)
             self.subject_source = ("file", self.driver.default_subject(self.trial.gesture))
             step = self.trial.next_step() or "score"
         except Exception as exc:  # a damaged trial.json: say which, keep the app
@@ -258,6 +269,8 @@ class ZenoApp(App[int]):
         entry = self._jobs.get(event.worker.name)
         if entry is not None:
             entry[2].post_message(JobFailed(event.worker.name, text, error))
+        if event.worker.name == "preview":
+            return  # a live re-plot that failed: the DMP screen's status line says why
         self.show_error(title, text)
 
     def show_error(self, title: str, text: str) -> None:
