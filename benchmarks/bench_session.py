@@ -155,7 +155,8 @@ def main() -> None:
         f"| `zeno-session run` wall, fresh process (median of {cli['runs']}; min–max) | "
         f"{cli['median']:.2f} s ({cli['min']:.2f}–{cli['max']:.2f}) | ≤ 3 s |",
         f"| CPU time of that process (user + sys, median) | {cli['cpu']:.2f} s | |",
-        f"| importing the package and its libraries alone (wall) | {cli['imports']:.2f} s | |",
+        f"| importing the package + every library the chain may load (numba, pandas, "
+        f"scipy.signal, openpyxl), nothing run (wall, median of 3) | {cli['imports']:.2f} s | |",
         f"| bare pipeline in a warm process (nothing written) | {warm['bare'] * 1000:.0f} ms | |",
         f"| session engine, same chain, every step saved + xlsx (warm) | "
         f"{warm['engine'] * 1000:.0f} ms | |",
