@@ -168,9 +168,8 @@ def test_bad_inputs_exit_2_with_one_line_and_no_output(angles_csv: Path, tmp_pat
              expect_source=str(angles_csv), expect=what)
     _bad(["rollout", str(model), "--max-time-factor", "1e9", "--settle-tol", "0", "-o",
           str(out)], capsys, expect_source=str(model), expect="integration steps (limit 1,000,000)")
-    for extra in (["--dt", "1e-7"], ["--tau", "1e-9"]):  # the CSV would repeat its times
-        _bad(["rollout", str(model), *extra, "-o", str(out)], capsys, expect_source=str(model),
-             expect="is below 1e-05 s")
+    _bad(["rollout", str(model), "--dt", "1e-7", "-o", str(out)], capsys,
+         expect_source=str(model), expect="integration steps (limit 1,000,000)")
     # output paths that cannot take a file name the output path, not a temporary file
     folder = tmp_path / "folder"
     folder.mkdir()
@@ -180,6 +179,18 @@ def test_bad_inputs_exit_2_with_one_line_and_no_output(angles_csv: Path, tmp_pat
          expect_source=str(model / "x.json"), expect="is a file, not a folder")
     assert not out.exists() and not out_model.exists()
     assert not list(tmp_path.glob(".*tmp")) and not list(folder.iterdir())
+
+
+def test_a_sub_microsecond_rollout_writes_a_csv_that_reads_back(angles_csv: Path,
+                                                                 tmp_path: Path, capsys):
+    """tau = 1e-9 (steps of 2e-11 s): 6-decimal times would all read 0.000000."""
+    model, out = tmp_path / "m.json", tmp_path / "fast.csv"
+    assert fit(angles_csv, model) == 0
+    assert main(["rollout", str(model), "--tau", "1e-9", "-o", str(out)]) == 0
+    back = read_angles_csv(out)
+    ro = DMP.load(model).rollout(tau=1e-9)
+    assert np.array_equal(back.time_s, ro.trajectory.time_s)
+    assert np.allclose(back.values, ro.trajectory.values, atol=5e-7)
 
 
 def test_cli_via_subprocess_has_no_traceback(tmp_path: Path, angles_csv: Path):

@@ -69,6 +69,8 @@ def test_resample_is_linear_and_does_not_bridge_nan():
         ("time_s,right_alpha,right_beta,right_gamma,right_theta\n0,1,2,3,x\n", "not a number"),
         ("time_s,right_alpha,right_beta,right_gamma,right_theta\n0,1,2,3\n",
          "4 fields, expected 5"),
+        ("time_s,right_alpha,right_beta,right_gamma,right_theta\n0,1,2,3,4\n1,1,2,1e300,4\n",
+         "row 3, column right_gamma: 1e+300 is not an angle in degrees"),
         ("time_s,right_alpha,right_beta,right_gamma,right_theta\n1,1,2,3,4\n0,1,2,3,4\n",
          "not strictly increasing"),
         ("time_s,elbow\n0,1\n", "unknown column"),
@@ -92,3 +94,16 @@ def test_binary_and_directory_inputs(tmp_path):
         read_angles_csv(tmp_path)
     with pytest.raises(InputError, match="no such file"):
         read_angles_csv(tmp_path / "nope.csv")
+
+
+def test_sub_microsecond_steps_are_written_exactly(tmp_path):
+    """Six decimals would collapse 1e-8 s steps to equal times: the writer falls back to
+    exact float text, and the file reads back to the same times."""
+    t = np.arange(5) * 1e-8
+    traj = AngleTrajectory(t, arm_columns("right"), np.ones((5, 4)))
+    write_angles_csv(traj, tmp_path / "f.csv")
+    assert np.array_equal(read_angles_csv(tmp_path / "f.csv").time_s, t)
+    write_angles_csv(AngleTrajectory(np.arange(3) * 0.5, ("left_alpha", "left_beta",
+                                     "left_gamma", "left_theta"), np.zeros((3, 4))),
+                     tmp_path / "g.csv")
+    assert (tmp_path / "g.csv").read_text().splitlines()[2].startswith("0.500000,")

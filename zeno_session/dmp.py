@@ -52,8 +52,6 @@ MIN_SAMPLES = 5
 MAX_NAN_FRACTION = 0.5
 #: RK4 sub-steps are chosen so that omega * h stays below this (omega = sqrt(K) / tau)
 MAX_OMEGA_H = 0.1
-#: the angle CSV (SPEC §3) keeps microseconds, so a rollout step must be well above 1 us
-MIN_DT_S = 1e-5
 #: more basis functions than this is a typing error, not a model (memory grows as N^2)
 MAX_N_BASIS = 500
 #: a rollout may take at most this many RK4 sub-steps (8 joints: about 0.4 GB peak);
@@ -451,9 +449,6 @@ class DMP:
             dt = self.dt * tau
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, not {dt}")
-        if dt < MIN_DT_S:
-            raise ValueError(f"the output step dt = {dt:g} s is below {MIN_DT_S:g} s (tau or dt "
-                             "too small); the angle CSV keeps only microseconds")
         x0 = self._per_joint(start, self.demo_values[0], "start")
         g0 = self._per_joint(goal, self.demo_values[-1], "goal")
         if isinstance(amplitude, Mapping):

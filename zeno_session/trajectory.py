@@ -27,6 +27,8 @@ JOINTS: tuple[str, ...] = ("alpha", "beta", "gamma", "theta")
 ARMS: tuple[str, ...] = ("right", "left")
 COLUMNS: tuple[str, ...] = tuple(f"{arm}_{j}" for arm in ARMS for j in JOINTS)
 TIME_COLUMN = "time_s"
+#: an angle CSV value beyond this many degrees (~280 turns, even unwrapped) is not an angle
+MAX_ABS_DEG = 1e5
 
 
 def arm_columns(arm: str) -> tuple[str, ...]:
@@ -170,13 +172,22 @@ def _meta_path(path: Path) -> Path:
     return Path(str(path) + ".meta.json")
 
 
+def _format_times(t: np.ndarray) -> list[str]:
+    """Times with 6 decimals (microseconds), or exact round-trip reprs when 6 decimals would
+    make two samples' times equal (steps below a microsecond), so the file always reads back."""
+    fixed = [f"{x:.6f}" for x in t]
+    if len(set(fixed)) == len(fixed):
+        return fixed
+    return [repr(float(x)) for x in t]
+
+
 def format_angles_csv(traj: AngleTrajectory) -> str:
     """The SPEC §3 CSV text: header `time_s,<columns>`, NaN written as an empty cell."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow([TIME_COLUMN, *traj.columns])
-    for t, row in zip(traj.time_s, traj.values, strict=True):
-        w.writerow([f"{t:.6f}", *("" if math.isnan(x) else f"{x:.6f}" for x in row)])
+    for t, row in zip(_format_times(traj.time_s), traj.values, strict=True):
+        w.writerow([t, *("" if math.isnan(x) else f"{x:.6f}" for x in row)])
     return buf.getvalue()
 
 
@@ -261,6 +272,11 @@ def read_angles_csv(path: str | os.PathLike[str]) -> AngleTrajectory:
     vals = data[:, 1:]
     if np.isinf(vals).any():
         raise InputError(path, "infinite angle value")
+    big = np.abs(np.nan_to_num(vals)) > MAX_ABS_DEG
+    if big.any():
+        i, j = np.argwhere(big)[0]
+        raise InputError(path, f"row {i + 2}, column {cols[j]}: {vals[i, j]:g} is not an angle "
+                               f"in degrees (|angle| > {MAX_ABS_DEG:g})")
     meta: dict[str, Any] = {}
     mp = _meta_path(path)
     if mp.is_file():
