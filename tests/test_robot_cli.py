@@ -149,7 +149,8 @@ def test_serial_fault_keeps_logs_and_exits_2(tmp_path, capsys):
     assert (tmp_path / "o" / "feedback.csv").is_file()
 
 
-def test_ctrl_c_is_an_emergency_stop_that_keeps_the_logs(tmp_path):
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_is_an_emergency_stop_that_keeps_the_logs(tmp_path, sig):
     import signal
     import time
 
@@ -164,7 +165,7 @@ def test_ctrl_c_is_an_emergency_stop_that_keeps_the_logs(tmp_path):
         deadline = time.monotonic() + 30.0
         while len(emu.frames) < 10 and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.01)  # streaming has begun (the approach frame plus some)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(getattr(signal, sig))
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 1, (out, err)
         assert "stopped: emergency stop: torque switched off" in out

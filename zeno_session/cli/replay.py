@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     robot.connect()
     for w in getattr(robot, "warnings", []):
         print(f"warning: {w}", file=sys.stderr)
-    previous = None
+    previous: dict[int, object] = {}
     stoppers: list[threading.Thread] = []
 
     def on_sigint(signum: int, frame: object) -> None:
@@ -149,14 +149,15 @@ def run(args: argparse.Namespace) -> int:
         t.start()
 
     if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGINT, on_sigint)
+        for sig in (signal.SIGINT, signal.SIGTERM):  # Ctrl-C, or `kill` from a supervisor
+            previous[sig] = signal.signal(sig, on_sigint)
     try:
         result = play_trajectory(robot, traj, config, rate_hz=args.rate,
                                  realtime=not args.fast, stretch=args.stretch,
                                  start_speed_dps=start_speed, rt_priority=args.rt_priority)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)  # type: ignore[arg-type]
         for t in stoppers:  # the torque-off must be sent before the port is closed
             t.join(2.0)
         robot.close()
