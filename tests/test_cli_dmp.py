@@ -165,7 +165,7 @@ def test_bad_inputs_exit_2_with_one_line_and_no_output(angles_csv: Path, tmp_pat
                         (["--alpha", "1.5"], "at most 1 for the linear phase"),
                         (["--alpha", "1e6", "--phase", "exponential"], "centres coincide")]:
         _bad(["fit", str(angles_csv), *extra, "-o", str(out_model)], capsys,
-             expect_source=str(angles_csv), expect=what)
+             expect_source=extra[0], expect=what)
     _bad(["rollout", str(model), "--max-time-factor", "1e9", "--settle-tol", "0", "-o",
           str(out)], capsys, expect_source=str(model), expect="integration steps (limit 1,000,000)")
     _bad(["rollout", str(model), "--dt", "1e-7", "-o", str(out)], capsys,
