@@ -138,3 +138,29 @@ def test_console_entry_exit_status(tmp_path):
     assert proc.stderr.strip() == (f"error: {path}: row 2, column hand: hand must be right or "
                                    "left, not 'sideways'; row skipped (no usable DTW value in "
                                    "the input)")
+
+
+def test_unwritable_or_wrong_outputs_write_nothing(tmp_path, capsys):
+    """A bad --csv or --plots is found before the workbook is written (no partial output)."""
+    root = _sessions(tmp_path / "sessions")
+    out = tmp_path / "r.xlsx"
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    cases = [
+        (["-o", str(tmp_path / "r.csv")], f"{tmp_path / 'r.csv'}: the report name must end"),
+        (["-o", str(tmp_path)], "is a folder, not a file"),
+        (["-o", str(a_file / "r.xlsx")], f"{a_file} is a file, not a folder"),
+        (["-o", str(out), "--csv", str(a_file / "x.csv")], f"{a_file} is a file, not a folder"),
+        (["-o", str(out), "--csv", str(tmp_path)], "is a folder, not a file"),
+        (["-o", str(out), "--plots", str(a_file)], f"{a_file}: is a file, not a folder"),
+    ]
+    for extra, what in cases:
+        assert main(["study", str(root), *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: ") and what in err[0], err
+        assert not out.exists() and not (tmp_path / "r.csv").exists()
+    # folders that do not exist yet are made
+    assert main(["study", str(root), "-o", str(out), "--csv", str(tmp_path / "n/x.csv"),
+                 "--plots", str(tmp_path / "n/plots")]) == 0
+    assert out.is_file() and (tmp_path / "n/x.csv").is_file()
+    assert [p.suffix for p in (tmp_path / "n/plots").iterdir()] == [".png"]
