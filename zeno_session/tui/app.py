@@ -175,7 +175,9 @@ class ZenoApp(App[int]):
         self.robot = None
         self.rollout_params = None
         self.pending_edit = None
-        self.sub_title = f"{session.subject_code} · {session.session_id}"
+        # (no sub_title change here: Textual 8's Header updates its title in a watcher that
+        # can run after the screen holding it was switched away, and then fails; the banner
+        # of every step screen names the session instead)
 
     def ensure_robot(self) -> Any:
         """The connected robot of this session (made on first use)."""

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
+from rich.markup import escape
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
@@ -19,6 +20,7 @@ from textual.widget import Widget
 from textual.widgets import DataTable, Footer, Header, Input, Label, Select, Static
 
 from zeno_session.tui.dialogs import FilePicker
+from zeno_session.tui.messages import JobFailed, JobFinished
 
 GESTURES: tuple[tuple[str, str], ...] = (("Wave", "wave"), ("Tummy rub", "tummy_rub"),
                                          ("Fist bump", "fist_bump"), ("Custom…", "custom"))
@@ -138,19 +140,25 @@ class SetupScreen(Screen[None]):
         self.query_one("#subject", Input).focus()
 
     def refresh_sessions(self) -> None:
+        """List earlier sessions in a worker (it loads the engine), so the form shows at once."""
         app: Any = self.app
         table = self.query_one("#sessions", DataTable)
         table.clear(columns=True)
         table.add_columns("session", "subject", "created", "trials")
-        try:
-            rows = app.driver.list_sessions()
-        except Exception as exc:  # a broken folder must not hide the form
-            rows = []
-            self._status(f"cannot list sessions: {exc}")
-        for row in rows:
+        app.run_job("list-sessions", lambda progress, cancel: app.driver.list_sessions(), self)
+
+    def on_job_finished(self, event: JobFinished) -> None:
+        if event.job != "list-sessions":
+            return
+        table = self.query_one("#sessions", DataTable)
+        for row in event.result:
             created = str(row.get("created", ""))[:16].replace("T", " ")
             table.add_row(row["name"], row.get("subject_code", "?"), created,
                           str(row.get("trials", "")), key=str(row["path"]))
+
+    def on_job_failed(self, event: JobFailed) -> None:  # a broken folder must not hide the form
+        if event.job == "list-sessions":
+            self._status(f"cannot list sessions: {escape(event.text)}")
 
     # -- form --------------------------------------------------------------------
     @on(Select.Changed)
@@ -242,7 +250,7 @@ class SetupScreen(Screen[None]):
         try:
             choice = self.choice()
         except InputError as exc:
-            self._status(f"[b red]{exc.source}[/]: {exc.message}")
+            self._status(f"[b red]{escape(exc.source)}[/]: {escape(exc.message)}")
             self.app.bell()
             return
         app: Any = self.app
