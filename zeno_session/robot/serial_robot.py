@@ -136,23 +136,26 @@ class SerialRobot(Robot):
             return
         token = self._torque_on_token(rearm)
         limit = REG["torque_limit"]
-        # one step under the bus lock: an emergency stop from another thread flags itself
-        # first and then waits for this lock, so checking the flag before every write (a goal
-        # write alone switches RX torque on) means nothing is switched on after a stop
-        with self.bus.lock:
-            # hold where each joint is before torque comes on, so nothing jumps
-            present = self._read_positions_ticks(names, strict=True)
-            for n in names:
-                sid = self.config.joints[n].id
+
+        def write_armed(n: str, address: int, data: bytes) -> None:
+            # the check and the write are one step under the bus lock: an emergency stop
+            # flags itself first and then waits for this lock, so either this write sees the
+            # stop or the stop's torque-off follows the write (which may switch torque on)
+            with self.bus.lock:
                 self._check_token(token)
-                self._write(n, REG["goal_position"].address,
-                            REG["goal_position"].encode(present[n]))
-                # after an alarm shutdown the servo stays limp until Torque Limit is rewritten
-                self._write(n, limit.address, limit.encode(self._max_torque.get(sid, 1023)))
-            for n in names:
-                self._check_token(token)
-                self._write(n, REG["torque_enable"].address, b"\x01")
-            self._check_token(token, rearm=True)
+                self._write(n, address, data)
+
+        # hold where each joint is before torque comes on, so nothing jumps
+        present = self._read_positions_ticks(names, strict=True)
+        for n in names:
+            sid = self.config.joints[n].id
+            # a goal write alone switches RX torque on: it is guarded like the enable
+            write_armed(n, REG["goal_position"].address, REG["goal_position"].encode(present[n]))
+            # after an alarm shutdown the servo stays limp until Torque Limit is rewritten
+            write_armed(n, limit.address, limit.encode(self._max_torque.get(sid, 1023)))
+        for n in names:
+            write_armed(n, REG["torque_enable"].address, b"\x01")
+        self._check_token(token, rearm=True)
 
     def write_goals(self, goals_deg: Mapping[str, float],
                     speeds_dps: Mapping[str, float] | None = None) -> None:
