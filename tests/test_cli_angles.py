@@ -143,7 +143,7 @@ def test_a_failed_second_write_removes_the_first(tmp_path, shared_data, capsys, 
 
 def test_bad_option_values_are_usage_errors(tmp_path, shared_data, capsys):
     src = str(shared_data / "msrc-12" / "P1_1_1_p06.csv")
-    for extra in (["--rate", "fast"], ["--rate", "-30"], ["--max-gap", "-1"],
+    for extra in (["--rate", "fast"], ["--rate", "-30"], ["--rate", "1e6"], ["--max-gap", "-1"],
                   ["--smooth", "kalman"], ["--side", "middle"], ["--format", "kinect9"]):
         with pytest.raises(SystemExit) as info:
             main(["angles", src, "-o", str(tmp_path / "x.csv"), *extra])
@@ -176,6 +176,16 @@ def test_video_with_no_person_is_input_error(tmp_path, capsys):
     code, err = run([str(path), "-o", str(out)], capsys)
     assert code == 2 and err.startswith(f"error: {path}: ") and "person" in err
     assert not out.exists()
+
+
+def test_a_rate_too_low_for_two_samples_is_input_error(tmp_path, shared_data, capsys):
+    src = shared_data / "msr-action3d" / "a01_s01_e01_skeleton3D.txt"  # 3.53 s
+    out = tmp_path / "o.csv"
+    code, err = run([str(src), "--rate", "0.1", "-o", str(out)], capsys)
+    assert code == 2 and err.startswith(f"error: {src}: 0.1 Hz leaves 1 sample")
+    assert not out.exists()
+    code, err = run([str(src), "--rate", "0.3", "-o", str(out)], capsys)   # 2 samples: fine
+    assert code == 0 and len(read_angles_csv(out)) == 2
 
 
 def test_recording_without_any_tracked_arm_is_input_error(tmp_path, shared_data, capsys):

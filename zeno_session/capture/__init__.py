@@ -85,6 +85,10 @@ def angles_from_source(source: str | os.PathLike[str] | int, format: str = "auto
     if len(raw) < 2:
         raise InputError(str(source), f"only {len(raw)} frame(s); need at least 2")
     sk = preprocess(raw, rate_hz=rate_hz, max_gap_s=max_gap_s, smooth=smooth)
+    if len(sk) < 2:
+        why = "the native frames leave" if rate_hz is None else f"{rate_hz:g} Hz leaves"
+        raise InputError(str(source), f"{why} {len(sk)} sample(s) of this {raw.duration:.2f} s "
+                                      "recording (untracked ends trimmed); need at least 2")
     traj = arm_angles(sk, side)
     if not traj.values.size or np.isnan(traj.values).all():
         raise InputError(str(source), "no frame in which the shoulders, elbows, wrists and hips "

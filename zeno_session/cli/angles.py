@@ -18,6 +18,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+#: no skeleton source is sampled faster; more would only bloat the CSV (1e6 Hz = 5 M rows)
+MAX_RATE_HZ = 1000.0
 FORMAT_CHOICES = ("auto", "kinect2", "msrc12", "msr3d", "utkinect", "generic", "video", "camera")
 
 
@@ -30,6 +32,8 @@ def _rate(text: str) -> float | None:
         raise argparse.ArgumentTypeError(f"must be Hz or 'native', not {text!r}") from None
     if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"must be a positive rate in Hz, not {text!r}")
+    if value > MAX_RATE_HZ:
+        raise argparse.ArgumentTypeError(f"at most {MAX_RATE_HZ:g} Hz, not {text!r}")
     return value
 
 
