@@ -223,9 +223,11 @@ def run(args: argparse.Namespace) -> int:
                     _say(args, f"  proposal refused, parameters kept: {proposal.reason}")
                 else:
                     session.decide(proposal, "accept", note="auto (--adapt)")
+                    goal = "".join(f", {c.split('_', 1)[1]} goal {v:.1f}°"
+                                   for c, v in sorted(proposal.params.goal.items()))
                     _say(args, f"  next: tau {proposal.params.tau:.2f}, amplitude "
-                               f"{proposal.params.amplitude:.2f} ({proposal.phase}): "
-                               f"{proposal.reason}")
+                               f"{proposal.params.amplitude:.2f}{goal} ({proposal.phase}, "
+                               f"{proposal.status}): {proposal.reason}")
     except InputError as exc:
         if _discard_if_empty(session, created):
             raise
