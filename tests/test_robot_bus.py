@@ -10,6 +10,8 @@ from __future__ import annotations
 import time
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from servo_emulator import EmulatedServo, ServoEmulator
 
 from zeno_session.errors import RobotError
@@ -158,6 +160,52 @@ def test_closed_port_is_port_lost_then_reopen_works(emu, bus):
 def test_opening_a_missing_device_is_port_lost():
     with pytest.raises(p.PortLost, match="cannot open /dev/does-not-exist"):
         DynamixelBus("/dev/does-not-exist", 57600).open()
+
+
+@pytest.fixture(scope="module")
+def fault_bus():
+    with ServoEmulator([EmulatedServo(i, position=400 + 10 * i) for i in (1, 2, 3)]) as e, \
+            DynamixelBus(e.port, 1_000_000, timeout_s=0.02, retries=2) as b:
+        yield e, b
+
+
+_FAULTS = st.fixed_dictionaries({
+    "drop": st.integers(0, 4), "corrupt": st.integers(0, 4),
+    "delay": st.sampled_from([0.0, 0.003, 0.03]),  # within or beyond the 20 ms timeout
+    "garbage": st.binary(max_size=12), "stray": st.booleans(),
+})
+
+
+@settings(max_examples=25, deadline=None)
+@given(faults=st.lists(_FAULTS, min_size=1, max_size=3), sid=st.sampled_from([1, 2, 3]))
+def test_any_mix_of_faults_gives_the_right_value_or_a_bus_error_in_bounded_time(fault_bus,
+                                                                               faults, sid):
+    emu, bus = fault_bus
+    want = (400 + 10 * sid).to_bytes(2, "little")
+    for f in faults:
+        emu.drop_replies[sid] = f["drop"]
+        emu.corrupt_replies[sid] = f["corrupt"]
+        emu.delay_replies[sid] = f["delay"]
+        emu.garbage_before_reply = f["garbage"]
+        emu.stray_status_before_reply = (bytes.fromhex("FFFF0404") + bytes([0, 1, 2])
+                                         + bytes([(~(4 + 4 + 0 + 1 + 2)) & 0xFF])
+                                         if f["stray"] else b"")
+        t = time.monotonic()
+        try:
+            got = bus.read(sid, 36, 2).params
+        except (p.BusTimeout, p.CorruptPacket):
+            got = None
+        took = time.monotonic() - t
+        # 3 attempts x (20 ms timeout + wire) plus scheduling slack on a loaded host
+        assert took < 3 * 0.02 + 0.25, took
+        assert got is None or got == want  # never wrong data, never another exception
+    emu.drop_replies.clear()
+    emu.corrupt_replies.clear()
+    emu.delay_replies.clear()
+    emu.garbage_before_reply = emu.stray_status_before_reply = b""
+    time.sleep(0.04)  # let late replies land; the next transaction flushes them
+    assert bus.read(sid, 36, 2).params == want  # resynchronised: the bus works again
+    assert bus.is_open
 
 
 # -- SerialRobot on the emulator -------------------------------------------------------
