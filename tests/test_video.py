@@ -142,7 +142,8 @@ def test_landmarks_to_skeleton_frame_and_masking():
     for j in range(33):
         assert np.isnan(s.positions[0, j]).all() == (j in masked)
     assert np.isnan(s.positions[2]).all()
-    np.testing.assert_allclose(s.confidence[0, J["right_wrist"]], 0.3, rtol=1e-6)
+    assert (s.confidence[0, sorted(masked)] == 0).all()     # NaN position => confidence 0
+    np.testing.assert_allclose(s.confidence[0, J["right_elbow"]], 0.9, rtol=1e-6)
     np.testing.assert_allclose(s.confidence[1], 0.9, rtol=1e-6)
     assert (s.confidence[2] == 0).all()
     assert s.meta["frames"] == 3 and s.meta["frames_with_person"] == 2

@@ -208,9 +208,10 @@ def landmarks_to_skeleton(time_s: np.ndarray, world: np.ndarray, image: np.ndarr
     """Per-frame MediaPipe output → Skeleton: rotate to +y up, mask unseen joints with NaN.
 
     `world` (T, 33, 3) MediaPipe world metres; `image` (T, 33, 5) normalised x, y, z,
-    visibility, presence; `found` (T,) a person was detected. Confidence = visibility (0 when
-    no person). A joint is NaN when no person was found, visibility or presence is below
-    `min_visibility`, or its normalised image position lies outside [0, 1] (a guess).
+    visibility, presence; `found` (T,) a person was detected. Confidence = visibility, 0 for
+    a masked joint (as for every Skeleton: NaN position, confidence 0). A joint is masked when
+    no person was found, its visibility or presence is below `min_visibility`, or its
+    normalised image position lies outside [0, 1] (a guess).
     """
     found = np.asarray(found, bool)
     image = np.asarray(image, float)
@@ -221,7 +222,7 @@ def landmarks_to_skeleton(time_s: np.ndarray, world: np.ndarray, image: np.ndarr
         inside = np.all((xy >= 0.0) & (xy <= 1.0), axis=-1)
         seen = found[:, None] & inside & (vis >= min_visibility) & (pres >= min_visibility)
     pos = np.where(seen[..., None], pos, np.nan)
-    conf = np.where(found[:, None], np.nan_to_num(vis, nan=0.0), 0.0).clip(0.0, 1.0)
+    conf = np.where(seen, np.nan_to_num(vis, nan=0.0), 0.0).clip(0.0, 1.0)  # NaN => 0
     meta = {**(meta or {}), "frames": int(found.size), "frames_with_person": int(found.sum()),
             "min_visibility": min_visibility, "frame_convention": FRAME_CONVENTION,
             "landmark_model": "BlazePose GHUM 3D (MediaPipe Pose), world landmarks"}
