@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
 import os
 import shutil
 import threading
@@ -122,14 +121,6 @@ class SessionSummary:
     operator: str
     created: str
     n_trials: int
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _check_cancel(cancel: threading.Event | None, what: str) -> None:
@@ -988,7 +979,7 @@ class Trial:
         manifest = {"step": step, "take": n, "kind": "recording" if cam is None else "camera",
                     "source": src.name if src is not None else f"camera:{cam}",
                     "source_name": src.name if src is not None else f"camera:{cam}",
-                    "sha256": _sha256(src) if src is not None and src.is_file() else None,
+                    "sha256": store.file_sha256(src) if src is not None and src.is_file() else None,
                     "format": skeleton.meta.get("format"), "settings": settings.to_dict(),
                     "frames": len(angles), "duration_s": angles.duration,
                     "nan_fraction": angles.nan_fraction(), **extra}

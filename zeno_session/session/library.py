@@ -12,7 +12,6 @@ and the bundled one (`assets/gestures/`, built from `assets/recordings/` by
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 import shutil
@@ -23,7 +22,7 @@ from typing import Any
 from zeno_session import __version__
 from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
-from zeno_session.session.store import now_iso, read_json
+from zeno_session.session.store import file_sha256, now_iso, read_json
 from zeno_session.trajectory import AngleTrajectory, write_angles_csv
 
 GESTURE_FILE = "gesture.json"
@@ -168,14 +167,6 @@ def find_gesture(name: str, *, version: int | None = None,
                                             f"{', '.join(str(g.version) for g in versions)})")
     known = ", ".join(g.name for g in list_gestures(library)) or "none"
     raise InputError(f"gesture {name}", f"not in the gesture library (known: {known})")
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def save_gesture(name: str, angles: AngleTrajectory, model: Any, *, hand: str,

@@ -15,6 +15,7 @@ is never reused. Nothing here deletes data; only stale temporary files are remov
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
 import os
 import re
@@ -101,15 +102,7 @@ def new_take_dir(trial_dir: Path, step: str) -> tuple[int, Path]:
         raise ValueError(f"unknown step {step!r}")
     step_dir = trial_dir / step
     step_dir.mkdir(parents=True, exist_ok=True)
-    used = [int(m.group(1)) for c in step_dir.iterdir() if (m := _TAKE_RE.fullmatch(c.name))]
-    n = max(used, default=0) + 1
-    while True:
-        folder = step_dir / f"take_{n:02d}"
-        try:
-            folder.mkdir()
-            return n, folder
-        except FileExistsError:
-            n += 1
+    return _reserve(step_dir, _TAKE_RE, "take_{:02d}")
 
 
 def complete_take(folder: Path, manifest: dict[str, Any]) -> dict[str, Any]:
@@ -132,15 +125,30 @@ def trial_dirs(session_dir: Path) -> list[tuple[int, Path]]:
 
 def new_trial_dir(session_dir: Path) -> tuple[int, Path]:
     """Reserve the next trial number (never reusing a folder, even a broken one)."""
-    used = [int(m.group(1)) for c in session_dir.iterdir() if (m := _TRIAL_RE.fullmatch(c.name))]
+    return _reserve(session_dir, _TRIAL_RE, "trial_{:03d}")
+
+
+def _reserve(parent: Path, pattern: re.Pattern[str], name: str) -> tuple[int, Path]:
+    """Make the next numbered folder in `parent` (one more than any name matching
+    `pattern`, so a number is never reused); mkdir decides races."""
+    used = [int(m.group(1)) for c in parent.iterdir() if (m := pattern.fullmatch(c.name))]
     n = max(used, default=0) + 1
     while True:
-        folder = session_dir / f"trial_{n:03d}"
+        folder = parent / name.format(n)
         try:
             folder.mkdir()
             return n, folder
         except FileExistsError:
             n += 1
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file, read in 1 MiB blocks (the provenance of recordings and gestures)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def append_event(session_dir: Path, action: str, **data: Any) -> dict[str, Any]:
