@@ -229,6 +229,16 @@ def test_segment_lengths_do_not_matter():
     u, f = arm_vectors(sk, "right")
     np.testing.assert_allclose(np.linalg.norm(u, axis=1), 1.0)
     np.testing.assert_allclose(np.linalg.norm(f, axis=1), 1.0)
+    # a child's arms: upper arm ×0.6 and forearm ×0.45 along the same directions
+    pos = sk.positions.copy()
+    for side in ("right", "left"):
+        s, e, w = (JOINTS.index(f"{side}_{j}") for j in ("shoulder", "elbow", "wrist"))
+        new_e = pos[:, s] + 0.6 * (pos[:, e] - pos[:, s])
+        pos[:, w] = new_e + 0.45 * (pos[:, w] - pos[:, e])
+        pos[:, e] = new_e
+    small = Skeleton(sk.time_s, sk.joints, pos, sk.confidence)
+    np.testing.assert_allclose(arm_angles(small).values, arm_angles(sk).values, atol=1e-9)
+    assert np.linalg.norm(pos[0, 3] - pos[0, 1]) == pytest.approx(0.6 * UPPER)
 
 
 def test_arm_angles_is_vectorised_per_frame():
