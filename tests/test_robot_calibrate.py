@@ -55,3 +55,10 @@ def test_limp_switches_torque_off_before_reading(emu, capsys):
         s.table[24] = 1
     assert main(["show", "--once", "--limp", "--port", emu.port]) == 0
     assert not any(s.torque_on for s in emu.servos.values())
+
+
+def test_cli_refuses_a_baud_the_servos_cannot_run_at(capsys):
+    assert main(["scan", "--port", "/dev/not-opened", "--baud", "300000"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --baud: 300000 is not a rate the RX-28 can run at")
+    assert err.count("\n") == 1

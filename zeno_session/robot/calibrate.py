@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from zeno_session.errors import InputError, RobotError
 from zeno_session.robot import protocol as p
 from zeno_session.robot.bus import DynamixelBus
-from zeno_session.robot.config import RobotConfig, load_robot_config
+from zeno_session.robot.config import RobotConfig, baud_problem, load_robot_config
 from zeno_session.robot.control_table import POSITION_RANGE_DEG, REG, ticks_to_deg
 
 
@@ -108,6 +108,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         config = load_robot_config(args.config)
+        if args.baud is not None and baud_problem(args.baud):
+            raise InputError("--baud", str(baud_problem(args.baud)))
         bus = DynamixelBus(args.port or config.bus.port, args.baud or config.bus.baud,
                            timeout_s=0.02, retries=1)
         bus.open()
