@@ -38,7 +38,6 @@ async def main():
     async with app.run_test(size=(140, 45)) as pilot:
         while not isinstance(app.screen, SetupScreen) or not app.screen.is_mounted:
             await asyncio.sleep(0.002)
-        await pilot.pause()
         print(time.time())
 asyncio.run(main())
 """
@@ -54,7 +53,8 @@ class Bare(App):
 async def main():
     app = Bare()
     async with app.run_test(size=(140, 45)) as pilot:
-        await pilot.pause()
+        while not app.screen.is_mounted:
+            await asyncio.sleep(0.002)
         print(time.time())
 asyncio.run(main())
 """

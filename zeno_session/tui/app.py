@@ -5,6 +5,10 @@ the background jobs. Jobs are plain functions run in thread workers (`run_job`);
 in a typed message (`messages.JobFinished`) forwarded to the screen that started them, and
 every failure goes through the one `on_worker_state_changed` handler, which shows a clear
 message and keeps the session. E-stop is an app binding, so it works from every screen.
+
+No screen uses Textual's Header: in 8.2.8 it sets its title in a callback that raises
+NoMatches (ending the app) when its screen is switched away before the callback runs, as
+quick keys do; each screen's banner line names the app and the session instead.
 """
 
 from __future__ import annotations
@@ -175,9 +179,6 @@ class ZenoApp(App[int]):
         self.robot = None
         self.rollout_params = None
         self.pending_edit = None
-        # (no sub_title change here: Textual 8's Header updates its title in a watcher that
-        # can run after the screen holding it was switched away, and then fails; the banner
-        # of every step screen names the session instead)
 
     def ensure_robot(self) -> Any:
         """The connected robot of this session (made on first use)."""

@@ -17,7 +17,7 @@ from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
 from textual.widget import Widget
-from textual.widgets import DataTable, Footer, Header, Input, Label, Select, Static
+from textual.widgets import DataTable, Footer, Input, Label, Select, Static
 
 from zeno_session.tui.dialogs import FilePicker
 from zeno_session.tui.messages import JobFailed, JobFinished
@@ -94,7 +94,7 @@ class SetupScreen(Screen[None]):
         app: Any = self.app
         defaults = app.defaults()
         ports = serial_ports()
-        yield Header()
+        yield Static("[b]zeno-session[/] — robot-assisted imitation sessions", id="banner")
         with Horizontal(id="setup-body"):
             with VerticalScroll(id="setup-form"):
                 yield Label("New session — F5 starts it with these settings", classes="heading")

@@ -1,4 +1,4 @@
-"""What every step screen shares: header, trial banner, status line, footer, joint plots."""
+"""What every step screen shares: the banner line, status line, footer and joint plots."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from rich.markup import escape
 from textual.app import ComposeResult
 from textual.containers import Grid
 from textual.screen import Screen
-from textual.widgets import Footer, Header, Static
+from textual.widgets import Footer, Static
 
 from zeno_session.tui.messages import JobFailed
 from zeno_session.tui.plot import LinePlot, Series
@@ -84,7 +84,6 @@ class StepScreen(Screen[None]):
     HELP = ""
 
     def compose(self) -> ComposeResult:
-        yield Header()
         yield Static(self.banner(), id="banner")
         yield from self.body()
         yield Static("", id="status")
@@ -102,7 +101,7 @@ class StepScreen(Screen[None]):
         s, t = app.session, app.trial
         if s is None:
             return "no session"
-        text = f"[b]{s.subject_code}[/b]  session {s.session_id}"
+        text = f"[b]zeno-session[/] · [b]{s.subject_code}[/b]  session {s.session_id}"
         if t is not None:
             try:
                 text += (f"  ·  trial {t.number}: [b]{t.gesture}[/b], {t.hand} hand, "
