@@ -334,6 +334,7 @@ def test_serial_replay_alarm_and_closed_port_are_faults_with_logs(zeno_bus):
     res = play_trajectory(robot, _nine(), CFG, rate_hz=50,
                           progress=lambda i, *_: emu.servo(6).set_alarm(0x04) if i == 5 else None)
     assert res.status == "fault" and "left_beta" in res.message and "overheating" in res.message
+    assert res.message.endswith("; robot stopped (torque off)")
     assert 6 <= len(res.feedback) < len(_nine())  # stopped soon after frame 5, logs kept
     robot.bus.ping(1)
     assert not any(s.torque_on for s in emu.servos.values())  # broadcast torque off arrived
@@ -343,6 +344,8 @@ def test_serial_replay_alarm_and_closed_port_are_faults_with_logs(zeno_bus):
                           progress=lambda i, *_: emu.close_port() if i == 5 else None)
     assert res.status == "fault" and "failed" in res.message
     assert isinstance(robot.stop_error, str)  # the torque-off could not be sent: said so
+    assert "the torque-off could not be sent" in res.message
+    assert "robot stopped (torque off)" not in res.message
     assert 6 <= len(res.command) < len(_nine())
 
 

@@ -87,6 +87,8 @@ class Robot(ABC):
         # bumped by every emergency stop, so a torque-on in progress can tell one arrived
         self._estop_gen = 0
         self._gen_lock = threading.Lock()
+        #: why the last emergency stop's torque-off could not be sent (None: it was sent)
+        self.stop_error: str | None = None
 
     # -- lifecycle ------------------------------------------------------------------
     @abstractmethod

@@ -343,7 +343,7 @@ class Watchdog:
     def message(self) -> str:
         """What a fired watchdog did, for the replay result."""
         return (f"watchdog: the command stream stalled for more than "
-                f"{self.timeout_s * 1e3:.0f} ms; torque switched off")
+                f"{self.timeout_s * 1e3:.0f} ms")
 
     def pet(self) -> None:
         """The stream is alive: reset the stall timer."""
@@ -449,9 +449,18 @@ def play_trajectory(robot: Robot, traj: AngleTrajectory, config: RobotConfig, *,
             robot.use_clock(Clock())
 
 
-def _safe_stop(robot: Robot) -> None:
-    with contextlib.suppress(Exception):  # best effort; the fault being reported matters more
+def _safe_stop(robot: Robot) -> str:
+    """Switch torque off (best effort) and say truthfully whether the torque-off went out."""
+    try:
         robot.emergency_stop()
+    except Exception as exc:  # the fault being reported matters more than this one
+        problem: str | None = str(exc)
+    else:
+        problem = getattr(robot, "stop_error", None)
+    if problem:
+        return (f"the torque-off could not be sent ({problem}): the servos may still hold "
+                "their last goal; switch the robot's power off if it does not go limp")
+    return "robot stopped (torque off)"
 
 
 def _approach(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
@@ -586,17 +595,17 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
                + (f" ({stats.frames_skipped} late frames dropped)" if stats.frames_skipped else ""))
         return result("completed", msg, n, cmd, fb)
     except _Stop as stop:
+        message = stop.message
         if stop.status == "fault":
-            _safe_stop(robot)
-        return _finish(stop.status, stop.message, k, sent, plan, targets, stats, result, cmd, fb)
+            message = f"{message}; {_safe_stop(robot)}"
+        return _finish(stop.status, message, k, sent, plan, targets, stats, result, cmd, fb)
     except EmergencyStopped as exc:
         if watchdog is not None and watchdog.fired:  # the watchdog's stop refused the frame
-            return _finish("fault", watchdog.message, k, sent, plan, targets, stats, result,
-                           cmd, fb)
+            return _finish("fault", f"{watchdog.message}; {_safe_stop(robot)}", k, sent, plan,
+                           targets, stats, result, cmd, fb)
         return _finish("stopped", str(exc), k, sent, plan, targets, stats, result, cmd, fb)
     except RobotError as exc:
-        _safe_stop(robot)
-        return _finish("fault", f"{exc}; robot stopped (torque off)", k, sent, plan, targets,
+        return _finish("fault", f"{exc}; {_safe_stop(robot)}", k, sent, plan, targets,
                        stats, result, cmd, fb)
     except BaseException:
         _safe_stop(robot)

@@ -46,7 +46,6 @@ class SerialRobot(Robot):
         self.warnings: list[str] = []
         self.read_failures: dict[str, int] = {}
         self.last_errors: dict[str, tuple[str, ...]] = {}
-        self.stop_error: str | None = None
 
     @property
     def baud(self) -> int:
