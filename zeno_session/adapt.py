@@ -30,7 +30,8 @@ class RolloutParams:
     """User-facing DMP rollout parameters (SPEC §4): tau factor, amplitude, goal overrides.
 
     `goal` holds absolute goal angles (degrees) for the joints whose goal is moved; a joint
-    not named keeps the demonstrated goal. The ideal is `RolloutParams()`.
+    not named keeps the demonstrated goal. `RolloutParams()` is the demonstration as
+    recorded; `ideal_params` gives the trainer's ideal on a given robot.
     """
 
     tau: float = 1.0
@@ -49,7 +50,11 @@ class RolloutParams:
 
     def is_ideal(self, model: Any = None, *, tol: float = 1e-9, goal_tol_deg: float = 1e-6,
                  ) -> bool:
-        """True when tau and amplitude are 1 and no goal differs from the demonstrated one."""
+        """True when tau and amplitude are 1 and no goal differs from the demonstrated one.
+
+        That is the demonstration's own pace; the ideal on a robot whose speed limits are
+        slower than the demonstration is `ideal_params(model, robot_config)` (tau > 1).
+        """
         if abs(self.tau - 1.0) > tol or abs(self.amplitude - 1.0) > tol:
             return False
         if not self.goal:
