@@ -615,3 +615,36 @@ def test_a_robot_that_does_not_answer_is_reported_at_start(tmp_path: Path,
             assert app.trial.used_take("trainer") is not None and app.robot is None
 
     asyncio.run(go())
+
+
+def test_another_gesture_and_load_opens_a_new_trial_with_its_trainer(
+        tmp_path: Path, finished: dict[str, Any]) -> None:
+    from zeno_session.tui.score_screen import NextTrialScreen
+
+    folder = reopened(finished, tmp_path)
+
+    async def go() -> None:
+        app = make_app(tmp_path, finished["assets"])
+        async with app.run_test(size=SIZE) as pilot:
+            await reopen_first(pilot, app)
+            await press(pilot, app, "g")
+            modal = app.screen
+            assert isinstance(modal, NextTrialScreen)
+            other = next((v for _, v in modal._options if v not in ("wave", "custom")
+                          and v in app.driver.bundled_gestures()), None)
+            modal.query_one("#gesture").value = other or "custom"
+            if other is None:
+                modal.query_one("#gesture-custom").value = "draw lines"
+            modal.query_one("#load").value = "10"
+            await pilot.pause()
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, DemoScreen), app.errors_shown
+            trial = app.trial
+            assert trial.number == 2 and trial.weight_lb == 10.0
+            assert trial.gesture == (other or "draw lines")
+            if other is not None:  # the bundled gesture is the new trainer demonstration
+                assert trial.used_take("trainer").manifest["library"]["name"] == other
+
+    asyncio.run(go())
+    data = json.loads((folder / "trial_002/trial.json").read_text())
+    assert data["weight_lb"] == 10.0

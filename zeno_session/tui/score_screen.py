@@ -17,7 +17,7 @@ from textual.screen import ModalScreen
 from textual.widgets import DataTable, Input, Label, Select, Static
 
 from zeno_session.tui.messages import JobFinished
-from zeno_session.tui.setup import GESTURES, LOADS
+from zeno_session.tui.setup import LOADS, gesture_options
 from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
 
@@ -31,16 +31,17 @@ class NextTrialScreen(ModalScreen[tuple[str, str, float] | None]):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("escape", "cancel", "Cancel"), Binding("f5", "ok", "Start trial")]
 
-    def __init__(self, gesture: str, hand: str, weight: float) -> None:
+    def __init__(self, gesture: str, hand: str, weight: float, bundled: list[str]) -> None:
         super().__init__()
         self._g, self._h, self._w = gesture, hand, weight
+        self._options = gesture_options(bundled)
 
     def compose(self) -> ComposeResult:
-        known = [v for _, v in GESTURES]
+        known = [v for _, v in self._options]
         loads = [v for _, v in LOADS]
         with Vertical(id="next-box"):
             yield Label("Next trial: gesture, hand and load (F5 starts, escape cancels)")
-            yield Select(GESTURES, value=self._g if self._g in known else "custom",
+            yield Select(self._options, value=self._g if self._g in known else "custom",
                          allow_blank=False, id="gesture")
             yield Input(self._g if self._g not in known else "", placeholder="custom gesture",
                         id="gesture-custom")
@@ -253,7 +254,8 @@ class ScoreScreen(StepScreen):
                 self.zapp.subject_source = ("file", self.zapp.driver.default_subject(gesture))
             self.zapp.new_trial(gesture, hand, weight, reuse_trainer=same)
 
-        self.app.push_screen(NextTrialScreen(t.gesture, t.hand, t.weight_lb), chosen)
+        self.app.push_screen(NextTrialScreen(t.gesture, t.hand, t.weight_lb,
+                                             self.zapp.driver.bundled_gestures()), chosen)
 
     def action_export(self) -> None:
         self.status("exporting the session workbook …")
