@@ -648,3 +648,44 @@ def test_another_gesture_and_load_opens_a_new_trial_with_its_trainer(
     asyncio.run(go())
     data = json.loads((folder / "trial_002/trial.json").read_text())
     assert data["weight_lb"] == 10.0
+
+
+def test_editing_the_proposal_records_an_edit_decision_with_the_values_run(
+        tmp_path: Path, finished: dict[str, Any]) -> None:
+    folder = reopened(finished, tmp_path)
+
+    async def go() -> tuple[str, float]:
+        app = make_app(tmp_path, finished["assets"])
+        async with app.run_test(size=SIZE) as pilot:
+            await reopen_first(pilot, app)
+            proposal = app.screen.proposal
+            await press(pilot, app, "e")
+            assert isinstance(app.screen, DmpScreen)
+            await settle(pilot, app)
+            assert app.pending_edit is not None and app.pending_edit.id == proposal.id
+            assert float(app.screen.query_one("#tau").value) == pytest.approx(
+                proposal.params.tau, rel=1e-3)
+            # the operator keeps the movement's size and goal, and lets F7 pick a safe pace
+            app.screen.query_one("#amplitude").value = "1"
+            for j in ("alpha", "beta", "gamma", "theta"):
+                app.screen.query_one(f"#goal-{j}").value = ""
+            await pilot.pause(0.3)
+            await settle(pilot, app)
+            await press(pilot, app, "f7")
+            await pilot.pause(0.3)
+            await settle(pilot, app)
+            tau = float(app.screen.query_one("#tau").value)
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, ReplayScreen), (status_text(app), app.errors_shown)
+            await press(pilot, app, "p")
+            assert app.trial.robot_played()
+            return proposal.id, tau
+
+    pid, tau = asyncio.run(go())
+    decisions = [json.loads(p.read_text())
+                 for p in sorted((folder / "trial_001/decisions").glob("decision_*.json"))]
+    edit = decisions[-1]
+    assert edit["decision"] == "edit" and edit["proposal_id"] == pid
+    assert edit["params"]["tau"] == pytest.approx(tau, rel=1e-3)
+    played = json.loads((folder / "trial_002/robot/take_01/take.json").read_text())
+    assert played["params"]["tau"] == pytest.approx(tau, rel=1e-3)
