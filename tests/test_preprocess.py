@@ -226,3 +226,24 @@ def test_max_gap_zero_on_a_real_recording(shared_data):
     assert len(out.meta["long_gaps"]) == dropped
     # only resampled samples inside a dropped-frame step are NaN (at most 2 per step)
     assert np.isnan(out.positions).any(axis=(1, 2)).sum() <= 2 * dropped
+
+
+def test_resampling_a_resampled_skeleton_read_back_keeps_every_sample(tmp_path):
+    # times written with 6 decimals (2.333333 for 70/30 s) must not lose the last sample
+    from zeno_session.capture.readers import write_skeleton_csv
+
+    once = preprocess(linear_skeleton(np.arange(71) / 30.0 + 0.0004), rate_hz=30.0)
+    p = tmp_path / "skel.csv"
+    write_skeleton_csv(once, p)
+    back = load_skeleton(p)
+    assert back.time_s[-1] < once.time_s[-1]            # rounded down by the CSV
+    twice = preprocess(back, rate_hz=30.0)
+    assert len(twice) == len(once) == 71
+    np.testing.assert_allclose(twice.positions, once.positions, atol=2e-6)
+    # a sample on a tracked frame next to a lost one stays tracked after the round trip
+    pos = once.positions.copy()
+    pos[40:50] = np.nan
+    lost = Skeleton(once.time_s, once.joints, pos, np.where(np.isnan(pos[..., 0]), 0.0, 1.0))
+    write_skeleton_csv(lost, p)
+    again = preprocess(load_skeleton(p), rate_hz=30.0)
+    np.testing.assert_array_equal(np.isnan(again.positions), np.isnan(pos))

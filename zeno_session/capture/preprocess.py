@@ -111,12 +111,17 @@ def resample(sk: Skeleton, rate_hz: float, max_gap_s: float = 0.3) -> Skeleton:
     t = sk.time_s
     if len(t) < 2:
         return sk
-    n = math.floor((t[-1] - t[0]) * rate_hz + 1e-9) + 1
+    # a last frame up to 1/1000 of a sample short of the grid still counts (times read back
+    # from a CSV are rounded to µs); it is then used as is, never extrapolated
+    n = math.floor((t[-1] - t[0]) * rate_hz + 1e-3) + 1
     t_new = t[0] + np.arange(n) / rate_hz
-    i = np.clip(np.searchsorted(t, t_new, side="right") - 1, 0, len(t) - 2)
-    w = (t_new - t[i]) / (t[i + 1] - t[i])
-    exact0 = np.isclose(w, 0.0, atol=1e-9)
-    exact1 = np.isclose(w, 1.0, atol=1e-9)
+    t_at = np.minimum(t_new, t[-1])
+    i = np.clip(np.searchsorted(t, t_at, side="right") - 1, 0, len(t) - 2)
+    w = (t_at - t[i]) / (t[i + 1] - t[i])
+    # within 1/1000 of a step of a frame = that frame (CSV times are rounded to µs), so a
+    # NaN neighbour on the other side cannot spoil a sample that sits on a tracked frame
+    exact0 = np.isclose(w, 0.0, rtol=0.0, atol=1e-3)
+    exact1 = np.isclose(w, 1.0, rtol=0.0, atol=1e-3)
     w = np.where(exact0, 0.0, np.where(exact1, 1.0, w))
     p0, p1 = sk.positions[i], sk.positions[i + 1]
     wb = w[:, None, None]
