@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -196,3 +197,27 @@ def test_recording_without_any_tracked_arm_is_input_error(tmp_path, shared_data,
     out = tmp_path / "o.csv"
     code, err = run([str(p), "-o", str(out)], capsys)
     assert code == 2 and err.startswith(f"error: {p}: no frame") and not out.exists()
+
+
+@pytest.mark.slow
+def test_video_from_the_shell_prints_only_the_summary_line(tmp_path, shared_data):
+    """`zeno-session angles clip` in a real process: MediaPipe's native log lines (XNNPACK,
+    absl W0000 …) go to the log file, the terminal sees exactly our one summary line."""
+    cv2 = pytest.importorskip("cv2")
+    cap = cv2.VideoCapture(str(shared_data / "kard-rgb-video" / "a02_s01_e02.mp4"))
+    clip = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), 25, (640, 480))
+    for _ in range(20):
+        ok, frame = cap.read()
+        assert ok
+        writer.write(frame)
+    writer.release()
+    out = tmp_path / "o.csv"
+    env = {**os.environ, "TMPDIR": str(tmp_path)}   # the default log goes here
+    proc = subprocess.run([sys.executable, "-m", "zeno_session", "angles", str(clip), "-o",
+                           str(out)], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == ""
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith(f"{out}: 23 samples")
+    log = next(tmp_path.glob("zeno_session-*/mediapipe.log")).read_text()
+    assert "XNNPACK" in log
