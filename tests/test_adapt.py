@@ -292,3 +292,19 @@ def test_unsafe_range_change_keeps_the_pace_change(model):
     assert p.params.tau == pytest.approx(min(1.5, sc.timing["duration_ratio"]), rel=1e-9)
     assert "Only the pace change is kept" in p.reason
     assert check_params(model, p.params, tight)[0] == []
+
+
+def test_clamping_cuts_the_range_change_and_keeps_the_whole_pace_change(model):
+    roomy = _config(right_alpha={"max_deg": 110.0})
+    ideal = rollout_params(model, RolloutParams())
+    big = _about_start(ideal, 1.4)
+    big_slow = AngleTrajectory(big.time_s * 1.4, big.columns, big.values)
+    sc = score_trial(ideal, big_slow, arm="right")
+    p = propose(sc, RolloutParams(), model, roomy, arm="right")
+    assert p.status == "clamped" and p.phase == "meet"
+    # the pace change (documented rule, capped x1.5) is kept whole: it moves no position
+    assert p.params.tau == pytest.approx(min(1.5, sc.timing["duration_ratio"]), rel=1e-9)
+    assert 1.0 < p.params.amplitude < 1.4  # only the range change is cut
+    assert "the pace change is kept" in p.reason
+    assert check_params(model, p.params, roomy)[0] == []
+    assert 105.0 < p.preview.column("right_alpha").max() <= 110.5

@@ -477,34 +477,34 @@ def _checked(model: Any, current: RolloutParams, candidate: RolloutParams, robot
                        f"{'; '.join(violations)}; tau {candidate.tau:.2f} → {stretched.tau:.2f}, "
                        "the fastest safe pace for this range and goal.")
         return "clamped", stretched, violations, prev2
-    cur_violations, _ = check_params(model, current, robot_config, arm=arm)
-    if not cur_violations:
+    # a pace change never moves a position: keep all of it (slowed further if the speed
+    # limits need it) and clamp only the range/goal part of the change
+    base = stretch_for_speed(model, replace(current, tau=candidate.tau), robot_config, arm=arm)
+    if base is not None and base.tau <= cfg.tau_max:
+        shaped = replace(candidate, tau=base.tau)
         lo, hi = 0.0, 1.0
         for _ in range(12):
             mid = 0.5 * (lo + hi)
-            v, _ = check_params(model, _blend(current, candidate, mid, model), robot_config,
-                                arm=arm)
+            v, _ = check_params(model, _blend(base, shaped, mid, model), robot_config, arm=arm)
             if v:
                 hi = mid
             else:
                 lo = mid
+        paced = abs(base.tau - current.tau) > cfg.snap_tau
+        pace = f"the pace change is kept (tau {base.tau:.2f}), " if paced else ""
         if lo >= cfg.min_clamp_fraction:
-            safe = _blend(current, candidate, lo, model)
+            safe = _blend(base, shaped, lo, model)
             _, prev2 = check_params(model, safe, robot_config, arm=arm)
-            reasons.append(f"Clamped to {lo:.0%} of the proposed change: the full change breaks "
-                           f"the robot limits ({'; '.join(violations)}).")
+            reasons.append(f"Clamped: {pace}the range/goal change is cut to {lo:.0%} of what was "
+                           f"proposed — in full it breaks the robot limits "
+                           f"({'; '.join(violations)}).")
             return "clamped", safe, violations, prev2
-    pace_only = replace(current, tau=candidate.tau)
-    if abs(candidate.tau - current.tau) > cfg.snap_tau and (
-            candidate.amplitude != current.amplitude or candidate.goal != current.goal):
-        # a pace change never moves a position: keep it when the range/goal change is unsafe
-        safe = stretch_for_speed(model, pace_only, robot_config, arm=arm)
-        if safe is not None and safe.tau <= cfg.tau_max:
-            _, prev2 = check_params(model, safe, robot_config, arm=arm)
-            reasons.append(f"Only the pace change is kept (tau {safe.tau:.2f}; amplitude and "
+        if paced:
+            _, prev2 = check_params(model, base, robot_config, arm=arm)
+            reasons.append(f"Only the pace change is kept (tau {base.tau:.2f}; amplitude and "
                            f"goal stay as they were): the range/goal change breaks the robot "
                            f"limits ({'; '.join(violations)}).")
-            return "clamped", safe, violations, prev2
+            return "clamped", base, violations, prev2
     reasons.append(f"Refused: the adapted trajectory breaks the robot limits "
                    f"({'; '.join(violations)}) and no safe part of the change was found.")
     return "refused", candidate, violations, preview
