@@ -74,7 +74,7 @@ regular = st.tuples(
     st.floats(-175, 175),                                      # alpha
     st.floats(-(90 - SINGULAR_DEG - 1), 90 - SINGULAR_DEG - 1),  # beta
     st.floats(-175, 175),                                      # gamma
-    st.floats(SINGULAR_DEG + 1, 179),                          # theta
+    st.floats(SINGULAR_DEG + 1, 180 - SINGULAR_DEG - 1),       # theta
 )
 
 
@@ -215,6 +215,18 @@ def test_gamma_held_while_elbow_straight_and_nan_is_not_held():
     assert np.isnan(gamma[5]) and np.isnan(tr.column("right_theta")[5])
     assert tr.meta["untracked"]["right"] == 1
     assert not np.isnan(tr.column("left_gamma")).any()
+
+
+def test_gamma_held_when_the_forearm_folds_back_onto_the_upper_arm():
+    # theta -> 180 is the same singularity as theta -> 0 (|p| = sin theta): held and flagged
+    thetas = [150, 170, 178, 179.5, 160]
+    frames = [pose_skeleton((30, 10, 25, th), (0, 10, 0, 20)) for th in thetas]
+    sk = Skeleton(np.arange(5) / 30.0, JOINTS, np.concatenate([f.positions for f in frames]),
+                  np.ones((5, len(JOINTS))))
+    tr = arm_angles(sk)
+    assert tr.meta["singular"]["right_gamma"] == [2, 3]
+    np.testing.assert_allclose(tr.column("right_gamma"), 25.0, atol=1e-6)
+    np.testing.assert_allclose(tr.column("right_theta"), thetas, atol=1e-6)
 
 
 def test_one_side_only():

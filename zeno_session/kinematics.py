@@ -6,7 +6,8 @@ frame (out, up, fwd) = (±X, Y, Z), so the same formulas serve both arms and a m
 gives identical angles. All functions are vectorised over frames (numpy, no Python loop).
 
 Singular cases: alpha is undefined when the upper arm points straight out (|beta| → 90°),
-gamma when the elbow is straight (theta → 0). Samples within `SINGULAR_DEG` of those cases
+gamma when the elbow is straight (theta → 0) or, the same singularity (the forearm along
+the upper arm), folded flat (theta → 180°). Samples within `SINGULAR_DEG` of those cases
 hold the last valid value and are listed in the trajectory's meta.
 """
 
@@ -136,7 +137,8 @@ def arm_angles(sk: Skeleton, side: str = "both", *, singular_deg: float = SINGUL
         alpha, beta, _, theta = inverse_kinematics(u, f)
         # |beta| > 90 - lim  <=>  the upper arm's (up, fwd) projection is shorter than sin(lim)
         sing_a = finite & (np.hypot(u[:, 1], u[:, 2]) < sin_lim)
-        sing_g = finite & (theta < singular_deg)
+        # |p| = sin(theta): the forearm's rotation is unobservable at theta = 0 and 180
+        sing_g = finite & ((theta < singular_deg) | (theta > 180.0 - singular_deg))
         alpha = _hold(alpha, sing_a)
         _, _, gamma, _ = inverse_kinematics(u, f, alpha_override=alpha)
         gamma = _hold(gamma, sing_g)
