@@ -198,3 +198,31 @@ def test_a_stop_at_a_spread_of_moments_of_a_realtime_serial_replay(serial_robot)
         assert _switched_on_after_first_stop(emu) == [], delay
         assert robot.estopped
     assert outcomes.count("stopped") >= 5, outcomes
+
+
+def test_a_stop_does_not_wait_on_a_stuck_bus(serial_robot):
+    robot, emu = serial_robot
+    robot.torque(True)
+    holding, release = threading.Event(), threading.Event()
+
+    def stuck() -> None:  # another thread holds the bus (a transaction that never ends)
+        with robot.bus.lock:
+            holding.set()
+            release.wait(5.0)
+
+    t = threading.Thread(target=stuck)
+    t.start()
+    holding.wait(2.0)
+    t0 = time.monotonic()
+    robot.emergency_stop()  # waits 0.25 s per torque-off for the lock, then writes anyway
+    took = time.monotonic() - t0
+    try:
+        assert 0.4 <= took < 1.5, took
+        deadline = time.monotonic() + 2.0
+        while any(s.torque_on for s in emu.servos.values()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not any(s.torque_on for s in emu.servos.values())
+        assert robot.estopped and robot.stop_error is None
+    finally:
+        release.set()
+        t.join()
