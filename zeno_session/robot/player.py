@@ -591,7 +591,8 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
             if progress is not None:
                 progress(k, n, goals, present)
         _period_stats(sent, plan.times, targets, stats)
-        msg = (f"played {stats.frames_sent} frames at {plan.rate_hz:.1f} Hz"
+        msg = (f"played {stats.frames_sent} frame{'' if stats.frames_sent == 1 else 's'} at "
+               f"{plan.rate_hz:.1f} Hz"
                + (f" ({stats.frames_skipped} late frames dropped)" if stats.frames_skipped else ""))
         return result("completed", msg, n, cmd, fb)
     except _Stop as stop:
