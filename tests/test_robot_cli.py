@@ -124,7 +124,7 @@ def test_replay_on_the_serial_robot_through_the_emulator(tmp_path, capsys):
     servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
     with ServoEmulator(servos) as emu:
         code = main(["replay", str(traj), "--robot", "serial", "--port", emu.port,
-                     "--baud", "1000000", "-o", str(tmp_path / "o")])
+                     "--baud", "1000000", "--start-speed", "150", "-o", str(tmp_path / "o")])
         out = capsys.readouterr().out
         assert code == 0, out
         assert "completed: played 16 frames at 50.0 Hz" in out
@@ -159,8 +159,8 @@ def test_ctrl_c_is_an_emergency_stop_that_keeps_the_logs(tmp_path, sig):
     servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
     with ServoEmulator(servos) as emu:
         proc = subprocess.Popen([sys.executable, "-m", "zeno_session", "replay", str(traj),
-                                 "--robot", "serial", "--port", emu.port, "-o",
-                                 str(tmp_path / "o")],
+                                 "--robot", "serial", "--port", emu.port, "--start-speed",
+                                 "150", "-o", str(tmp_path / "o")],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 30.0
         while len(emu.frames) < 10 and time.monotonic() < deadline and proc.poll() is None:
