@@ -308,3 +308,22 @@ def test_clamping_cuts_the_range_change_and_keeps_the_whole_pace_change(model):
     assert "the pace change is kept" in p.reason
     assert check_params(model, p.params, roomy)[0] == []
     assert 105.0 < p.preview.column("right_alpha").max() <= 110.5
+
+
+def test_a_faster_subject_never_makes_the_robot_slower(model):
+    # faster and larger than the robot, on a robot whose alpha limit forbids the larger range
+    # and whose alpha speed allows tau 1.9 at the current range (tau 2.66 at the larger
+    # one): the range change goes, the pace goes as fast as allowed — never slower
+    ideal = rollout_params(model, RolloutParams())
+    peak = float(np.max(np.abs(np.diff(ideal.column("right_alpha"))) / np.diff(ideal.time_s)))
+    tight = _config(right_alpha={"max_deg": 90.5, "max_speed_dps": peak * 1.01 / 1.9})
+    robot = rollout_params(model, RolloutParams(tau=2.0))
+    assert check_params(model, RolloutParams(tau=2.0), tight)[0] == []
+    big = _about_start(robot, 1.4)
+    big_fast = AngleTrajectory(big.time_s * 0.7, big.columns, big.values)
+    sc = score_trial(robot, big_fast, arm="right")
+    p = propose(sc, RolloutParams(tau=2.0), model, tight, arm="right")
+    assert p.status == "clamped" and p.params.amplitude == 1.0 and p.params.goal == {}
+    assert p.params.tau == pytest.approx(1.9, rel=1e-3)  # the fastest safe pace, < 2
+    assert "the fastest the robot's speed limits allow" in p.reason
+    assert check_params(model, p.params, tight)[0] == []

@@ -376,15 +376,18 @@ def propose(score: Any, current: RolloutParams, model: Any, robot_config: Any, *
         pace = "slower" if dr > 1 else "faster"
         said = (f"The subject moved {pace} than the robot (duration ratio {dr:.2f}, "
                 f"tolerance ±{cfg.timing_tol:.2f})")
-        floor = fastest_tau(model, RolloutParams(1.0, amp, goal), robot_config)
+        # the fastest safe pace: for the proposed range and goal when they need less speed
+        # than the current ones, else for the current ones (a larger range that needs a
+        # slower pace is dealt with, and said, by the limit check below)
+        floor = min(fastest_tau(model, RolloutParams(1.0, amp, goal), robot_config),
+                    fastest_tau(model, replace(current, tau=1.0), robot_config))
         if dr < 1 and tau < floor:
             if floor >= current.tau - cfg.snap_tau:
                 pace_pinned = True
                 tau = max(current.tau, floor)
                 pace_reasons.append(
                     f"{said}, but the robot already runs this gesture as fast as its speed "
-                    f"limits allow (tau {floor:.2f} at amplitude {amp:.2f}): pace kept at tau "
-                    f"{tau:.2f}.")
+                    f"limits allow (tau {floor:.2f}): pace kept at tau {tau:.2f}.")
             else:
                 tau = floor
                 pace_reasons.append(
