@@ -102,7 +102,7 @@ class ZenoApp(App[int]):
         self.pending_edit: Any = None  # a proposal being edited on the DMP screen
         self.robot: Any = None
         self.robot_moving = False
-        self._jobs: dict[str, tuple[Worker[Any], threading.Event, Screen[Any]]] = {}
+        self._jobs: dict[str, tuple[Worker[Any], threading.Event, Any]] = {}
         self._replay_stop = threading.Event()
         self.errors_shown: list[str] = []  # every error message shown (tests read it)
 
@@ -137,17 +137,11 @@ class ZenoApp(App[int]):
             self.show_error(*describe_error(exc))
             return
         self._adopt(session)
-        robot_error = None
-        try:
-            self.ensure_robot()
-        except Exception as exc:
-            robot_error = exc
         self.trainer_source = (choice.source_kind, choice.source)
         self.subject_source = ("file", self.driver.default_subject(choice.gesture,
                                                                    choice.source))
         self.new_trial(choice.gesture, choice.hand, choice.weight_lb)
-        if robot_error is not None:  # over the trainer screen, so switching does not hide it
-            self.show_error(*describe_error(robot_error))
+        self.connect_robot()
 
     def reopen_session(self, folder: Path) -> None:
         """Reopen an earlier session and go to where its last trial stopped."""
@@ -161,6 +155,7 @@ class ZenoApp(App[int]):
             trials = session.trials
             if not trials:
                 self.new_trial("wave", "right", 0.0)
+                self.connect_robot()
                 return
             self.trial = trials[-1]
             self.trainer_source = self.driver.default_trainer(self.trial.gesture)
@@ -170,6 +165,7 @@ class ZenoApp(App[int]):
             self.show_error(*describe_error(exc))
             return
         self.goto(step)
+        self.connect_robot()
 
     def _adopt(self, session: Any) -> None:
         if self.robot is not None and not self.robot_moving:
@@ -180,11 +176,24 @@ class ZenoApp(App[int]):
         self.rollout_params = None
         self.pending_edit = None
 
-    def ensure_robot(self) -> Any:
-        """The connected robot of this session (made on first use)."""
-        if self.robot is None:
-            self.robot = self.driver.make_robot(self.session)
-        return self.robot
+    def connect_robot(self) -> None:
+        """Connect the session's robot in a worker (a serial bus pings every servo, with
+        timeouts); a robot that does not answer is reported, the session goes on."""
+        if self.robot is not None or self.job_running("connect") or self.session is None:
+            return
+        session = self.session
+        self.run_job("connect", lambda progress, cancel: (session,
+                                                          self.driver.make_robot(session)),
+                     owner=self)
+
+    def on_job_finished(self, event: JobFinished) -> None:
+        if event.job == "connect":
+            session, robot = event.result
+            if session is self.session:
+                self.robot = robot
+            else:  # the operator opened another session meanwhile
+                with contextlib.suppress(Exception):
+                    robot.close()
 
     def new_trial(self, gesture: str, hand: str, weight_lb: float, *,
                   reuse_trainer: bool = False, pending_edit: Any = None) -> None:
@@ -218,9 +227,10 @@ class ZenoApp(App[int]):
         self.switch_screen(screens[step]())
 
     # -- jobs --------------------------------------------------------------------
-    def run_job(self, job: str, fn: Job, owner: Screen[Any] | None = None,
+    def run_job(self, job: str, fn: Job, owner: Any = None,
                 cancel: threading.Event | None = None) -> threading.Event:
-        """Run `fn` in a thread worker named `job`; its messages go to `owner` (the screen).
+        """Run `fn` in a thread worker named `job`; its messages go to `owner` (the screen
+        that started it, or the app).
 
         Returns the cancel event (`cancel`, or a new one; also set by `cancel_job(job)`).
         """

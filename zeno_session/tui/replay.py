@@ -116,12 +116,10 @@ class ReplayScreen(StepScreen):
         if app.job_running(self.JOB):
             self.status("the robot is already playing (s stops, x/F9 e-stops)")
             return
-        try:
-            robot = app.ensure_robot()
-        except Exception as exc:
-            from zeno_session.tui.app import describe_error
-
-            app.show_error(*describe_error(exc))
+        robot = app.robot
+        if robot is None:
+            app.connect_robot()
+            self.status("connecting to the robot … press [b]p[/] again when it answers")
             return
         if getattr(robot, "estopped", False):
             if not self._confirm_rearm:
