@@ -81,10 +81,11 @@ class DemoScreen(StepScreen):
         if event.job != self.JOB:
             return
         bar = self.query_one(ProgressBar)
-        bar.update(total=100, progress=100)
-        if event.cancelled:
-            self.status("capture cancelled; the previous take (if any) is still in use")
+        bar.update(total=100, progress=0 if event.cancelled else 100)
         self.show_take()
+        if event.cancelled:
+            self.status("capture cancelled, nothing saved; the previous take (if any) is "
+                        "still in use — [b]r[/] captures again")
 
     @guarded
     def show_take(self) -> None:
