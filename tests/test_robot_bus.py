@@ -239,9 +239,13 @@ def test_serial_robot_connect_write_read(zeno_emu):
         state = robot.status(["torso"])["torso"]
         assert state.voltage_v == pytest.approx(14.8) and state.temperature_c == 35
         assert state.torque_on is True
+        emu.servo(1).table[32:34] = bytes(2)  # Moving Speed 0 (= full speed), as at power-on
         robot.write_goals({"right_alpha": 500.0})  # clamped to the joint limit (180°)
         robot.ping()
         assert emu.servo(1).goal == round(240.0 * 1023 / 300)
+        # no speed given: the joint's max speed (180 °/s = 270 units of 0.666 °/s), never 0
+        assert emu.servo(1).speed == round(180.0 / 0.666) == 270
+        assert len(emu.frames[-1].data[1]) == 4
     finally:
         robot.close()
 

@@ -45,6 +45,13 @@ def test_time_scale_speeds_the_model_up():
     assert robot.true_position("torso") == pytest.approx(2 * 6.66)
 
 
+def test_a_goal_without_a_speed_moves_at_the_joints_max_speed(sim):
+    robot, clock = sim
+    robot.write_goals({"torso": 50.0})  # torso max_speed_dps = 90 in assets/zeno.toml
+    clock.advance(0.25)
+    assert robot.true_position("torso") == pytest.approx(round(90 / 0.666) * 0.666 * 0.25)
+
+
 def test_goals_are_clamped_and_torque_off_holds_still(sim):
     robot, clock = sim
     robot.write_goals({"right_theta": 500.0}, {"right_theta": 180.0})

@@ -120,7 +120,11 @@ class Robot(ABC):
     @abstractmethod
     def write_goals(self, goals_deg: Mapping[str, float],
                     speeds_dps: Mapping[str, float] | None = None) -> None:
-        """Send goal angles (clamped to the joint limits) and moving speeds in one frame."""
+        """Send goal angles (clamped to the joint limits) and moving speeds in one frame.
+
+        A joint without a speed in `speeds_dps` moves at its `max_speed_dps` (never at the
+        servo's uncontrolled full speed); speeds are capped to it too.
+        """
 
     @abstractmethod
     def read_present(self, joints: Iterable[str] | None = None, *,

@@ -159,22 +159,21 @@ class SerialRobot(Robot):
     def write_goals(self, goals_deg: Mapping[str, float],
                     speeds_dps: Mapping[str, float] | None = None) -> None:
         names = self._joints(goals_deg)
-        with_speed = speeds_dps is not None and all(n in speeds_dps for n in names)
         data: dict[int, bytes] = {}
         for n in names:
             j = self.config.joints[n]
             ticks = deg_to_ticks(j.to_servo_deg(j.clamp(float(goals_deg[n]))))
-            chunk = ticks.to_bytes(2, "little")
-            if with_speed:
-                assert speeds_dps is not None
-                units = dps_to_speed_units(min(j.max_speed_dps, float(speeds_dps[n])))
-                chunk += units.to_bytes(2, "little")
-            data[j.id] = chunk
+            # always goal + speed: a goal alone would move at whatever Moving Speed holds (0 =
+            # full speed after power-on), so a joint without a speed gets its max_speed_dps
+            dps = j.max_speed_dps if speeds_dps is None or n not in speeds_dps else min(
+                j.max_speed_dps, float(speeds_dps[n]))
+            data[j.id] = ticks.to_bytes(2, "little") + dps_to_speed_units(dps).to_bytes(
+                2, "little")
         # check the stop flag under the bus lock: a goal write switches RX torque back on, so
         # no frame may follow an emergency stop's torque-off (which sets the flag first)
         with self.bus.lock:
             self._check_armed()
-            self.bus.sync_write(REG["goal_position"].address, 4 if with_speed else 2, data)
+            self.bus.sync_write(REG["goal_position"].address, 4, data)
 
     def _read_positions_ticks(self, names: list[str], *, strict: bool,
                               deadline: float | None = None) -> dict[str, int]:

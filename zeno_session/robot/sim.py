@@ -150,9 +150,11 @@ class SimulatedRobot(Robot):
                 j = self.config.joints[n]
                 s = self._servos[n]
                 s.goal = j.clamp(float(goals_deg[n]))
-                if speeds_dps is not None and n in speeds_dps:
-                    units = dps_to_speed_units(min(j.max_speed_dps, float(speeds_dps[n])))
-                    s.speed_dps = speed_units_to_dps(units)
+                # as on the serial robot: no speed given means the joint's max speed, never
+                # the servo's uncontrolled full speed
+                dps = j.max_speed_dps if speeds_dps is None or n not in speeds_dps else min(
+                    j.max_speed_dps, float(speeds_dps[n]))
+                s.speed_dps = speed_units_to_dps(dps_to_speed_units(dps))
             self.writes += 1
 
     def read_present(self, joints: Iterable[str] | None = None, *,
