@@ -320,3 +320,24 @@ def test_real_recording_against_itself_and_its_slowed_copy(shared_data):
     sc_other = score_trial(robot, other_subject)
     assert sc.weighted < sc_other.weighted
     json.dumps(sc_other.to_dict(), allow_nan=False)
+
+
+def test_overhead_wrap_of_alpha_is_not_scored_as_a_full_turn():
+    """alpha wraps at ±180° with the arm overhead (SPEC §3); the score must see the same pose."""
+    from zeno_session.trajectory import AngleTrajectory, arm_columns
+
+    t = np.linspace(0.0, 3.0, 91)
+    true_alpha = 170.0 + 20.0 * np.sin(2 * np.pi * t)          # crosses 180° back and forth
+    wrapped = (true_alpha + 180.0) % 360.0 - 180.0               # what atan2 reports
+    other = np.stack([30 * np.sin(t), 10 + 0 * t, 40 * np.cos(t)], axis=1)
+    cols = arm_columns("right")
+    robot = AngleTrajectory(t, cols, np.column_stack([true_alpha, other]))
+    subject = AngleTrajectory(t, cols, np.column_stack([wrapped, other]))
+    s = score_trial(robot, subject)
+    assert s.joints["right_alpha"].dtw == pytest.approx(0.0, abs=1e-6)
+    assert s.joints["right_alpha"].amplitude_ratio == pytest.approx(1.0, abs=1e-6)
+    assert s.weighted == pytest.approx(0.0, abs=1e-6)
+    assert s.params["unwrapped_jumps"]["subject"] > 0
+    # a subject recorded one whole turn away is the same pose
+    shifted = AngleTrajectory(t, cols, np.column_stack([true_alpha - 360.0, other]))
+    assert score_trial(robot, shifted).joints["right_alpha"].dtw == pytest.approx(0.0, abs=1e-6)

@@ -266,6 +266,44 @@ def duration_ratio(path: np.ndarray, t_robot: np.ndarray, t_subject: np.ndarray,
 
 
 # -- the trial scorer ---------------------------------------------------------------------
+def unwrap_degrees(x: np.ndarray) -> tuple[np.ndarray, int]:
+    """Remove ±360° jumps between consecutive tracked samples; returns (copy, jumps removed).
+
+    alpha and gamma are atan2 angles (SPEC §3) and wrap at ±180° when the arm is overhead;
+    a wave that crosses the wrap would otherwise look like a 360° swing to DTW.
+    """
+    y = np.array(x, dtype=float)
+    ok = np.isfinite(y)
+    if ok.sum() < 2:
+        return y, 0
+    v = y[ok]
+    u = np.unwrap(v, period=360.0)
+    jumps = int(np.count_nonzero(np.abs(np.diff(u - v)) > 1e-9))
+    y[ok] = u
+    return y, jumps
+
+
+def _unwrapped(traj: AngleTrajectory, cols: tuple[str, ...], name: str,
+               reference: AngleTrajectory | None = None) -> tuple[AngleTrajectory, int]:
+    """The arm's columns unwrapped; with `reference`, each column shifted by whole turns so
+    its median lies within 180° of the reference's (the same pose, not one turn away)."""
+    missing = [c for c in cols if c not in traj.columns]
+    if missing:
+        raise InputError(name, f"has no {cols[0].split('_')[0]} arm columns "
+                               f"(missing {', '.join(missing)})")
+    out = traj.select(cols)
+    total = 0
+    for j, c in enumerate(cols):
+        col, jumps = unwrap_degrees(out.values[:, j])
+        total += jumps
+        if reference is not None and np.isfinite(col).any():
+            ref = reference.column(c)
+            if np.isfinite(ref).any():
+                col -= 360.0 * round((np.nanmedian(col) - np.nanmedian(ref)) / 360.0)
+        out.values[:, j] = col
+    return out, total
+
+
 def _prepared(traj: AngleTrajectory, cols: tuple[str, ...], name: str,
               rate: float) -> AngleTrajectory:
     missing = [c for c in cols if c not in traj.columns]
@@ -304,6 +342,8 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
         raise ValueError(f"window must be None or an int >= 0, not {window!r}")
     rate = opt["rate_hz"]
     cols = arm_columns(arm)
+    robot, robot_jumps = _unwrapped(robot, cols, robot_name)
+    subject, subject_jumps = _unwrapped(subject, cols, subject_name, reference=robot)
     rob = _prepared(robot, cols, robot_name, rate)
     sub = _prepared(subject, cols, subject_name, rate)
     max_gap = math.floor(opt["max_gap_s"] * rate + 1e-9)
@@ -368,6 +408,9 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
     params = {"arm": arm, "joints": joints if isinstance(joints, str) else list(joints),
               "normalize": normalize, "window": window, **opt, "dtw": DTW_DEFINITION,
               "weights": "W_j = max - min of the robot trajectory (thesis eq. 9-10)",
+              "unwrap": "±360° jumps removed per joint; subject shifted by whole turns to the "
+                        "robot's median",
+              "unwrapped_jumps": {"robot": robot_jumps, "subject": subject_jumps},
               "version": __version__}
     return Score(joints=results, weighted=weighted, selected_joints=selected, timing=timing,
                  params=params)
