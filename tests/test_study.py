@@ -597,3 +597,49 @@ def test_semicolon_table_and_bad_used_flags(tmp_path):
         f"{folder / 'scores.csv'}: row 3, column used: used must be 1 or 0; row skipped"]
     assert [(o.subject, o.joint, o.dtw, o.row) for o in inputs.observations] == [
         ("U1", "theta", 1.0, 4)]
+
+
+# Thesis Table 5.1: subject 1, no weight (Type of Motion, Human Weight, Weight Lifted, Speed,
+# Theta, Gamma, Beta, Alpha), as saved from the experiment.
+TABLE_5_1 = [("R Hand Wave", 110, 0, 30, 64.89976, 113.8699, 99.75154, 208.1274),
+             ("R Tummy Rub", 110, 0, 30, 37.66691, 183.8677, 105.4256, 163.5452),
+             ("R Fist Bump", 110, 0, 30, 49.67777, 46.88298, 13.43332, 109.9783),
+             ("L Hand Wave", 110, 0, 30, 46.98202, 280.3508, 64.36042, 227.2815),
+             ("L Tummy Rub", 110, 0, 30, 31.44966, 131.9934, 137.7247, 95.98658),
+             ("L Fist Bump", 110, 0, 30, 52.09961, 111.806, 69.97854, 106.4875)]
+
+
+def test_the_thesis_own_table_5_1_sheets_are_read(tmp_path):
+    """One sheet per subject in the thesis' layout: hand and gesture come from "Type of
+    Motion", the subject from the file name; the 0 lb values are Table 5.1's, the 5 lb ones
+    those plus a known shift per subject, so every 5 lb test has mean_diff = the mean shift."""
+    header = ["Type of Motion", "Human Weight", "Weight Lifted", "Speed", "Theta", "Gamma",
+              "Beta", "Alpha"]
+    paths = []
+    for k in range(1, 6):
+        path = tmp_path / f"Subject {k}.csv"
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            for load, shift in ((0, 0.0), (5, 10.0 * k)):
+                for motion, hw, _, speed, *vals in TABLE_5_1:
+                    w.writerow([motion, hw, load, speed, *(v * (1 + 0.01 * k) + shift
+                                                           for v in vals)])
+            if k == 1:
+                w.writerow(["Hand Wave", 110, 0, 30, 1, 2, 3, 4])  # no hand: named, skipped
+        paths.append(path)
+    result = run_study(paths)
+    groups = {(t.gesture, t.hand) for t in result.tables}
+    assert groups == {(g, h) for g in ("Hand Wave", "Tummy Rub", "Fist Bump")
+                      for h in ("right", "left")}
+    theta = next(t for t in result.tables if (t.gesture, t.hand, t.joint)
+                 == ("Hand Wave", "right", "theta"))
+    assert theta.subjects == [f"Subject {k}" for k in range(1, 6)]
+    assert theta.values[0.0]["Subject 1"] == pytest.approx(64.89976 * 1.01)
+    assert theta.values[5.0]["Subject 3"] == pytest.approx(64.89976 * 1.03 + 30.0)
+    assert len(result.tests) == 6 * 4  # 6 gesture x hand, 4 joints, one load vs 0 lb
+    for t in result.tests:
+        assert (t.n, t.n_0) == (5, 5) and t.mean_diff == pytest.approx(30.0)
+    [p] = result.problems
+    assert p.text() == (f"{paths[0]}: row 14, column Type of Motion: 'Hand Wave' does not "
+                        "start with the hand (R or L, as in 'R Hand Wave'); row skipped")

@@ -16,6 +16,7 @@ import csv
 import json
 import math
 import os
+import re
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -161,7 +162,9 @@ def _read_table_file(path: Path, out: Inputs, known: set[float] | None,
     names = [_cell_text(h).lower() for h in header]
     out.files.append(source)
     try:
-        if "weight lifted" in names or "used" in names:
+        if "type of motion" in names and "gesture" not in names and "used" not in names:
+            _thesis_rows(source, names, rows, out, known, session_code)
+        elif "weight lifted" in names or "used" in names:
             _session_rows(source, names, rows, out, known, session_code)
         else:
             _long_rows(source, names, rows, out, known)
@@ -275,6 +278,40 @@ def _missing_columns(source: str, names: list[str], required: Sequence[str],
         out.problems.append(Problem(source, f"missing column{'s' if len(missing) > 1 else ''} "
                                             f"{', '.join(missing)}; file skipped"))
     return bool(missing)
+
+
+_MOTION = re.compile(r"([RL])\s+(\S.*)", re.IGNORECASE)  # "R Hand Wave": hand, gesture
+
+
+def _thesis_rows(source: str, names: list[str], rows: Iterator[Sequence[object]], out: Inputs,
+                 known: set[float] | None, session_code: str | None) -> None:
+    """The thesis' own sheets (Table 5.1: Type of Motion, Human Weight, Weight Lifted, Speed,
+    Theta, Gamma, Beta, Alpha; one workbook per subject). "Type of Motion" holds the hand
+    and the gesture ("R Hand Wave"); every row counts; the subject is the `subject` column,
+    else the session code, else the file's name without its suffix."""
+    motion = names.index("type of motion")
+    add_subject = "subject" not in names
+    subject = session_code or Path(source).stem
+    bad = _Collector(source, out)
+
+    def mapped() -> Iterator[Sequence[object]]:
+        for rowno, row in enumerate(rows, start=2):
+            row = [*row, *([None] * (len(names) - len(row)))]
+            if not any(c is not None and c != "" for c in row):
+                yield row
+                continue
+            text = _cell_text(row[motion])
+            m = _MOTION.fullmatch(text)
+            if m is None:
+                bad.add(rowno, "Type of Motion", f"{text!r} does not start with the hand (R or "
+                                                 "L, as in 'R Hand Wave'); row skipped")
+                yield []
+                continue
+            yield [*row, 1, m.group(2).strip(), m.group(1)] + ([subject] if add_subject else [])
+        bad.flush()
+
+    extra = ["used", "gesture", "hand"] + (["subject"] if add_subject else [])
+    _session_rows(source, [*names, *extra], mapped(), out, known, session_code)
 
 
 def _session_rows(source: str, names: list[str], rows: Iterator[Sequence[object]], out: Inputs,
