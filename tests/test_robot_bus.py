@@ -267,6 +267,36 @@ def test_serial_robot_reports_missing_servos_and_eeprom_mismatches(zeno_emu):
         robot.close()
 
 
+@pytest.mark.parametrize("override", [None, FAST])
+def test_slow_replies_at_connect_warn_about_the_latency_timer(zeno_emu, override):
+    cfg, emu = zeno_emu
+    robot = SerialRobot(cfg, emu.port, 1_000_000, timeout_s=override)
+    real_ping = robot.bus.ping
+
+    def slow_ping(servo_id):  # what a 16 ms USB latency timer does to every round trip
+        reply = real_ping(servo_id)
+        time.sleep(0.016)
+        return reply
+
+    robot.bus.ping = slow_ping
+    robot.connect()
+    try:
+        slow = [w for w in robot.warnings if "latency timer" in w]
+        assert len(slow) == 1 and "Set it to 1 ms" in slow[0], robot.warnings
+        if override is None:  # the model now allows for it: timeouts longer than 16 ms
+            assert "now allow for it" in slow[0]
+            assert robot.bus.latency_ms >= 15.0 and robot.bus.reply_timeout_s(2) > 0.016
+            assert robot.read_time_s() > 0.016  # the player budgets fewer reads per frame
+        else:  # a timeout fixed by the config is left alone, only the warning
+            assert "now allow" not in slow[0] and robot.bus.reply_timeout_s(2) == FAST
+        robot.bus.ping = real_ping
+        robot.connect()  # a healthy adapter: no warning, the configured latency again
+        assert not any("latency timer" in w for w in robot.warnings)
+        assert robot.bus.latency_ms == cfg.bus.latency_ms
+    finally:
+        robot.close()
+
+
 def test_serial_robot_alarm_bits_raise_servo_alarm(zeno_emu):
     cfg, emu = zeno_emu
     with SerialRobot(cfg, emu.port, 1_000_000, timeout_s=0.2) as robot:

@@ -129,6 +129,11 @@ class DynamixelBus:
                 + self.return_delay_us * 1e-6 + self.latency_ms * 1e-3 + 0.004)
 
     @property
+    def timeout_override_s(self) -> float | None:
+        """The fixed reply timeout given at construction (None: computed from the model)."""
+        return self._timeout_override
+
+    @property
     def lock(self) -> threading.RLock:
         """The bus lock (re-entrant): hold it to make a check and a write one step."""
         return self._lock

@@ -8,6 +8,7 @@ error bits are checked on every reply: an alarm (overload, overheating, voltage)
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable, Mapping
 
 from zeno_session.errors import RobotError
@@ -23,6 +24,8 @@ from zeno_session.robot.control_table import (
     ticks_to_deg,
 )
 
+#: a ping answered this much later than the bus model says means a slow USB adapter
+LATE_REPLY_S = 0.005
 _EEPROM_BLOCK = 19  # addresses 0..18: model .. alarm shutdown
 _RAM_START = REG["torque_enable"].address
 _RAM_SIZE = REG["moving"].address + 1 - _RAM_START  # 24..46
@@ -41,6 +44,7 @@ class SerialRobot(Robot):
                                        retries=b.retries, return_delay_us=b.return_delay_us,
                                        latency_ms=b.latency_ms,
                                        status_return_level=b.status_return_level)
+        self._latency_ms = self.bus.latency_ms
         self._srl: dict[int, int] = {}
         self._max_torque: dict[int, int] = {}
         self.warnings: list[str] = []
@@ -61,15 +65,19 @@ class SerialRobot(Robot):
     def connect(self) -> None:
         """Open the port, ping every servo, read its EEPROM settings, warn on mismatches."""
         self.bus.open()
+        self.bus.latency_ms = self._latency_ms  # as configured; re-measured below
         missing: list[str] = []
         self.warnings.clear()
         delays: list[float] = []
+        rtts: list[float] = []
         for name, j in self.config.joints.items():
+            t = time.monotonic()
             try:
                 reply = self.bus.ping(j.id)
             except (p.BusTimeout, p.CorruptPacket):
                 missing.append(f"{j.id} ({name})")
                 continue
+            rtts.append(time.monotonic() - t)
             if reply.errors:
                 self.warnings.append(f"{name}: servo id {j.id} reports {', '.join(reply.errors)}")
             try:
@@ -86,6 +94,24 @@ class SerialRobot(Robot):
                              "or id?)")
         if delays:
             self.bus.return_delay_us = max(delays)
+        if rtts:
+            self._check_round_trip(min(rtts))
+
+    def _check_round_trip(self, rtt: float) -> None:
+        """Warn (and widen the read budget and timeouts) when replies come much later than
+        the bus model expects: typically the FTDI latency timer left at its 16 ms default."""
+        expected = self.bus.read_time_s(0)
+        if rtt <= expected + LATE_REPLY_S:
+            return
+        measured_ms = self.bus.latency_ms + (rtt - expected) * 1e3
+        note = ""
+        if self.bus.timeout_override_s is None:
+            self.bus.latency_ms = measured_ms
+            note = "; reply timeouts and the read budget now allow for it"
+        self.warnings.append(
+            f"servo replies take {rtt * 1e3:.1f} ms, {expected * 1e3:.1f} ms expected at "
+            f"{self.bus.baud} bps: is the USB adapter's latency timer at its 16 ms default? "
+            f"Set it to 1 ms (docs/robot.md, calibration step 1){note}")
 
     def _inspect(self, name: str, eeprom: bytes) -> None:
         j = self.config.joints[name]
