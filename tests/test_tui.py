@@ -247,6 +247,21 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
             await pilot.press("p")
             await pilot.pause(0.4)
             assert app.robot_moving and not app.robot.estopped
+            # x in a text field (the command palette's search) still stops a moving robot,
+            # and the palette closes so the next keys reach the replay screen
+            await pilot.press("ctrl+p")
+            await pilot.pause()
+            from textual.command import CommandPalette
+
+            assert isinstance(app.screen, CommandPalette)
+            await pilot.press("x")
+            await settle(pilot, app)
+            assert app.robot.estopped and not app.robot_moving
+            assert isinstance(app.screen, ReplayScreen)
+            await press(pilot, app, "p")  # re-arm: twice
+            await pilot.press("p")
+            await pilot.pause(0.4)
+            assert app.robot_moving and not app.robot.estopped
             await pilot.press("s")  # the soft stop: torque stays on
             await settle(pilot, app)
             assert not app.robot_moving and not app.robot.estopped
@@ -258,10 +273,51 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
     take = json.loads((folder / "trial_001/robot/take_01/take.json").read_text())
     assert take["status"] == "stopped"
     assert "emergency stop" in take["playback_message"]
-    again = json.loads((folder / "trial_001/robot/take_02/take.json").read_text())
+    take = json.loads((folder / "trial_001/robot/take_02/take.json").read_text())
+    assert take["status"] == "stopped" and "emergency stop" in take["playback_message"]
+    screens = [json.loads(line).get("screen") for line in (folder / "events.jsonl").open()
+               if json.loads(line)["action"] == "emergency_stop"]
+    assert screens == ["HistoryScreen", "CommandPalette"]
+    again = json.loads((folder / "trial_001/robot/take_03/take.json").read_text())
     assert again["status"] == "stopped" and "on request" in again["playback_message"]
-    actions = [json.loads(line)["action"] for line in (folder / "events.jsonl").open()]
-    assert "emergency_stop" in actions
+
+
+def test_the_robot_outcome_does_not_repeat_the_status_word() -> None:
+    from zeno_session.tui.replay import outcome
+
+    assert outcome({"status": "played", "playback_message": "played 246 frames at 11.5 Hz"}
+                   ) == "[b]played[/] 246 frames at 11.5 Hz"
+    assert outcome({"status": "stopped", "playback_message": "emergency stop: torque off"}
+                   ) == "[b]stopped[/] emergency stop: torque off"
+    assert outcome({"status": "planned"}) == "[b]planned[/]"
+
+
+def test_a_camera_source_says_plainly_that_it_cannot_be_recorded_yet(
+        tmp_path: Path, finished: dict[str, Any]) -> None:
+    """The engine's capture has no 'finish recording' event: the app says so, starts nothing."""
+    from zeno_session.tui.driver import CAMERA_LIMIT, camera_limit
+
+    if camera_limit() is None:
+        pytest.skip("the engine takes a stop event now: camera capture is possible")
+    reopened(finished, tmp_path)
+
+    async def go() -> None:
+        app = make_app(tmp_path, finished["assets"])
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            await press(pilot, app, "f4", "s")  # reopen at the score, retake the subject
+            assert isinstance(app.screen, ImitationScreen)
+            app.screen.query_one("#source").value = "camera:0"
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, ErrorScreen)
+            assert app.errors_shown[-1] == f"camera:0: {CAMERA_LIMIT}"
+            assert not app.job_running("subject")
+            await press(pilot, app, "enter")
+            assert "camera not available" in status_text(app)
+
+    asyncio.run(go())
+    subject = tmp_path / "sessions" / finished["folder"].name / "trial_001" / "subject"
+    assert [p.name for p in subject.iterdir() if (p / "take.json").is_file()] == ["take_01"]
 
 
 def test_quit_while_the_robot_moves_stops_it_first(tmp_path: Path,
@@ -387,7 +443,13 @@ def test_f1_help_and_the_palette_on_every_screen(tmp_path: Path,
 
             async def check() -> None:
                 screen = app.screen
-                titles = {c.title for c in app.get_system_commands(screen)}
+                listed = [c.title for c in app.get_system_commands(screen)]
+                assert len(listed) == len(set(listed)), (type(screen).__name__, listed)
+                titles = set(listed)
+                banner = str(screen.query_one("#banner").render())
+                step = getattr(screen, "STEP", "")
+                assert not step or f"{step}" in banner, banner
+                assert "E-STOP" in str(screen.query_one("#estop-hint").render())
                 own = {b.description for b in screen.BINDINGS if hasattr(b, "description")}
                 assert own <= titles, (type(screen).__name__, own - titles)
                 assert {"Help", "E-STOP"} <= titles

@@ -64,3 +64,16 @@ def test_render_has_title_legend_ticks_and_fits_the_size() -> None:
     assert all(len(line) <= 60 for line in lines[1:])
     assert "30.0" in lines[1] or "29.9" in lines[1]  # the top tick is the maximum
     assert lines[-1].strip().startswith("0.0s") and lines[-1].strip().endswith("5.0s")
+
+
+def test_a_narrow_plot_keeps_its_legend_and_shortens_the_title() -> None:
+    t = np.linspace(0, 5, 151)
+    title = "right_alpha (shoulder flexion)"
+    text = render_plot([Series("original", t, np.sin(t)), Series("learned", t, np.cos(t))],
+                       38, 8, title).plain
+    head = text.splitlines()[0]
+    assert len(head) <= 38
+    assert head.endswith("━ original  ━ learned")
+    assert head.startswith("right_alpha") and "…" in head
+    wide = render_plot([Series("original", t, np.sin(t))], 80, 8, title).plain.splitlines()[0]
+    assert wide == f"{title}  ━ original"

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
+from textual import events
 from textual.app import App, SystemCommand
 from textual.binding import Binding, BindingType
 from textual.screen import Screen
@@ -303,6 +304,11 @@ class ZenoApp(App[int]):
         self._replay_stop.set()
         robot = self.robot
         stopped = False
+        where = type(self.screen).__name__
+        from textual.command import CommandPalette
+
+        if isinstance(self.screen, CommandPalette):  # keys typed next must reach the screen
+            self.screen.dismiss()
         if robot is not None:
             try:
                 robot.emergency_stop()
@@ -311,7 +317,7 @@ class ZenoApp(App[int]):
                 self.show_error("E-stop", f"the stop request failed: {exc}")
         if self.session is not None:
             with contextlib.suppress(Exception):  # logging must not block the stop
-                self.session.log("emergency_stop", screen=type(self.screen).__name__,
+                self.session.log("emergency_stop", screen=where,
                                  robot_moving=self.robot_moving)
         self.notify("EMERGENCY STOP — torque off" if stopped else "E-STOP (no robot connected)",
                     severity="error", timeout=6)
@@ -330,6 +336,22 @@ class ZenoApp(App[int]):
 
     def action_estop_key(self) -> None:
         self.action_estop()
+
+    async def on_event(self, event: events.Event) -> None:
+        """`x` stops a moving robot whatever has focus.
+
+        Textual drops a printable key from every binding above a focused text field (its
+        `check_consume_key`), so the `x` binding alone never fires while an Input has focus
+        (the command palette's search field, a DMP field). While the robot moves, `x` is
+        taken here, before any widget sees it.
+        """
+        if (isinstance(event, events.Key) and event.key == "x" and self.robot_moving
+                and not event.is_forwarded):
+            event.stop()
+            event.prevent_default()
+            self.action_estop()
+            return
+        await super().on_event(event)
 
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         if action == "estop_key":
@@ -361,9 +383,9 @@ class ZenoApp(App[int]):
         seen = set()
         for active in screen.active_bindings.values():
             b = active.binding
-            if not b.description or not active.enabled or b.action in seen:
+            if not b.description or not active.enabled or b.description in seen:
                 continue
-            seen.add(b.action)
+            seen.add(b.description)
             node = active.node
 
             def run(action: str = b.action, node: Any = node) -> None:
@@ -371,7 +393,7 @@ class ZenoApp(App[int]):
 
             yield SystemCommand(b.description, b.tooltip or b.description, run)
         for cmd in super().get_system_commands(screen):
-            if cmd.title not in ("Quit",):
+            if cmd.title not in seen and cmd.title != "Quit":
                 yield cmd
 
 

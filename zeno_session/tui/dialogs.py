@@ -12,6 +12,11 @@ from textual.screen import ModalScreen, Screen
 from textual.widgets import DirectoryTree, Input, Label, Static
 
 
+def estop_hint() -> Static:
+    """The banner's right end: the e-stop keys, on every screen, whatever the footer fits."""
+    return Static("[b]F9[/]/[b]x[/] E-STOP", id="estop-hint")
+
+
 def bindings_markdown(screen: Screen) -> str:
     """A Markdown table of the keys active on `screen` (its own and the app's)."""
     rows = []

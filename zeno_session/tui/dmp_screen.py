@@ -26,6 +26,7 @@ PREVIEW_DELAY = 0.15  # seconds of quiet typing before the live re-plot
 class DmpScreen(StepScreen):
     """Step 2: original vs learned per joint, fit error, parameter edits with live re-plot."""
 
+    STEP = "DMP"
     HELP_TITLE = "DMP: learned movement and its parameters"
     HELP = (
         "Each plot shows the trainer's demonstration (original) and the DMP rollout with the "

@@ -9,6 +9,7 @@ so the replay screen can draw them while the robot streams.
 
 from __future__ import annotations
 
+import inspect
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -21,6 +22,27 @@ Job = Callable[[Progress, threading.Event], Any]
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
 #: subject code the embedded default proposes (a pseudonym: letters + digits)
 DEFAULT_SUBJECT = "DEMO01"
+
+
+#: why a live camera cannot be a source yet (shown instead of starting a capture)
+CAMERA_LIMIT = ("a live camera cannot be recorded from the app yet: the session engine's "
+                "capture step has no 'finish recording' signal, so a camera take could only be "
+                "cancelled, which saves nothing. Record the person to a video file and choose "
+                "that file (F3).")
+
+
+def camera_limit() -> str | None:
+    """Why a live camera cannot be captured through the engine now, or None once it can.
+
+    The engine's capture calls need a `stop` event (the capture module's "finish the
+    recording and keep the frames") for a camera take to end; until they take one, the app
+    says so plainly instead of starting a recording nobody can finish.
+    """
+    from zeno_session.session.engine import Trial
+
+    ok = all("stop" in inspect.signature(fn).parameters
+             for fn in (Trial.capture_trainer, Trial.capture_subject))
+    return None if ok else CAMERA_LIMIT
 
 
 class Driver:

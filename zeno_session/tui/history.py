@@ -7,9 +7,11 @@ from typing import Any, ClassVar
 import numpy as np
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
+from textual.containers import Horizontal
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Static
 
+from zeno_session.tui.dialogs import estop_hint
 from zeno_session.tui.plot import LinePlot, Series
 from zeno_session.tui.step import guarded
 
@@ -50,7 +52,9 @@ class HistoryScreen(Screen[None]):
         Binding("escape,f2", "close", "Back", tooltip="Back to the step you came from")]
 
     def compose(self) -> ComposeResult:
-        yield Static("", id="banner")
+        with Horizontal(id="banner-row"):
+            yield Static("", id="banner")
+            yield estop_hint()
         yield DataTable(id="history", cursor_type="row", zebra_stripes=True)
         yield LinePlot("weighted score over trials", x_unit="", id="history-plot")
         yield Footer()
@@ -60,8 +64,8 @@ class HistoryScreen(Screen[None]):
         app: Any = self.app
         session = app.session
         self.query_one("#banner", Static).update(
-            f"[b]zeno-session[/] · history · [b]{session.subject_code}[/b]  session "
-            f"{session.session_id}  ·  {session.folder}")
+            f"[reverse] History [/]  [b]{session.subject_code}[/b] · session "
+            f"{session.session_id} · {session.folder}")
         table = self.query_one(DataTable)
         table.add_columns("trial", "gesture", "hand", "load lb", "takes T/D/R/S/Sc", "tau",
                           "amplitude", "A_w", "decision")

@@ -17,7 +17,7 @@ from textual.containers import Horizontal
 from textual.widgets import Input, Label, ProgressBar
 
 from zeno_session.tui.dialogs import FilePicker
-from zeno_session.tui.driver import VIDEO_SUFFIXES
+from zeno_session.tui.driver import VIDEO_SUFFIXES, camera_limit
 from zeno_session.tui.messages import JobFinished, JobProgress
 from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
@@ -25,6 +25,7 @@ from zeno_session.tui.step import JointPlots, StepScreen, guarded
 class ImitationScreen(StepScreen):
     """Step 4: the subject's imitation becomes joint angles (a new take on each retake)."""
 
+    STEP = "Subject imitation"
     HELP_TITLE = "Subject imitation"
     HELP = (
         "The subject imitates the robot; their movement is read from the source below (a "
@@ -81,6 +82,10 @@ class ImitationScreen(StepScreen):
         kind = "camera" if source.startswith("camera:") else (
             "video" if Path(source).suffix.lower() in VIDEO_SUFFIXES else "file")
         if kind == "camera":
+            if (limit := camera_limit()) is not None:
+                self.status(f"[b red]camera not available[/]: {escape(limit)}")
+                app.show_error("Camera not available yet", f"{source}: {limit}")
+                return
             source = source.split(":", 1)[1]
         app.subject_source = (kind, source)
         self.query_one(ProgressBar).update(total=None, progress=0)
@@ -124,6 +129,10 @@ class ImitationScreen(StepScreen):
             self.status("cancelling the capture …")
         else:
             self.status("nothing to cancel")
+
+    def job_ended(self, job: str) -> None:
+        if job == self.JOB:  # a failed capture: the bar no longer claims to be working
+            self.query_one(ProgressBar).update(total=100, progress=0)
 
     def action_back(self) -> None:
         if self.zapp.job_running(self.JOB):

@@ -115,10 +115,14 @@ def render_plot(series: Sequence[Series], width: int, height: int, title: str = 
     """The whole plot as Rich text: title and legend line, braille body with y ticks, x range."""
     colors = [s.color or PALETTE[i % len(PALETTE)] for i, s in enumerate(series)]
     out = Text(no_wrap=True, overflow="crop")
-    head = Text(title, style="bold")
+    legend = Text()
     for s, c in zip(series, colors, strict=True):
-        head.append("  ━ ", style=c)
-        head.append(s.label)
+        legend.append("  ━ ", style=c)
+        legend.append(s.label)
+    head = Text(title, style="bold")
+    if len(title) + len(legend) > width:  # narrow: the legend (which colour is what) wins
+        head.truncate(max(width - len(legend), min(len(title), 12)), overflow="ellipsis")
+    head.append_text(legend)
     head.truncate(max(width, 1), overflow="ellipsis")
     out.append_text(head)
     body_h = max(height - 2, 1)

@@ -23,6 +23,19 @@ SAMPLE_INTERVAL = 0.05  # at most 20 live samples a second reach the UI
 REDRAW_INTERVAL = 0.1
 
 
+def outcome(manifest: dict[str, Any]) -> str:
+    """A robot take's status and the player's message as one phrase (markup).
+
+    The player's message usually starts with the status word ("played 246 frames …");
+    it is not said twice.
+    """
+    state = str(manifest.get("status", "planned"))
+    msg = str(manifest.get("playback_message") or "").strip()
+    if msg.lower().startswith(state.lower()):
+        msg = msg[len(state):].lstrip(" :,")
+    return f"[b]{escape(state)}[/]" + (f" {escape(msg)}" if msg else "")
+
+
 class _Live:
     """Samples received so far: time and, per joint, commanded and present degrees."""
 
@@ -55,6 +68,7 @@ class _Live:
 class ReplayScreen(StepScreen):
     """Step 3: the DMP rollout on the robot (simulated by default)."""
 
+    STEP = "Robot replay"
     HELP_TITLE = "Robot replay"
     HELP = (
         "**p** rolls out the DMP with the parameters chosen on the DMP screen and plays it on "
@@ -104,9 +118,7 @@ class ReplayScreen(StepScreen):
         feedback = trial.feedback()
         self.query_one(JointPlots).show([(command, "commanded", "cyan"),
                                          (feedback, "present", "yellow")])
-        state = take.manifest.get("status", "planned")
-        msg = take.manifest.get("playback_message") or ""
-        self.status(f"robot take {take.number}: [b]{state}[/] {escape(str(msg))} — "
+        self.status(f"robot take {take.number}: {outcome(take.manifest)} — "
                     "[b]p[/] play again · [b]n[/] subject")
 
     # -- play ----------------------------------------------------------------------------

@@ -76,6 +76,7 @@ class NextTrialScreen(ModalScreen[tuple[str, str, float] | None]):
 class ScoreScreen(StepScreen):
     """Step 5: how well the subject imitated the robot, and what to do next."""
 
+    STEP = "Score"
     HELP_TITLE = "Score and adaptation"
     HELP = (
         "The table gives, per joint of the active arm, the thesis DTW distance between the "
@@ -157,8 +158,10 @@ class ScoreScreen(StepScreen):
         table.clear(columns=True)
         table.add_columns("joint", "DTW", "per step", "robot range", "amp. ratio", "used")
         for col, j in doc["joints"].items():
-            table.add_row(col, _fmt(j.get("dtw"), ".1f"), _fmt(j.get("dtw_per_step")),
-                          _fmt(j.get("range"), ".1f"), _fmt(j.get("amplitude_ratio")),
+            # the arm is in the banner: a short joint name keeps the table narrow (80 columns)
+            table.add_row(col.split("_", 1)[-1], _fmt(j.get("dtw"), ".1f"),
+                          _fmt(j.get("dtw_per_step")), _fmt(j.get("range"), ".1f"),
+                          _fmt(j.get("amplitude_ratio")),
                           "✔" if col in doc.get("selected_joints", []) else "", key=col)
         timing = doc.get("timing") or {}
         self.query_one("#score-summary", Static).update(

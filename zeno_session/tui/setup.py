@@ -19,7 +19,7 @@ from textual.screen import Screen
 from textual.widget import Widget
 from textual.widgets import DataTable, Footer, Input, Label, Select, Static
 
-from zeno_session.tui.dialogs import FilePicker
+from zeno_session.tui.dialogs import FilePicker, estop_hint
 from zeno_session.tui.messages import JobFailed, JobFinished
 
 GESTURES: tuple[tuple[str, str], ...] = (("Wave", "wave"), ("Tummy rub", "tummy_rub"),
@@ -94,7 +94,10 @@ class SetupScreen(Screen[None]):
         app: Any = self.app
         defaults = app.defaults()
         ports = serial_ports()
-        yield Static("[b]zeno-session[/] — robot-assisted imitation sessions", id="banner")
+        with Horizontal(id="banner-row"):
+            yield Static("[reverse] Session setup [/]  [b]zeno-session[/] — robot-assisted "
+                         "imitation sessions", id="banner")
+            yield estop_hint()
         with Horizontal(id="setup-body"):
             with VerticalScroll(id="setup-form"):
                 yield Label("New session — F5 starts it with these settings", classes="heading")
@@ -236,6 +239,10 @@ class SetupScreen(Screen[None]):
         if kind == "camera":
             if not source.isdigit():
                 raise InputError("trainer source", f"camera index must be a number, not {source!r}")
+            from zeno_session.tui.driver import camera_limit
+
+            if (limit := camera_limit()) is not None:
+                raise InputError(f"camera {source}", limit)
         elif not source:
             raise InputError("trainer source", "choose a file (F3) or a bundled gesture")
         elif kind in ("file", "video") and not Path(source).expanduser().is_file():

@@ -9,10 +9,11 @@ from typing import Any, TypeVar
 import numpy as np
 from rich.markup import escape
 from textual.app import ComposeResult
-from textual.containers import Grid
+from textual.containers import Grid, Horizontal
 from textual.screen import Screen
 from textual.widgets import Footer, Static
 
+from zeno_session.tui.dialogs import estop_hint
 from zeno_session.tui.messages import JobFailed
 from zeno_session.tui.plot import LinePlot, Series
 
@@ -77,14 +78,23 @@ class JointPlots(Grid):
                 series, title=f"{col} ({JOINT_NAMES[j]})")
 
 
+#: the trial's steps in order, as the banner names them (screen class attribute STEP)
+STEPS: tuple[str, ...] = ("Trainer demonstration", "DMP", "Robot replay", "Subject imitation",
+                          "Score")
+
+
 class StepScreen(Screen[None]):
-    """A step of the trial: banner (session, trial, gesture), body, status line, footer."""
+    """A step of the trial: banner (step, session, trial, gesture), body, status, footer."""
 
     HELP_TITLE = ""
     HELP = ""
+    #: which of STEPS this screen is
+    STEP = ""
 
     def compose(self) -> ComposeResult:
-        yield Static(self.banner(), id="banner")
+        with Horizontal(id="banner-row"):
+            yield Static(self.banner(), id="banner")
+            yield estop_hint()
         yield from self.body()
         yield Static("", id="status")
         yield Footer()
@@ -99,18 +109,20 @@ class StepScreen(Screen[None]):
     def banner(self) -> str:
         app = self.zapp
         s, t = app.session, app.trial
+        step = (f"[reverse] step {STEPS.index(self.STEP) + 1}/{len(STEPS)} {self.STEP} [/]  "
+                if self.STEP in STEPS else "")
         if s is None:
-            return "no session"
-        text = f"[b]zeno-session[/] · [b]{s.subject_code}[/b]  session {s.session_id}"
+            return step + "no session"
+        text = f"{step}[b]{s.subject_code}[/b]"
         if t is not None:
             try:
-                text += (f"  ·  trial {t.number}: [b]{t.gesture}[/b], {t.hand} hand, "
+                text += (f" · trial {t.number}: [b]{t.gesture}[/b], {t.hand} hand, "
                          f"{t.weight_lb:g} lb")
             except Exception:
-                text += f"  ·  trial {t.number}"
+                text += f" · trial {t.number}"
         robot = (s.info.get("robot") or {}).get("kind", "sim")
-        text += "  ·  robot: " + ("simulated" if robot == "sim" else f"serial {robot}")
-        return text
+        text += " · robot: " + ("simulated" if robot == "sim" else f"serial {robot}")
+        return text + f" · session {s.session_id}"
 
     def advance(self, step: str) -> None:
         """Go to `step` now if this screen is on top, else as soon as it is again."""
