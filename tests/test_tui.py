@@ -423,6 +423,10 @@ def test_cancel_of_a_running_video_extraction(tmp_path: Path, finished: dict[str
             assert "cancelled" in status_text(app)
             assert app.errors_shown == []
             assert isinstance(app.screen, ImitationScreen)
+            # F6 goes back to the score of the take in use (take 1, kept)
+            await press(pilot, app, "f6")
+            assert isinstance(app.screen, ScoreScreen)
+            assert app.trial.used_take("subject").number == 1
             return t0
 
     t0 = asyncio.run(go())

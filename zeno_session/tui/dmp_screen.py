@@ -14,7 +14,7 @@ from rich.markup import escape
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
-from textual.containers import Horizontal, Vertical
+from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Input, Label, Static
 
 from zeno_session.tui.messages import JobFinished
@@ -51,7 +51,7 @@ class DmpScreen(StepScreen):
 
     def body(self) -> ComposeResult:
         with Horizontal(id="dmp-body"):
-            with Vertical(id="dmp-params"):
+            with VerticalScroll(id="dmp-params"):
                 yield Label("Rollout parameters", classes="heading")
                 for label, field in (("tau", "tau"), ("amplitude", "amplitude"),
                                      ("width h", "width")):
@@ -73,6 +73,7 @@ class DmpScreen(StepScreen):
         self._violations: list[str] = []
         self._learned_width: float | None = None
         self._note = ""
+        self._note_tau: float | None = None
         self.load()
 
     def load(self) -> None:
@@ -108,6 +109,7 @@ class DmpScreen(StepScreen):
         self._learned_width = float(model.params["width"])
         self._note = (f"tau raised from {raised_from:g} to {params.tau:.3g} so the servos' "
                       "speed limits hold (F6 resets) — " if raised_from is not None else "")
+        self._note_tau = params.tau if raised_from is not None else None
         self._fill(params, model)
         self.query_one("#fit-error", Static).update(
             "fit error (RMSE):\n" + "\n".join(f"  {c.split('_', 1)[1]:>5}: {v:6.2f}°"
@@ -206,10 +208,14 @@ class DmpScreen(StepScreen):
                 self.status("[b red]cannot run[/]: " + escape("; ".join(violations)) + hint)
             elif traj is not None:
                 settle = traj.meta.get("settled_s")
-                self.status(self._note + f"rollout {traj.duration:.2f} s"
+                # the "tau raised" note holds only while tau is still the raised value
+                noted = self._note_tau
+                note = self._note if noted and abs(params.tau - noted) <= 1e-5 * noted else ""
+                self.status(note + f"rollout {traj.duration:.2f} s"
                             + (f" (settled at {settle:.2f} s)" if settle else "")
                             + f", tau {params.tau:.3g}, amplitude {params.amplitude:.3g}, "
-                            f"width {width:g} — within the robot limits; F5 to use")
+                            f"width {width:g} — within the robot limits; [b]F5[/] to use "
+                            "(tab moves to a field to edit it)")
         elif event.job == "refit":
             self.advance("robot")
 

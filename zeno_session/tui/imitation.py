@@ -34,7 +34,8 @@ class ImitationScreen(StepScreen):
         "- **F5** captures (a retake adds a new take; the old ones are kept).\n"
         "- **F3** picks the file.\n"
         "- **escape** cancels a running capture (video extraction stops at once).\n"
-        "- **F4** goes back to the robot replay.\n\n"
+        "- **F4** goes back to the robot replay.\n"
+        "- **F6** goes back to the score of the take in use (after a cancelled retake).\n\n"
         "When the capture ends, the score is computed and shown."
     )
     BINDINGS: ClassVar[list[BindingType]] = [
@@ -42,6 +43,7 @@ class ImitationScreen(StepScreen):
         Binding("f3", "pick_file", "Pick file", tooltip="Choose the subject's recording"),
         Binding("escape", "cancel", "Cancel", tooltip="Stop the running capture"),
         Binding("f4", "back", "Robot", tooltip="Back to the robot replay"),
+        Binding("f6", "score", "Score", tooltip="Back to the score of the subject take in use"),
     ]
     JOB = "subject"
 
@@ -139,3 +141,13 @@ class ImitationScreen(StepScreen):
             self.status("cancel the capture first (escape)")
             return
         self.zapp.goto("robot")
+
+    @guarded
+    def action_score(self) -> None:
+        if self.zapp.job_running(self.JOB):
+            self.status("cancel the capture first (escape)")
+            return
+        if self.zapp.trial.used_take("subject") is None:
+            self.status("no subject take yet: [b]F5[/] captures one")
+            return
+        self.zapp.goto("score")
