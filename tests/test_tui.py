@@ -696,6 +696,12 @@ def test_another_gesture_and_load_opens_a_new_trial_with_its_trainer(
             await press(pilot, app, "g")
             modal = app.screen
             assert isinstance(modal, NextTrialScreen)
+            # the free-text fields show only while their list says "custom"
+            assert not modal.query_one("#gesture-custom").display
+            assert not modal.query_one("#load-custom").display
+            modal.query_one("#load").value = "custom"
+            await pilot.pause()
+            assert modal.query_one("#load-custom").display
             other = next((v for _, v in modal._options if v not in ("wave", "custom")
                           and v in app.driver.bundled_gestures()), None)
             modal.query_one("#gesture").value = other or "custom"

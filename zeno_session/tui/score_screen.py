@@ -39,18 +39,35 @@ class NextTrialScreen(ModalScreen[tuple[str, str, float] | None]):
     def compose(self) -> ComposeResult:
         known = [v for _, v in self._options]
         loads = [v for _, v in LOADS]
+        w = f"{self._w:g}"
         with Vertical(id="next-box"):
-            yield Label("Next trial: gesture, hand and load (F5 starts, escape cancels)")
+            yield Label("[b]Next trial[/]: gesture, hand and load")
+            yield Label("tab / shift+tab move, enter opens a list · [b]F5[/] starts · "
+                        "[b]escape[/] cancels", classes="hint")
+            yield Label("Gesture")
             yield Select(self._options, value=self._g if self._g in known else "custom",
                          allow_blank=False, id="gesture")
             yield Input(self._g if self._g not in known else "", placeholder="custom gesture",
                         id="gesture-custom")
+            yield Label("Hand")
             yield Select((("Right", "right"), ("Left", "left")), value=self._h,
                          allow_blank=False, id="hand")
-            w = f"{self._w:g}"
+            yield Label("Load")
             yield Select(LOADS, value=w if w in loads else "custom", allow_blank=False, id="load")
             yield Input("" if w in loads else w, placeholder="weight in lb", id="load-custom")
             yield Static("", id="next-status")
+
+    def on_mount(self) -> None:
+        self._show_custom()
+
+    def on_select_changed(self, event: Select.Changed) -> None:
+        self._show_custom()
+
+    def _show_custom(self) -> None:
+        """The free-text fields show only while their list says "custom"."""
+        for select, field in (("#gesture", "#gesture-custom"), ("#load", "#load-custom")):
+            custom = str(self.query_one(select, Select).value) == "custom"
+            self.query_one(field, Input).display = custom
 
     def action_ok(self) -> None:
         gesture = str(self.query_one("#gesture", Select).value)
@@ -183,17 +200,22 @@ class ScoreScreen(StepScreen):
             box.update("no proposal")
             return
         goal = ", ".join(f"{k.split('_', 1)[1]} {v:.1f}°" for k, v in p.params.goal.items())
-        decided = (f"[b]decision: {self.decided}[/]" if self.decided
-                   else "[b]a[/] accept · [b]e[/] edit · [b]r[/] reject")
+        refused = p.status == "refused"
+        if self.decided:
+            decided = f"[b]decision: {self.decided}[/]"
+        elif refused:  # the engine refuses to accept it: say so before the operator tries
+            decided = ("[b red]breaks the robot limits, cannot be accepted[/]: [b]r[/] reject "
+                       "(keep the parameters) · [b]e[/] edit")
+        else:
+            decided = "[b]a[/] accept · [b]e[/] edit · [b]r[/] reject"
         text = (f"[b]Proposal {escape(p.id)}[/] ({escape(p.status)}, {escape(p.phase)})  "
                 f"{decided}\n"
-                f"tau {p.previous.tau:g} → [b]{p.params.tau:.3g}[/] · amplitude "
-                f"{p.previous.amplitude:g} → [b]{p.params.amplitude:.3g}[/]"
-                + (f"\ngoal: {escape(goal)}" if goal else "")
-                + f"\n\n{escape(p.reason)}")
+                f"tau {p.previous.tau:.3g} → [b]{p.params.tau:.3g}[/] · amplitude "
+                f"{p.previous.amplitude:.3g} → [b]{p.params.amplitude:.3g}[/]"
+                + (f"\ngoal: {escape(goal)}" if goal else ""))
         if p.violations:
             text += "\n[b red]limits:[/] " + escape("; ".join(p.violations))
-        box.update(text)
+        box.update(text + f"\n\n{escape(p.reason)}")
 
     # -- decisions -------------------------------------------------------------------------
     def _decide(self, decision: str) -> None:
