@@ -589,6 +589,7 @@ def test_a_damaged_score_file_on_reopen_is_shown_and_the_app_goes_on(
             assert isinstance(app.screen, ErrorScreen)
             await press(pilot, app, "enter")
             assert isinstance(app.screen, ScoreScreen)
+            assert "cannot be read" in status_text(app) and "s" in status_text(app)
             # the rest of the session is intact: the operator can retake the subject
             await press(pilot, app, "s")
             assert isinstance(app.screen, ImitationScreen)

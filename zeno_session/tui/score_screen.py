@@ -170,7 +170,13 @@ class ScoreScreen(StepScreen):
             return
         from zeno_session.session.store import read_json
 
-        doc = read_json(take.file("score.json"))["score"]
+        try:
+            doc = read_json(take.file("score.json"))["score"]
+        except Exception:
+            # the modal (guarded) says what is wrong; the screen says what can be done
+            self.status(f"[b red]score take {take.number} cannot be read[/] — [b]s[/] captures "
+                        "the subject again (a new take is scored) · [b]p[/] replays the robot")
+            raise
         table = self.query_one("#score-table", DataTable)
         table.clear(columns=True)
         table.add_columns("joint", "DTW", "per step", "robot range", "amp. ratio", "used")
