@@ -462,6 +462,11 @@ def test_f1_help_and_the_palette_on_every_screen(tmp_path: Path,
                 assert isinstance(app.screen, HelpScreen)
                 seen[type(screen).__name__] = app.screen._title
                 assert "escape" in app.screen._keys or "f1" in app.screen._keys
+                # the step's and the app's keys come first, a widget's cursor keys after
+                rows = [r.split("|")[2].strip() for r in app.screen._keys.splitlines()
+                        if r.startswith("| `")]
+                app_keys = {"Help", "E-STOP", "History", "Quit"}
+                assert rows[0] in own | app_keys, (type(screen).__name__, rows)
                 await pilot.press("escape")
                 await pilot.pause()
                 assert app.screen is screen

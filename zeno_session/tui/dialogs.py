@@ -19,16 +19,20 @@ def estop_hint() -> Static:
 
 def bindings_markdown(screen: Screen) -> str:
     """A Markdown table of the keys active on `screen` (its own and the app's)."""
-    rows = []
+    rows: list[str] = []
+    widget_rows: list[str] = []  # focus moves and a widget's keys (cursor, copy) go last
     seen = set()
+    own = {b.action for b in screen.BINDINGS if isinstance(b, Binding)}
     for active in screen.active_bindings.values():
         b = active.binding
         if not b.description or (b.action, b.description) in seen:
             continue
         seen.add((b.action, b.description))
         keys = screen.app.get_key_display(b)
-        rows.append(f"| `{keys}` | {b.description} | {b.tooltip or ''} |")
-    return "| key | action | what it does |\n|---|---|---|\n" + "\n".join(rows)
+        row = f"| `{keys}` | {b.description} | {b.tooltip or ''} |"
+        mine = active.node is screen.app or (active.node is screen and b.action in own)
+        (rows if mine else widget_rows).append(row)
+    return "| key | action | what it does |\n|---|---|---|\n" + "\n".join(rows + widget_rows)
 
 
 class HelpScreen(ModalScreen[None]):
