@@ -16,12 +16,14 @@ PY="${PYTHON:-$HERE/../venv/bin/python}"
 OUT="${1:-$HERE/benchmarks/results/tmux_check.txt}"
 VIDEO="$(ls "$HERE"/assets/recordings/kard-rgb-video/*.mp4 2>/dev/null | head -n 1 || true)"
 NAME="zeno_check_$$"
+SOCK="zeno_check_$$"  # a private tmux server (-L): other tmux users cannot end it, nor it them
+tmux() { command tmux -L "$SOCK" "$@"; }
 TMP="$(mktemp -d)"
 mkdir -p "$(dirname "$OUT")"
 : > "$OUT"
 
 cleanup() {
-    tmux kill-session -t "$NAME" 2>/dev/null || true
+    tmux kill-server 2>/dev/null || true  # only this script's private server (-L)
     rm -rf "$TMP"
 }
 trap cleanup EXIT
@@ -89,8 +91,20 @@ wait_for "decision: reject" 15 "10 proposal rejected"
 key F2
 wait_for "weighted score over trials" 15 "11 history"
 key Escape
+# e-stop from another screen while the robot moves: replay from the score screen, open
+# the history, press x; the replay must end "stopped" with torque off
+key p
+wait_for "step 3/5 Robot replay" 15 "12 robot replay again"
+key p
+wait_for "robot moving" 15 "13 robot streaming again"
+key F2
+wait_for "weighted score over trials" 15 "14 history while the robot moves"
+key x
+wait_for "EMERGENCY STOP" 5 "15 e-stop pressed on the history screen"
+key Escape
+wait_for "emergency stop: torque switched off" 15 "16 replay ended by the e-stop"
 key C-q
-wait_for "APP EXITED WITH STATUS 0" 20 "12 quit"
+wait_for "APP EXITED WITH STATUS 0" 20 "17 quit"
 
 # native log lines that must never reach the screen (they go to the capture log file)
 if grep -nE "INFO: Created TensorFlow|XNNPACK|WARNING: All log messages|^[IWEF][0-9]{4} [0-9:.]+ +[0-9]+ |absl::|gl_context|GL version|inference_feedback_manager|landmark_projection" "$OUT"; then
