@@ -54,6 +54,11 @@ class HelpScreen(ModalScreen[None]):
                                   "\n\n`ctrl+p` opens the command palette with the same "
                                   "actions. Press `escape` to close this help."))
 
+    def on_mount(self) -> None:
+        box = self.query_one("#help-box")
+        box.border_subtitle = "escape closes · ↑ ↓ scroll"  # said where the eye is, not at the end
+        box.focus()  # so the arrows scroll a long help at once
+
 
 class ErrorScreen(ModalScreen[None]):
     """A clear, one-paragraph error; the session stays as it was. Any of enter/escape closes."""

@@ -131,7 +131,7 @@ class SetupScreen(Screen[None]):
                                      placeholder="path, gesture name or camera index"))
                 yield Static("", id="setup-status")
             with Vertical(id="setup-sessions"):
-                yield Label("Earlier sessions (F4 reopens the selected one)")
+                yield Label("Earlier sessions — F4 or enter reopens")
                 yield DataTable(id="sessions", cursor_type="row", zebra_stripes=True)
         yield Footer()
 
