@@ -537,6 +537,19 @@ def test_setup_refuses_a_real_name_as_subject_code(tmp_path: Path, assets: Path)
             # typing x in the field types an x, it does not trigger the e-stop binding
             await pilot.press("x")
             assert field.value == "Annax"
+            # a camera as the trainer source is refused plainly (the engine cannot finish a
+            # live recording yet), before any folder is made
+            from zeno_session.tui.driver import camera_limit
+
+            if camera_limit() is not None:
+                field.value = "S01"
+                app.screen.query_one("#source-kind").value = "camera"
+                await pilot.pause()
+                app.screen.query_one("#source").value = "0"
+                await press(pilot, app, "f5")
+                assert isinstance(app.screen, SetupScreen) and app.session is None
+                assert "cannot be recorded from the app yet" in str(
+                    app.screen.query_one("#setup-status").render())
 
     asyncio.run(go())
     assert not (tmp_path / "sessions").exists() or not any((tmp_path / "sessions").iterdir())

@@ -63,13 +63,8 @@ class DemoScreen(StepScreen):
             self.status(f"no bundled recording of [b]{escape(app.trial.gesture)}[/]: press "
                         "[b]f3[/] to pick the trainer's file")
             return
-        if kind == "camera":
-            from zeno_session.tui.driver import camera_limit
-
-            if (limit := camera_limit()) is not None:
-                self.status(f"[b red]camera not available[/]: {escape(limit)}")
-                app.show_error("Camera not available yet", f"camera:{source}: {limit}")
-                return
+        if kind == "camera" and self.camera_refused(f"camera:{source}"):
+            return
         self.query_one(ProgressBar).update(total=100, progress=0)
         self.status(f"capturing the trainer from [b]{escape(source)}[/] ({kind}) …")
         app.run_job(self.JOB, app.driver.trainer_job(app.trial, kind, source), self)

@@ -151,33 +151,29 @@ class Driver:
             progress(float(done), float(total or 0.0), text)
         return cb
 
-    def trainer_job(self, trial: Any, kind: str, source: str) -> Job:
-        """Capture the trainer's demonstration from a bundled gesture, a file, video or camera."""
+    def _capture_job(self, capture: Callable[..., Any], kind: str, source: str,
+                     text: str) -> Job:
+        """`capture(src, progress=, cancel=)` as a job; a capture the operator cancelled
+        (video: the child was ended) returns None instead of failing."""
         def job(progress: Progress, cancel: threading.Event) -> Any:
-            if kind == "bundled":
-                return trial.capture_trainer(gesture_name=source)
             src = f"camera:{source}" if kind == "camera" else source
             try:
-                return trial.capture_trainer(src, progress=self._progress(progress, "trainer"),
-                                             cancel=cancel)
+                return capture(src, progress=self._progress(progress, text), cancel=cancel)
             except Exception:
                 if cancel.is_set():
-                    return None  # cancelled by the operator (video: child ended): not an error
+                    return None  # cancelled by the operator: not an error
                 raise
         return job
 
+    def trainer_job(self, trial: Any, kind: str, source: str) -> Job:
+        """Capture the trainer's demonstration from a bundled gesture, a file, video or camera."""
+        if kind == "bundled":
+            return lambda progress, cancel: trial.capture_trainer(gesture_name=source)
+        return self._capture_job(trial.capture_trainer, kind, source, "trainer")
+
     def subject_job(self, trial: Any, kind: str, source: str) -> Job:
         """Capture the subject's imitation (video runs in the capture child process)."""
-        def job(progress: Progress, cancel: threading.Event) -> Any:
-            src = f"camera:{source}" if kind == "camera" else source
-            try:
-                return trial.capture_subject(src, progress=self._progress(progress, "subject"),
-                                             cancel=cancel)
-            except Exception:
-                if cancel.is_set():
-                    return None  # cancelled by the operator (video: child ended): not an error
-                raise
-        return job
+        return self._capture_job(trial.capture_subject, kind, source, "subject")
 
     def replay_job(self, trial: Any, robot: Any,
                    on_sample: Callable[[float, dict[str, float], dict[str, float]], None],

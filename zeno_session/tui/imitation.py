@@ -17,7 +17,7 @@ from textual.containers import Horizontal
 from textual.widgets import Input, Label, ProgressBar
 
 from zeno_session.tui.dialogs import FilePicker
-from zeno_session.tui.driver import VIDEO_SUFFIXES, camera_limit
+from zeno_session.tui.driver import VIDEO_SUFFIXES
 from zeno_session.tui.messages import JobFinished, JobProgress
 from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
@@ -84,9 +84,7 @@ class ImitationScreen(StepScreen):
         kind = "camera" if source.startswith("camera:") else (
             "video" if Path(source).suffix.lower() in VIDEO_SUFFIXES else "file")
         if kind == "camera":
-            if (limit := camera_limit()) is not None:
-                self.status(f"[b red]camera not available[/]: {escape(limit)}")
-                app.show_error("Camera not available yet", f"{source}: {limit}")
+            if self.camera_refused(source):
                 return
             source = source.split(":", 1)[1]
         app.subject_source = (kind, source)

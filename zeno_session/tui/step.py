@@ -137,6 +137,17 @@ class StepScreen(Screen[None]):
             self._pending_step = None
             self.zapp.goto(step)
 
+    def camera_refused(self, label: str) -> bool:
+        """True, saying plainly why, when a live camera cannot be captured yet (engine)."""
+        from zeno_session.tui.driver import camera_limit
+
+        limit = camera_limit()
+        if limit is None:
+            return False
+        self.status(f"[b red]camera not available[/]: {escape(limit)}")
+        self.zapp.show_error("Camera not available yet", f"{label}: {limit}")
+        return True
+
     def status(self, text: str) -> None:
         """Show a one-line status (markup allowed)."""
         self.query_one("#status", Static).update(text)
