@@ -363,7 +363,18 @@ def test_a_damaged_file_shows_an_error_and_keeps_the_session(tmp_path: Path,
             assert "damaged.csv" in app.errors_shown[-1]
             await press(pilot, app, "enter")
             assert isinstance(app.screen, DemoScreen)
-            assert "failed" in status_text(app)
+            assert "failed" in status_text(app) and "F3" in status_text(app)
+            # the file picker: typing while the tree has focus goes to the path field
+            from zeno_session.tui.dialogs import FilePicker
+
+            await pilot.press("f3")
+            await pilot.pause()
+            assert isinstance(app.screen, FilePicker)
+            await pilot.press("/", "t")
+            assert app.screen.query_one("#picker-path").value == "/t"
+            await pilot.press("escape")
+            await pilot.pause()
+            assert isinstance(app.screen, DemoScreen)
             assert app.trial.used_take("trainer") is None
             folder = app.session.folder
             assert (folder / "session.json").is_file()

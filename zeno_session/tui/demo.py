@@ -20,6 +20,7 @@ class DemoScreen(StepScreen):
     """Step 1: the trainer's demonstration becomes joint angles (a new take on each retake)."""
 
     STEP = "Trainer demonstration"
+    FAIL_HINT = "[b]F3[/] picks another file · [b]r[/] tries again"
     HELP_TITLE = "Trainer demonstration"
     HELP = (
         "The trainer's gesture is read from the chosen source (a bundled gesture, a recorded "

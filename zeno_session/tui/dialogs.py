@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import ClassVar
 
+from textual import events
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Vertical, VerticalScroll
@@ -90,11 +91,25 @@ class FilePicker(ModalScreen[Path | None]):
     def compose(self) -> ComposeResult:
         with Vertical(id="picker-box"):
             yield Label(self.title_text, id="picker-title")
-            yield Input(placeholder="or type a path and press enter", id="picker-path")
+            yield Input(placeholder="or type a path and press enter", id="picker-path",
+                        select_on_focus=False)  # the first typed key stays
             yield DirectoryTree(self.root, id="picker-tree")
 
     def on_mount(self) -> None:
+        self.query_one("#picker-box").border_subtitle = (
+            "↑ ↓ enter: pick · type a path, enter · escape cancels")
         self.query_one(DirectoryTree).focus()
+
+    def on_key(self, event: events.Key) -> None:
+        """Typing while the tree has focus goes to the path field (else it is lost)."""
+        field = self.query_one("#picker-path", Input)
+        char = event.character
+        if (isinstance(self.focused, DirectoryTree) and char and char.isprintable()
+                and char != " "):
+            event.stop()
+            event.prevent_default()
+            field.focus()
+            field.insert_text_at_cursor(char)
 
     def on_directory_tree_file_selected(self, event: DirectoryTree.FileSelected) -> None:
         event.stop()

@@ -26,6 +26,7 @@ class ImitationScreen(StepScreen):
     """Step 4: the subject's imitation becomes joint angles (a new take on each retake)."""
 
     STEP = "Subject imitation"
+    FAIL_HINT = "[b]F3[/] picks another file · [b]F5[/] tries again"
     HELP_TITLE = "Subject imitation"
     HELP = (
         "The subject imitates the robot; their movement is read from the source below (a "

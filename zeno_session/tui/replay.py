@@ -69,6 +69,7 @@ class ReplayScreen(StepScreen):
     """Step 3: the DMP rollout on the robot (simulated by default)."""
 
     STEP = "Robot replay"
+    FAIL_HINT = "[b]p[/] plays again · [b]b[/] back to the DMP"
     HELP_TITLE = "Robot replay"
     HELP = (
         "**p** rolls out the DMP with the parameters chosen on the DMP screen and plays it on "

@@ -246,7 +246,8 @@ class SetupScreen(Screen[None]):
         elif not source:
             raise InputError("trainer source", "choose a file (F3) or a bundled gesture")
         elif kind in ("file", "video") and not Path(source).expanduser().is_file():
-            raise InputError(source, "no such file")
+            raise InputError(source, "is a folder, not a file (F3 picks a file)"
+                             if Path(source).expanduser().is_dir() else "no such file")
         return SetupChoice(code, operator, gesture, str(self._val("#hand")), weight, robot, port,
                            int(self._val("#baud")), kind, source)
 

@@ -90,6 +90,8 @@ class StepScreen(Screen[None]):
     HELP = ""
     #: which of STEPS this screen is
     STEP = ""
+    #: what the operator can do after a job of this screen failed (markup)
+    FAIL_HINT = ""
 
     def compose(self) -> ComposeResult:
         with Horizontal(id="banner-row"):
@@ -153,7 +155,8 @@ class StepScreen(Screen[None]):
         self.query_one("#status", Static).update(text)
 
     def on_job_failed(self, event: JobFailed) -> None:
-        self.status(f"[b red]failed[/]: {escape(event.text)}")
+        hint = f" — {self.FAIL_HINT}" if self.FAIL_HINT else ""
+        self.status(f"[b red]failed[/]: {escape(event.text)}{hint}")
         self.job_ended(event.job)
 
     def job_ended(self, job: str) -> None:
