@@ -628,8 +628,12 @@ class Trial:
                         library: str | os.PathLike[str] | None = None,
                         settings: CaptureSettings | None = None, arm: str | None = None,
                         progress: Progress | None = None,
-                        cancel: threading.Event | None = None) -> TakeRecord:
+                        cancel: threading.Event | None = None,
+                        stop: threading.Event | None = None) -> TakeRecord:
         """Trainer demonstration: from a recording `source`, or a library `gesture_name`.
+
+        `cancel` abandons the capture (nothing saved); `stop` ends a live camera recording
+        and keeps the frames so far.
 
         A recording, video or camera ("camera:N") goes through `capture.angles_from_source`
         (skeleton + angles saved).
@@ -644,7 +648,7 @@ class Trial:
             return self._trainer_from_library(gesture_name, version, library, arm)
         settings = settings or self.session.capture_settings
         take = self._capture("trainer", source, settings, progress, cancel,
-                             extra={"arm": arm or self.hand})
+                             extra={"arm": arm or self.hand}, stop=stop)
         self.session.log("trainer_captured", trial=self.number, take=take.number,
                          source=take.manifest["source_name"], sha256=take.manifest.get("sha256"))
         return take
@@ -815,13 +819,15 @@ class Trial:
     def capture_subject(self, source: str | os.PathLike[str] | int, *,
                         settings: CaptureSettings | None = None,
                         progress: Progress | None = None,
-                        cancel: threading.Event | None = None) -> TakeRecord:
+                        cancel: threading.Event | None = None,
+                        stop: threading.Event | None = None) -> TakeRecord:
         """The subject's imitation: skeleton + angles from `source` (a new subject take).
 
-        `source` is a recording, a video, or a camera (`"camera:N"` or an int index).
+        `source` is a recording, a video, or a camera (`"camera:N"` or an int index); `stop`
+        ends a live camera recording and keeps the frames so far.
         """
         settings = settings or self.session.capture_settings
-        take = self._capture("subject", source, settings, progress, cancel, extra={})
+        take = self._capture("subject", source, settings, progress, cancel, extra={}, stop=stop)
         self.session.log("subject_captured", trial=self.number, take=take.number,
                          source=take.manifest["source_name"], sha256=take.manifest.get("sha256"))
         return take
@@ -954,7 +960,8 @@ class Trial:
 
     def _capture(self, step: str, source: str | os.PathLike[str] | int,
                  settings: CaptureSettings, progress: Progress | None,
-                 cancel: threading.Event | None, extra: dict[str, Any]) -> TakeRecord:
+                 cancel: threading.Event | None, extra: dict[str, Any],
+                 stop: threading.Event | None = None) -> TakeRecord:
         from zeno_session.capture import angles_from_source, camera_index, write_skeleton_csv
 
         cam = camera_index(source)
@@ -967,7 +974,7 @@ class Trial:
                                               side=settings.side, rate_hz=settings.rate_hz,
                                               smooth=settings.smooth,
                                               max_gap_s=settings.max_gap_s, progress=progress,
-                                              cancel=cancel)
+                                              cancel=cancel, stop=stop)
         _check_cancel(cancel, str(source))
         if src is not None:  # the folder keeps the file's name and hash, never its path
             skeleton = dataclasses.replace(skeleton, meta=_path_to_name(skeleton.meta, src))
