@@ -292,14 +292,31 @@ def test_the_robot_outcome_does_not_repeat_the_status_word() -> None:
     assert outcome({"status": "planned"}) == "[b]planned[/]"
 
 
-def test_a_camera_source_says_plainly_that_it_cannot_be_recorded_yet(
-        tmp_path: Path, finished: dict[str, Any]) -> None:
-    """The engine's capture has no 'finish recording' event: the app says so, starts nothing."""
-    from zeno_session.tui.driver import CAMERA_LIMIT, camera_limit
+def test_a_camera_recording_ends_on_f8_and_is_kept(tmp_path: Path, finished: dict[str, Any],
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fake camera streams until the app's 'finish recording' (F8); the take is saved."""
+    import zeno_session.capture.video as video
+    from zeno_session.capture import load_skeleton
 
-    if camera_limit() is None:
-        pytest.skip("the engine takes a stop event now: camera capture is possible")
-    reopened(finished, tmp_path)
+    recording = load_skeleton(next((finished["assets"] / "recordings" / "msr-action3d").glob(
+        "*.txt")))
+    seen: dict[str, Any] = {}
+
+    def camera(source: Any, *, progress: Any = None, cancel: Any = None, stop: Any = None,
+               **_: Any) -> Any:
+        seen["source"] = source
+        give_up = time.monotonic() + 20  # never outlive a failing test
+        i = 0
+        while not stop.is_set() and not cancel.is_set() and time.monotonic() < give_up:
+            i += 1
+            if progress:
+                progress(i, None)
+            time.sleep(0.02)
+        seen["stopped"] = stop.is_set()
+        return recording
+
+    monkeypatch.setattr(video, "extract_skeleton", camera)
+    folder = reopened(finished, tmp_path)
 
     async def go() -> None:
         app = make_app(tmp_path, finished["assets"])
@@ -308,16 +325,23 @@ def test_a_camera_source_says_plainly_that_it_cannot_be_recorded_yet(
             await press(pilot, app, "f4", "s")  # reopen at the score, retake the subject
             assert isinstance(app.screen, ImitationScreen)
             app.screen.query_one("#source").value = "camera:0"
-            await press(pilot, app, "f5")
-            assert isinstance(app.screen, ErrorScreen)
-            assert app.errors_shown[-1] == f"camera:0: {CAMERA_LIMIT}"
+            await pilot.press("f5")
+            await pilot.pause(0.3)
+            assert app.job_running("subject")
+            assert "F8 finishes the recording" in status_text(app)
+            assert "recording … frame" in status_text(app)
+            await pilot.press("f8")
+            await settle(pilot, app)
             assert not app.job_running("subject")
-            await press(pilot, app, "enter")
-            assert "camera not available" in status_text(app)
+            assert app.errors_shown == []
 
     asyncio.run(go())
-    subject = tmp_path / "sessions" / finished["folder"].name / "trial_001" / "subject"
-    assert [p.name for p in subject.iterdir() if (p / "take.json").is_file()] == ["take_01"]
+    assert seen == {"source": 0, "stopped": True}
+    takes = sorted(p.name for p in (folder / "trial_001" / "subject").iterdir()
+                   if (p / "take.json").is_file())
+    assert takes == ["take_01", "take_02"]
+    manifest = json.loads((folder / "trial_001" / "subject" / "take_02" / "take.json").read_text())
+    assert manifest["kind"] == "camera" and manifest["source"] == "camera:0"
 
 
 def test_quit_while_the_robot_moves_stops_it_first(tmp_path: Path,
@@ -548,20 +572,6 @@ def test_setup_refuses_a_real_name_as_subject_code(tmp_path: Path, assets: Path)
             # typing x in the field types an x, it does not trigger the e-stop binding
             await pilot.press("x")
             assert field.value == "Annax"
-            # a camera as the trainer source is refused plainly (the engine cannot finish a
-            # live recording yet), before any folder is made
-            from zeno_session.tui.driver import camera_limit
-
-            if camera_limit() is not None:
-                field.value = "S01"
-                app.screen.query_one("#source-kind").value = "camera"
-                await pilot.pause()
-                app.screen.query_one("#source").value = "0"
-                await press(pilot, app, "f5")
-                assert isinstance(app.screen, SetupScreen) and app.session is None
-                assert "cannot be recorded from the app yet" in str(
-                    app.screen.query_one("#setup-status").render())
-
     asyncio.run(go())
     assert not (tmp_path / "sessions").exists() or not any((tmp_path / "sessions").iterdir())
 

@@ -30,13 +30,16 @@ class DemoScreen(StepScreen):
         "already carries one).\n"
         "- **r** records it again from the same source (a retake: the old take is kept).\n"
         "- **f3** picks another file and captures from it.\n"
-        "- **escape** cancels a capture that is running (video extraction stops)."
+        "- **escape** cancels a capture that is running (video extraction stops).\n"
+        "- **f8** ends a live camera recording and keeps the frames recorded so far."
     )
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("a", "accept", "Accept", tooltip="Use this demonstration and learn the DMP"),
         Binding("r", "retake", "Retake", tooltip="Capture the trainer again (old take kept)"),
         Binding("f3", "pick_file", "Other file", tooltip="Capture from another recording"),
         Binding("escape", "cancel", "Cancel capture", tooltip="Stop the running capture"),
+        Binding("f8", "finish", "Finish recording",
+                tooltip="End a live camera recording and keep it"),
     ]
     JOB = "trainer"
 
@@ -64,18 +67,21 @@ class DemoScreen(StepScreen):
             self.status(f"no bundled recording of [b]{escape(app.trial.gesture)}[/]: press "
                         "[b]f3[/] to pick the trainer's file")
             return
-        if kind == "camera" and self.camera_refused(f"camera:{source}"):
-            return
+        stop = self.recording_stop(kind)
         self.query_one(ProgressBar).update(total=100, progress=0)
-        self.status(f"capturing the trainer from [b]{escape(source)}[/] ({kind}) …")
-        app.run_job(self.JOB, app.driver.trainer_job(app.trial, kind, source), self)
+        hint = " — [b]F8[/] finishes the recording" if stop is not None else ""
+        self.status(f"capturing the trainer from [b]{escape(source)}[/] ({kind}) …{hint}")
+        app.run_job(self.JOB, app.driver.trainer_job(app.trial, kind, source, stop), self)
 
     def on_job_progress(self, event: JobProgress) -> None:
         if event.job == self.JOB:
             bar = self.query_one(ProgressBar)
             if event.total:
                 bar.update(total=event.total, progress=event.done)
-            self.status(f"capturing … {event.done:.0f}/{event.total:.0f} frames")
+                self.status(f"capturing … {event.done:.0f}/{event.total:.0f} frames")
+            else:
+                self.status(f"recording … frame {event.done:.0f} (F8 finishes the recording, "
+                            "escape cancels)")
 
     @guarded
     def on_job_finished(self, event: JobFinished) -> None:

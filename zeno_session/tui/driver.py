@@ -9,7 +9,6 @@ so the replay screen can draw them while the robot streams.
 
 from __future__ import annotations
 
-import inspect
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -22,27 +21,6 @@ Job = Callable[[Progress, threading.Event], Any]
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
 #: subject code the embedded default proposes (a pseudonym: letters + digits)
 DEFAULT_SUBJECT = "DEMO01"
-
-
-#: why a live camera cannot be a source yet (shown instead of starting a capture)
-CAMERA_LIMIT = ("a live camera cannot be recorded from the app yet: the session engine's "
-                "capture step has no 'finish recording' signal, so a camera take could only be "
-                "cancelled, which saves nothing. Record the person to a video file and choose "
-                "that file (F3).")
-
-
-def camera_limit() -> str | None:
-    """Why a live camera cannot be captured through the engine now, or None once it can.
-
-    The engine's capture calls need a `stop` event (the capture module's "finish the
-    recording and keep the frames") for a camera take to end; until they take one, the app
-    says so plainly instead of starting a recording nobody can finish.
-    """
-    from zeno_session.session.engine import Trial
-
-    ok = all("stop" in inspect.signature(fn).parameters
-             for fn in (Trial.capture_trainer, Trial.capture_subject))
-    return None if ok else CAMERA_LIMIT
 
 
 class Driver:
@@ -152,28 +130,32 @@ class Driver:
         return cb
 
     def _capture_job(self, capture: Callable[..., Any], kind: str, source: str,
-                     text: str) -> Job:
-        """`capture(src, progress=, cancel=)` as a job; a capture the operator cancelled
-        (video: the child was ended) returns None instead of failing."""
+                     text: str, stop: threading.Event | None = None) -> Job:
+        """`capture(src, progress=, cancel=, stop=)` as a job; a capture the operator
+        cancelled (video: the child was ended) returns None instead of failing. `stop` ends a
+        live camera recording and keeps its frames."""
         def job(progress: Progress, cancel: threading.Event) -> Any:
             src = f"camera:{source}" if kind == "camera" else source
             try:
-                return capture(src, progress=self._progress(progress, text), cancel=cancel)
+                return capture(src, progress=self._progress(progress, text), cancel=cancel,
+                               stop=stop)
             except Exception:
                 if cancel.is_set():
                     return None  # cancelled by the operator: not an error
                 raise
         return job
 
-    def trainer_job(self, trial: Any, kind: str, source: str) -> Job:
+    def trainer_job(self, trial: Any, kind: str, source: str,
+                    stop: threading.Event | None = None) -> Job:
         """Capture the trainer's demonstration from a bundled gesture, a file, video or camera."""
         if kind == "bundled":
             return lambda progress, cancel: trial.capture_trainer(gesture_name=source)
-        return self._capture_job(trial.capture_trainer, kind, source, "trainer")
+        return self._capture_job(trial.capture_trainer, kind, source, "trainer", stop)
 
-    def subject_job(self, trial: Any, kind: str, source: str) -> Job:
+    def subject_job(self, trial: Any, kind: str, source: str,
+                    stop: threading.Event | None = None) -> Job:
         """Capture the subject's imitation (video runs in the capture child process)."""
-        return self._capture_job(trial.capture_subject, kind, source, "subject")
+        return self._capture_job(trial.capture_subject, kind, source, "subject", stop)
 
     def replay_job(self, trial: Any, robot: Any,
                    on_sample: Callable[[float, dict[str, float], dict[str, float]], None],

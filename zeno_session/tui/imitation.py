@@ -35,6 +35,7 @@ class ImitationScreen(StepScreen):
         "- **F5** captures (a retake adds a new take; the old ones are kept).\n"
         "- **F3** picks the file.\n"
         "- **escape** cancels a running capture (video extraction stops at once).\n"
+        "- **F8** ends a live camera recording and keeps the frames recorded so far.\n"
         "- **F4** goes back to the robot replay.\n"
         "- **F6** goes back to the score of the take in use (after a cancelled retake).\n\n"
         "When the capture ends, the score is computed and shown."
@@ -43,6 +44,7 @@ class ImitationScreen(StepScreen):
         Binding("f5", "capture", "Capture", tooltip="Capture the subject's imitation and score it"),
         Binding("f3", "pick_file", "Pick file", tooltip="Choose the subject's recording"),
         Binding("escape", "cancel", "Cancel", tooltip="Stop the running capture"),
+        Binding("f8", "finish", "Finish rec.", tooltip="End a live camera recording and keep it"),
         Binding("f4", "back", "Robot", tooltip="Back to the robot replay"),
         Binding("f6", "score", "Score", tooltip="Back to the score of the subject take in use"),
     ]
@@ -85,13 +87,13 @@ class ImitationScreen(StepScreen):
         kind = "camera" if source.startswith("camera:") else (
             "video" if Path(source).suffix.lower() in VIDEO_SUFFIXES else "file")
         if kind == "camera":
-            if self.camera_refused(source):
-                return
             source = source.split(":", 1)[1]
         app.subject_source = (kind, source)
+        stop = self.recording_stop(kind)
         self.query_one(ProgressBar).update(total=None, progress=0)
-        self.status(f"capturing the subject from [b]{escape(source)}[/] … (escape cancels)")
-        app.run_job(self.JOB, app.driver.subject_job(app.trial, kind, source), self)
+        what = "F8 finishes the recording, escape cancels" if stop else "escape cancels"
+        self.status(f"capturing the subject from [b]{escape(source)}[/] … ({what})")
+        app.run_job(self.JOB, app.driver.subject_job(app.trial, kind, source, stop), self)
 
     def on_job_progress(self, event: JobProgress) -> None:
         if event.job != self.JOB:
@@ -101,6 +103,9 @@ class ImitationScreen(StepScreen):
             bar.update(total=event.total, progress=event.done)
             self.status(f"processing … frame {event.done:.0f} of {event.total:.0f} "
                         "(escape cancels)")
+        elif getattr(self, "_recording", None) is not None:
+            self.status(f"recording … frame {event.done:.0f} (F8 finishes the recording, "
+                        "escape cancels)")
         else:
             self.status(f"processing … frame {event.done:.0f} (escape cancels)")
 

@@ -239,10 +239,6 @@ class SetupScreen(Screen[None]):
         if kind == "camera":
             if not source.isdigit():
                 raise InputError("trainer source", f"camera index must be a number, not {source!r}")
-            from zeno_session.tui.driver import camera_limit
-
-            if (limit := camera_limit()) is not None:
-                raise InputError(f"camera {source}", limit)
         elif not source:
             raise InputError("trainer source", "choose a file (F3) or a bundled gesture")
         elif kind in ("file", "video") and not Path(source).expanduser().is_file():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import threading
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -139,16 +140,19 @@ class StepScreen(Screen[None]):
             self._pending_step = None
             self.zapp.goto(step)
 
-    def camera_refused(self, label: str) -> bool:
-        """True, saying plainly why, when a live camera cannot be captured yet (engine)."""
-        from zeno_session.tui.driver import camera_limit
+    def recording_stop(self, kind: str) -> threading.Event | None:
+        """A fresh 'finish recording' event for a live camera capture (None otherwise)."""
+        self._recording = threading.Event() if kind == "camera" else None
+        return self._recording
 
-        limit = camera_limit()
-        if limit is None:
-            return False
-        self.status(f"[b red]camera not available[/]: {escape(limit)}")
-        self.zapp.show_error("Camera not available yet", f"{label}: {limit}")
-        return True
+    def action_finish(self) -> None:
+        """End a live camera recording; the frames so far are kept and saved as the take."""
+        rec = getattr(self, "_recording", None)
+        if rec is None or not self.zapp.job_running(getattr(self, "JOB", "")):
+            self.status("no live camera recording is running (F8 ends one)")
+            return
+        rec.set()
+        self.status("finishing the recording — the frames so far are kept …")
 
     def status(self, text: str) -> None:
         """Show a one-line status (markup allowed)."""
