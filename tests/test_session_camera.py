@@ -41,3 +41,17 @@ def test_camera_subject_take_ends_on_stop_and_is_saved(tmp_path, monkeypatch):
     assert take.manifest["kind"] == "camera" and take.manifest["source"] == "camera:0"
     assert take.manifest["frames"] == 30
     assert (take.folder / "angles.csv").is_file() and (take.folder / "skeleton.csv").is_file()
+
+
+def test_next_trial_carries_the_params_the_robot_ran_not_the_planned_ones(tmp_path):
+    """The bundled wave is too fast for the servos at tau 1: the rollout slows it down, and the
+    next trial of the same gesture starts from what the robot actually ran."""
+    session = Session.create(tmp_path, "CARRY01")
+    first = session.new_trial("wave", "right", 0)
+    first.capture_trainer(gesture_name="wave")
+    take = first.rollout()
+    ran = take.manifest["params"]["tau"]
+    assert first.planned_params.tau == 1.0 and ran > 1.5  # slowed for the speed limits
+    second = session.new_trial("wave", "right", 5)
+    assert second.planned_params.tau == ran
+    assert second.data["params_origin"]["kind"] == "carried"

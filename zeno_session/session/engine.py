@@ -354,16 +354,18 @@ class Session:
         """The params the next trial of (gesture, hand) should start from, and where from.
 
         The most recent of these, for trials of the same gesture and hand, decides: an
-        accepted or edited proposal (its params), a rejected one (the params of the trial it
-        was made for), or a trial created since (its params are carried forward). With none
-        of these: the ideal (tau 1, amplitude 1, demonstrated goal).
+        accepted or edited proposal (its params), a rejected one (the params the robot ran in
+        the trial it was made for), or a trial created since (the params its robot ran, else
+        its planned ones, are carried forward). "Ran" means the robot take in use, whose
+        params include any slow-down the limit policy applied. With none of these: the ideal
+        (tau 1, amplitude 1, demonstrated goal).
         """
         best: tuple[str, int, RolloutParams, dict[str, Any]] | None = None
         for t in self.trials:
             data = t.data
             if data.get("gesture") != gesture or data.get("hand") != hand:
                 continue
-            planned = RolloutParams.from_dict(data.get("planned_params"))
+            planned = t.played_params() or RolloutParams.from_dict(data.get("planned_params"))
             events = [(str(data.get("created", "")), 0, planned,
                        {"kind": "carried", "trial": t.number})]
             for k, d in enumerate(t.decisions(), start=1):
@@ -722,6 +724,13 @@ class Trial:
         violations, traj = check_params(self.model(), params, self.session.robot_config,
                                         arm=self.hand)
         return traj, violations
+
+    def played_params(self) -> RolloutParams | None:
+        """The params of the robot take in use (what the robot ran or will run), if any."""
+        take = self.used_take("robot")
+        if take is None or not take.manifest.get("params"):
+            return None
+        return RolloutParams.from_dict(take.manifest["params"])
 
     def rollout(self, params: RolloutParams | None = None, *,
                 time_stretch: bool = True) -> TakeRecord:
