@@ -22,6 +22,7 @@ import numpy as np
 
 from zeno_session.atomic import atomic_write_json, atomic_write_text
 from zeno_session.errors import InputError
+from zeno_session.inputfile import decode_input_text, read_input_bytes
 
 JOINTS: tuple[str, ...] = ("alpha", "beta", "gamma", "theta")
 ARMS: tuple[str, ...] = ("right", "left")
@@ -207,22 +208,8 @@ def write_angles_csv(traj: AngleTrajectory, path: str | os.PathLike[str], *,
 def read_angles_csv(path: str | os.PathLike[str]) -> AngleTrajectory:
     """Read a SPEC §3 angle CSV; raise `InputError` naming the file, row and problem."""
     path = Path(path)
-    if path.is_dir():
-        raise InputError(path, "is a directory, not an angle CSV file")
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
-    if not raw.strip():
-        raise InputError(path, "empty file")
-    if b"\x00" in raw[:4096]:
-        raise InputError(path, "binary data, not an angle CSV file")
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputError(path, "not UTF-8 text, not an angle CSV file") from None
+    what = "an angle CSV file"
+    text = decode_input_text(path, read_input_bytes(path, what), what)
     rows = list(csv.reader(io.StringIO(text)))
     rows = [r for r in rows if r and any(c.strip() for c in r)]
     header = [c.strip() for c in rows[0]]

@@ -29,6 +29,7 @@ import numpy as np
 from zeno_session.atomic import atomic_write_json, atomic_write_text
 from zeno_session.capture.skeleton import REQUIRED_JOINTS, Skeleton
 from zeno_session.errors import InputError
+from zeno_session.inputfile import decode_input_text, read_input_bytes
 
 SKELETON_FORMATS: tuple[str, ...] = ("kinect2", "msrc12", "msr3d", "utkinect", "generic")
 VIDEO_FORMATS: tuple[str, ...] = ("video", "camera")
@@ -72,26 +73,11 @@ _ANGLE_COLUMN = re.compile(r"^(right|left)_(alpha|beta|gamma|theta)$")
 
 # -- reading bytes ------------------------------------------------------------------------
 def _read_bytes(path: Path) -> bytes:
-    if path.is_dir():
-        raise InputError(path, "is a directory, not a skeleton file")
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
-    if not raw.strip():
-        raise InputError(path, "empty file")
-    return raw
+    return read_input_bytes(path, "a skeleton file")
 
 
 def _text(path: Path, raw: bytes, what: str) -> str:
-    if b"\x00" in raw[:65536]:
-        raise InputError(path, f"binary data, not a {what}")
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputError(path, f"not text (not UTF-8), not a {what}") from None
+    return decode_input_text(path, raw, f"a {what}")
 
 
 def _ascii(path: Path, raw: bytes, what: str) -> bytes:
