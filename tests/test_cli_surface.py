@@ -14,3 +14,14 @@ def test_every_subcommand_is_in_help():
     for name in ("angles", "fit", "rollout", "score", "replay", "run", "export", "study"):
         assert name in COMMANDS
         assert f"    {name}" in out
+
+
+def test_usage_errors_are_one_line_with_exit_2():
+    for argv in (["fit"], ["angles", "x.csv"], ["score", "a.csv", "b.csv", "--window", "w"],
+                 ["nonsense"]):
+        proc = subprocess.run([sys.executable, "-m", "zeno_session", *argv],
+                              capture_output=True, text=True)
+        assert proc.returncode == 2, argv
+        lines = proc.stderr.splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: zeno-session"), proc.stderr
+        assert "Traceback" not in proc.stderr

@@ -11,6 +11,7 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from zeno_session import __version__
 from zeno_session.errors import InputError, RobotError
@@ -24,14 +25,21 @@ class NotBuiltError(Exception):
     """A part of the product that is not built yet; says so plainly instead of pretending."""
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line, like every other error (exit 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="zeno-session",
         description="Robot-assisted imitation sessions: with no subcommand, opens the operator "
                     "app on its embedded defaults (simulated robot, bundled recordings).",
     )
     parser.add_argument("--version", action="version", version=f"zeno-session {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name in COMMANDS:
         module = importlib.import_module(f"zeno_session.cli.{name.replace('-', '_')}")
         module.register(sub)
