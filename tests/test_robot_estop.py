@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from servo_emulator import EmulatedServo, ServoEmulator
+from robot_helpers import emulated_serial_robot
+from servo_emulator import ServoEmulator
 
 from zeno_session.robot.base import EmergencyStopped
 from zeno_session.robot.config import load_robot_config
 from zeno_session.robot.player import play_trajectory
-from zeno_session.robot.serial_robot import SerialRobot
 from zeno_session.robot.sim import SimulatedRobot
 from zeno_session.trajectory import AngleTrajectory, arm_columns
 
@@ -115,12 +115,8 @@ def test_torque_on_rearms_only_when_asked():
 # -- serial robot through the emulator -------------------------------------------------
 @pytest.fixture()
 def serial_robot():
-    servos = [EmulatedServo(j.id, position=512) for j in CFG.joints.values()]
-    with ServoEmulator(servos) as emu:
-        robot = SerialRobot(CFG, emu.port, 1_000_000, timeout_s=0.05)
-        robot.connect()
-        yield robot, emu
-        robot.close()
+    with emulated_serial_robot(CFG) as robot_and_emu:
+        yield robot_and_emu
 
 
 def _switched_on_after_first_stop(emu: ServoEmulator) -> list[tuple[int, int, bytes]]:

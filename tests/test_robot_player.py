@@ -11,7 +11,7 @@ import threading
 
 import numpy as np
 import pytest
-from servo_emulator import EmulatedServo, ServoEmulator
+from robot_helpers import emulated_serial_robot
 
 from zeno_session.robot.config import load_robot_config
 from zeno_session.robot.player import check_trajectory, plan_playback, play_trajectory
@@ -295,12 +295,8 @@ def test_estopped_robot_and_realtime_false_on_serial_are_refused():
 # -- playing on the serial robot through the emulator ------------------------------------
 @pytest.fixture()
 def zeno_bus():
-    servos = [EmulatedServo(j.id, position=512) for j in CFG.joints.values()]
-    with ServoEmulator(servos) as emu:
-        robot = SerialRobot(CFG, emu.port, 1_000_000, timeout_s=0.05)
-        robot.connect()
-        yield robot, emu
-        robot.close()
+    with emulated_serial_robot(CFG) as robot_and_emu:
+        yield robot_and_emu
 
 
 def _nine(duration=0.4):

@@ -1,0 +1,24 @@
+"""Shared set-up for the robot tests: a SerialRobot connected to a pty bus of emulated servos."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+from servo_emulator import EmulatedServo, ServoEmulator
+
+from zeno_session.robot.config import RobotConfig
+from zeno_session.robot.serial_robot import SerialRobot
+
+
+@contextlib.contextmanager
+def emulated_serial_robot(cfg: RobotConfig) -> Iterator[tuple[SerialRobot, ServoEmulator]]:
+    """Yield a connected SerialRobot and its emulator, every servo at centre (tick 512)."""
+    servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
+    with ServoEmulator(servos) as emu:
+        robot = SerialRobot(cfg, emu.port, 1_000_000, timeout_s=0.05)
+        robot.connect()
+        try:
+            yield robot, emu
+        finally:
+            robot.close()
