@@ -79,6 +79,8 @@ def test_importing_every_non_tui_module_does_not_load_textual() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, check=True)
     report = json.loads(proc.stdout.strip().splitlines()[-1])
+    # a module that fails to import was not checked at all: that must not pass silently
+    assert not report["failed"], f"modules that did not import: {report['failed']}"
     assert not report["textual"], f"textual was imported by {report['by']}"
 
 
