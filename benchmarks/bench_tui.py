@@ -224,6 +224,17 @@ def stats(xs: list[float]) -> tuple[float, float, float]:
     return statistics.median(xs), p95, xs[-1]
 
 
+def ms_rows(table: dict[str, list[float]]) -> list[str]:
+    """One markdown row per non-empty timing list: count, median, p95 and max in ms."""
+    rows = []
+    for label, xs in table.items():
+        if xs:
+            med, p95, mx = stats(xs)
+            rows.append(f"| {label} | {len(xs)} | {med * 1e3:.1f} | {p95 * 1e3:.1f} | "
+                        f"{mx * 1e3:.1f} |")
+    return rows
+
+
 def main() -> int:
     app = start_times(CHILD_APP)
     bare = start_times(CHILD_BARE)
@@ -245,19 +256,11 @@ def main() -> int:
     lines += ["", "## Key press handled: key sent → its action has updated the status line "
               "(target ≤ 100 ms)", "",
               "| while | presses | median ms | p95 ms | max ms |", "|---|---|---|---|---|"]
-    for label, xs in keys.items():
-        if xs:
-            med, p95, mx = stats(xs)
-            lines.append(f"| {label} | {len(xs)} | {med * 1e3:.1f} | {p95 * 1e3:.1f} | "
-                         f"{mx * 1e3:.1f} |")
+    lines += ms_rows(keys)
     lines += ["", "## F1 help round trip: F1 → help modal up → escape → back (two keys, two "
               "screen switches)", "",
               "| while | cycles | median ms | p95 ms | max ms |", "|---|---|---|---|---|"]
-    for label, xs in helps.items():
-        if xs:
-            med, p95, mx = stats(xs)
-            lines.append(f"| {label} | {len(xs)} | {med * 1e3:.1f} | {p95 * 1e3:.1f} | "
-                         f"{mx * 1e3:.1f} |")
+    lines += ms_rows(helps)
     text = "\n".join(lines) + "\n"
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "tui.md").write_text(text, encoding="utf-8")
