@@ -17,7 +17,14 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 from zeno_session.study.inputs import ARM_JOINTS, JOINTS, Inputs, Observation, Problem
-from zeno_session.study.stats import Fences, TooFewValues, holm, iqr_fences, welch_greater
+from zeno_session.study.stats import (
+    Fences,
+    TooFewValues,
+    WelchResult,
+    holm,
+    iqr_fences,
+    welch_greater,
+)
 
 _HAND_ORDER = {"right": 0, "left": 1}
 
@@ -106,20 +113,20 @@ class TestRow:
     hand: str
     joint: str
     weight_lb: float
-    n: int
-    n_0: int
-    mean: float
-    mean_0: float
-    t: float
-    df: float
-    p: float
-    effect_size: float
+    welch: WelchResult
     p_holm: float
     alpha: float
 
-    @property
-    def mean_diff(self) -> float:
-        return self.mean - self.mean_0
+    # the test's figures, read from the Welch result rather than copied
+    n = property(lambda self: self.welch.n)
+    n_0 = property(lambda self: self.welch.n_0)
+    mean = property(lambda self: self.welch.mean)
+    mean_0 = property(lambda self: self.welch.mean_0)
+    mean_diff = property(lambda self: self.welch.mean_diff)
+    t = property(lambda self: self.welch.t)
+    df = property(lambda self: self.welch.df)
+    p = property(lambda self: self.welch.p)
+    effect_size = property(lambda self: self.welch.hedges_g)  # Hedges' g
 
     @property
     def reject(self) -> bool:
@@ -337,10 +344,10 @@ def _missing_cells(tables: list[JointTable], observations: Sequence[Observation]
                 "column is analysed without them", column=t.joint))
 
 
-def welch_table(table: JointTable, refused: list[Refusal]) -> list[tuple[str, str, str, float,
-                                                                         object]]:
+def welch_table(table: JointTable, refused: list[Refusal]
+                ) -> list[tuple[str, str, str, float, WelchResult]]:
     """Welch-test every load > 0 against 0 lb (thesis §5.1.4); returns raw results."""
-    out: list[tuple[str, str, str, float, object]] = []
+    out: list[tuple[str, str, str, float, WelchResult]] = []
     others = [w for w in table.loads if w != 0.0]
     if 0.0 not in table.values:
         for w in others:
@@ -389,8 +396,7 @@ def analyse(inputs: Inputs, alpha: float = 0.05, *, select_variance: bool = Fals
                            sources.get((r.gesture, r.hand, r.joint, r.weight_lb, r.subject), ()))
                    for r in removed]
     adjusted = holm([res.p for *_, res in raw])
-    tests = [TestRow(g, h, j, w, res.n, res.n_0, res.mean, res.mean_0, res.t, res.df, res.p,
-                     res.hedges_g, p_adj, alpha)
+    tests = [TestRow(g, h, j, w, res, p_adj, alpha)
              for (g, h, j, w, res), p_adj in zip(raw, adjusted, strict=True)]
     return StudyResult(alpha, tables, tests, removed, refused, problems, selection,
                        list(inputs.files))
