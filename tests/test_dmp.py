@@ -452,6 +452,18 @@ def test_load_refuses_bad_files(tmp_path: Path):
         with pytest.raises(InputError, match=msgs[name]) as ei:
             DMP.load(p)
         assert ei.value.source == str(p)
+    # the shared input-file checks (zeno_session.inputfile) apply to models too
+    (tmp_path / "folder.json").mkdir()
+    (tmp_path / "empty.json").write_text("  \n")
+    (tmp_path / "binary.json").write_bytes(b"\x00\x01{}")
+    for name, msg in (("folder.json", "is a directory"), ("empty.json", "empty file"),
+                      ("binary.json", "binary data")):
+        with pytest.raises(InputError, match=msg) as ei:
+            DMP.load(tmp_path / name)
+        assert ei.value.source == str(tmp_path / name)
+    bom = tmp_path / "bom.json"  # a BOM (Windows editors) does not stop a good model loading
+    bom.write_bytes(b"\xef\xbb\xbf" + json.dumps(good).encode())
+    assert np.array_equal(DMP.load(bom).weights, model.weights)
 
 
 # -- real recordings ------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ import numpy as np
 
 from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
+from zeno_session.inputfile import decode_input_text, read_input_bytes
 from zeno_session.trajectory import AngleTrajectory
 
 FORMAT = "zeno-session.dmp"
@@ -614,16 +615,8 @@ class DMP:
     def load(cls, path: str | os.PathLike[str]) -> DMP:
         """Read a model written by `save`; InputError naming the file on any problem."""
         p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise InputError(p, "no such file") from None
-        except IsADirectoryError:
-            raise InputError(p, "is a directory, not a DMP model file") from None
-        except UnicodeDecodeError:
-            raise InputError(p, "not UTF-8 text, not a DMP model (JSON)") from None
-        except OSError as exc:
-            raise InputError(p, f"cannot read: {exc.strerror or exc}") from None
+        what = "a DMP model file (JSON)"
+        text = decode_input_text(p, read_input_bytes(p, what), what)
         try:
             d = json.loads(text)
         except ValueError as exc:
