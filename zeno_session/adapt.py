@@ -25,6 +25,22 @@ from zeno_session.trajectory import AngleTrajectory, arm_columns
 
 
 # -- parameters ---------------------------------------------------------------------------
+class DictFields:
+    """Mixin for a flat settings dataclass: `to_dict` / `from_dict` (unknown keys ignored).
+
+    Shared by `AdaptConfig` and the engine's capture/fit/score settings so a session file
+    written by an older or newer version still loads.
+    """
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)  # type: ignore[call-overload]
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> Any:
+        names = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+        return cls(**{k: v for k, v in (d or {}).items() if k in names})
+
+
 @dataclass(frozen=True)
 class RolloutParams:
     """User-facing DMP rollout parameters (SPEC §4): tau factor, amplitude, goal overrides.
@@ -65,7 +81,7 @@ class RolloutParams:
 
 
 @dataclass(frozen=True)
-class AdaptConfig:
+class AdaptConfig(DictFields):
     """Thresholds and step sizes of the strategy (all documented in docs/session.md)."""
 
     timing_tol: float = 0.15        # |duration_ratio - 1| above this: re-time (meet)
@@ -86,14 +102,6 @@ class AdaptConfig:
     snap_amplitude: float = 0.02
     snap_goal_deg: float = 1.0
     min_clamp_fraction: float = 0.05  # a safe fraction below this: refuse instead of clamp
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> AdaptConfig:
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in (d or {}).items() if k in names})
 
 
 @dataclass(frozen=True)

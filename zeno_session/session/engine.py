@@ -26,12 +26,12 @@ import os
 import shutil
 import threading
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from zeno_session import __version__
-from zeno_session.adapt import AdaptConfig, Proposal, RolloutParams
+from zeno_session.adapt import AdaptConfig, DictFields, Proposal, RolloutParams
 from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
 from zeno_session.session import store
@@ -45,7 +45,7 @@ DECISIONS = ("accept", "edit", "reject")
 
 # -- parameters -------------------------------------------------------------------------
 @dataclass(frozen=True)
-class CaptureSettings:
+class CaptureSettings(DictFields):
     """How a recording becomes angles (SPEC §2): passed to `angles_from_source`."""
 
     format: str = "auto"
@@ -54,17 +54,9 @@ class CaptureSettings:
     smooth: str = "none"
     max_gap_s: float = 0.3
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> CaptureSettings:
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in (d or {}).items() if k in names})
-
 
 @dataclass(frozen=True)
-class FitParams:
+class FitParams(DictFields):
     """DMP fit parameters (SPEC §4, thesis Table 3.1 defaults).
 
     `alpha=None` lets `DMP.fit` pick the phase's default (1 for the thesis' linear phase,
@@ -79,17 +71,9 @@ class FitParams:
     width: float | None = None
     method: str = "forcing"
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> FitParams:
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in (d or {}).items() if k in names})
-
 
 @dataclass(frozen=True)
-class ScoreParams:
+class ScoreParams(DictFields):
     """Scorer parameters (SPEC §5); None means the scorer's documented default."""
 
     joints: str | tuple[str, ...] = "all"
@@ -97,7 +81,7 @@ class ScoreParams:
     window: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
+        d = super().to_dict()
         if isinstance(self.joints, tuple):
             d["joints"] = list(self.joints)
         return d
@@ -107,8 +91,7 @@ class ScoreParams:
         d = dict(d or {})
         if isinstance(d.get("joints"), list):
             d["joints"] = tuple(d["joints"])
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in names})
+        return super().from_dict(d)
 
 
 @dataclass(frozen=True)
