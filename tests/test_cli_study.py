@@ -130,6 +130,17 @@ def test_bad_alpha_is_a_usage_error(tmp_path, capsys):
     assert "alpha must lie strictly between 0 and 1" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("loads", ["0,nan", "inf", "0,-5", "0,x", ","])
+def test_bad_loads_are_a_usage_error(tmp_path, capsys, loads):
+    with pytest.raises(SystemExit) as exc:
+        main(["study", str(tmp_path), "-o", str(tmp_path / "r.xlsx"), "--loads", loads])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--loads" in err and ("loads must be finite numbers" in err
+                                 or "not a list of numbers" in err), err
+    assert not (tmp_path / "r.xlsx").exists()
+
+
 def test_console_entry_exit_status(tmp_path):
     path = _long(tmp_path / "t.csv", [["S1", "wave", "sideways", 0, "theta", 1.0]])
     proc = subprocess.run([sys.executable, "-m", "zeno_session", "study", str(path), "-o",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -16,8 +17,8 @@ def _loads(text: str) -> list[float]:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a list of numbers: {text!r}") from None
-    if not values or any(v < 0 for v in values):
-        raise argparse.ArgumentTypeError(f"loads must be numbers ≥ 0: {text!r}")
+    if not values or not all(v >= 0 and math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"loads must be finite numbers ≥ 0: {text!r}")
     return values
 
 
