@@ -133,6 +133,8 @@ def test_left_arm_and_missing_arm():
     assert list(sc.joints) == list(arm_columns("left"))
     with pytest.raises(InputError, match=r"robot\.csv: has no right arm"):
         score_trial(robot, robot, arm="right", robot_name="robot.csv")
+    with pytest.raises(InputError, match=r"subject\.csv: has no right arm .*missing right_alpha"):
+        score_trial(trial(), robot, arm="right", subject_name="subject.csv")
 
 
 # -- normalisation -----------------------------------------------------------------------------

@@ -304,15 +304,11 @@ def _unwrapped(traj: AngleTrajectory, cols: tuple[str, ...], name: str,
     return out, total
 
 
-def _prepared(traj: AngleTrajectory, cols: tuple[str, ...], name: str,
-              rate: float) -> AngleTrajectory:
-    missing = [c for c in cols if c not in traj.columns]
-    if missing:
-        raise InputError(name, f"has no {cols[0].split('_')[0]} arm columns "
-                               f"(missing {', '.join(missing)})")
+def _prepared(traj: AngleTrajectory, name: str, rate: float) -> AngleTrajectory:
+    """`traj` (the arm's columns, from `_unwrapped`) re-timed from 0 s and resampled."""
     if len(traj) < 2:
         raise InputError(name, f"needs at least 2 samples to score, has {len(traj)}")
-    out = traj.select(cols).shifted(0.0).resample(rate)
+    out = traj.shifted(0.0).resample(rate)
     if len(out) < 2:
         raise InputError(name, f"too short to score at {rate:g} Hz ({traj.duration:.3f} s)")
     return out
@@ -344,8 +340,8 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
     cols = arm_columns(arm)
     robot, robot_jumps = _unwrapped(robot, cols, robot_name)
     subject, subject_jumps = _unwrapped(subject, cols, subject_name, reference=robot)
-    rob = _prepared(robot, cols, robot_name, rate)
-    sub = _prepared(subject, cols, subject_name, rate)
+    rob = _prepared(robot, robot_name, rate)
+    sub = _prepared(subject, subject_name, rate)
     max_gap = math.floor(opt["max_gap_s"] * rate + 1e-9)
 
     # per joint: fill short gaps, note what is missing
