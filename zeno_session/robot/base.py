@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from zeno_session.errors import RobotError
 from zeno_session.robot import protocol as p
 from zeno_session.robot.config import RobotConfig
-from zeno_session.robot.control_table import GOAL_BLOCK
 
 
 class Clock:
@@ -165,11 +164,6 @@ class Robot(ABC):
     def bus_free_at(self) -> float:
         """Monotonic time at which the last frame will have left the wire (0 if unknown)."""
         return 0.0
-
-    def command_time_s(self, n_joints: int) -> float:
-        """Wire time of one goal+speed SYNC_WRITE frame for `n_joints` servos."""
-        length = sum(r.size for r in GOAL_BLOCK)
-        return p.wire_time_s(p.sync_write_size(n_joints, length), self.baud)
 
     def read_time_s(self) -> float:
         """Expected time of one present-position READ round trip."""
