@@ -60,9 +60,20 @@ def _about_start(traj: AngleTrajectory, factor: float) -> AngleTrajectory:
     return AngleTrajectory(traj.time_s, traj.columns, start + factor * (traj.values - start))
 
 
+def _stretched(traj: AngleTrajectory, factor: float) -> AngleTrajectory:
+    """The same angles over `factor` times the duration (a slower or faster subject)."""
+    return AngleTrajectory(traj.time_s * factor, traj.columns, traj.values)
+
+
+def _bigger_and_slower(model: DMP, factor: float = 1.4) -> object:
+    """Score of a subject with `factor` times the range at 1/`factor` of the robot's pace."""
+    ideal = rollout_params(model, RolloutParams())
+    return score_trial(ideal, _stretched(_about_start(ideal, factor), factor), arm="right")
+
+
 def test_slower_subject_yields_larger_tau(model, config):
     robot = rollout_params(model, RolloutParams())
-    slow = AngleTrajectory(robot.time_s * 1.5, robot.columns, robot.values)
+    slow = _stretched(robot, 1.5)
     sc = score_trial(robot, slow, arm="right")
     assert sc.timing["duration_ratio"] == pytest.approx(1.5, abs=0.1)
     p = propose(sc, RolloutParams(), model, config, arm="right")
@@ -80,7 +91,7 @@ def test_slower_subject_yields_larger_tau(model, config):
 
 def test_faster_subject_yields_smaller_tau(model, config):
     robot = rollout_params(model, RolloutParams(tau=2.0))
-    fast = AngleTrajectory(robot.time_s * 0.8, robot.columns, robot.values)
+    fast = _stretched(robot, 0.8)
     sc = score_trial(robot, fast, arm="right")
     p = propose(sc, RolloutParams(tau=2.0), model, config, arm="right")
     assert p.params.tau < 2.0
@@ -282,10 +293,7 @@ def test_good_scores_walk_back_to_the_capped_ideal_not_to_tau_1(wave, config):
 def test_unsafe_range_change_keeps_the_pace_change(model):
     # alpha may reach 90.5°: a slower subject with a 1.4x range gets the slower pace only
     tight = _config(right_alpha={"max_deg": 90.5})
-    ideal = rollout_params(model, RolloutParams())
-    big_slow = _about_start(ideal, 1.4)
-    big_slow = AngleTrajectory(big_slow.time_s * 1.4, big_slow.columns, big_slow.values)
-    sc = score_trial(ideal, big_slow, arm="right")
+    sc = _bigger_and_slower(model, 1.4)
     p = propose(sc, RolloutParams(), model, tight, arm="right")
     assert p.status == "clamped"
     assert p.params.amplitude == 1.0 and p.params.goal == {}
@@ -296,10 +304,7 @@ def test_unsafe_range_change_keeps_the_pace_change(model):
 
 def test_clamping_cuts_the_range_change_and_keeps_the_whole_pace_change(model):
     roomy = _config(right_alpha={"max_deg": 110.0})
-    ideal = rollout_params(model, RolloutParams())
-    big = _about_start(ideal, 1.4)
-    big_slow = AngleTrajectory(big.time_s * 1.4, big.columns, big.values)
-    sc = score_trial(ideal, big_slow, arm="right")
+    sc = _bigger_and_slower(model, 1.4)
     p = propose(sc, RolloutParams(), model, roomy, arm="right")
     assert p.status == "clamped" and p.phase == "meet"
     # the pace change (documented rule, capped x1.5) is kept whole: it moves no position
@@ -320,7 +325,7 @@ def test_a_faster_subject_never_makes_the_robot_slower(model):
     robot = rollout_params(model, RolloutParams(tau=2.0))
     assert check_params(model, RolloutParams(tau=2.0), tight)[0] == []
     big = _about_start(robot, 1.4)
-    big_fast = AngleTrajectory(big.time_s * 0.7, big.columns, big.values)
+    big_fast = _stretched(big, 0.7)
     sc = score_trial(robot, big_fast, arm="right")
     p = propose(sc, RolloutParams(tau=2.0), model, tight, arm="right")
     assert p.status == "clamped" and p.params.amplitude == 1.0 and p.params.goal == {}
