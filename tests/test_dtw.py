@@ -108,11 +108,8 @@ def test_brute_force_on_tiny_random_series(dist):
 
 
 # -- peers as oracles ------------------------------------------------------------------------
-@pytest.mark.parametrize("seed", range(6))
-def test_equals_dtw_python_symmetric1_univariate(seed):
-    rng = np.random.default_rng(seed)
-    a = np.cumsum(rng.normal(size=rng.integers(20, 120)))
-    b = np.cumsum(rng.normal(size=rng.integers(20, 120)))
+def _assert_equals_dtw_python_symmetric1(a, b):
+    """Distance, path and path-normalised cost all equal dtw-python's symmetric1 result."""
     ref = dtwpy.dtw(a, b, step_pattern=dtwpy.symmetric1, dist_method="euclidean")
     d, path = dtw_path(a, b)
     assert dtw_distance(a, b) == pytest.approx(ref.distance, rel=1e-12)
@@ -122,17 +119,20 @@ def test_equals_dtw_python_symmetric1_univariate(seed):
     assert dtw_normalized_distance(a, b) == pytest.approx(ref.distance / len(ref.index1))
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_equals_dtw_python_symmetric1_univariate(seed):
+    rng = np.random.default_rng(seed)
+    a = np.cumsum(rng.normal(size=rng.integers(20, 120)))
+    b = np.cumsum(rng.normal(size=rng.integers(20, 120)))
+    _assert_equals_dtw_python_symmetric1(a, b)
+
+
 @pytest.mark.parametrize(("seed", "dim"), [(0, 2), (1, 3), (2, 4), (3, 8)])
 def test_equals_dtw_python_symmetric1_multivariate(seed, dim):
     rng = np.random.default_rng(100 + seed)
     a = rng.normal(size=(rng.integers(10, 80), dim))
     b = rng.normal(size=(rng.integers(10, 80), dim))
-    ref = dtwpy.dtw(a, b, step_pattern=dtwpy.symmetric1, dist_method="euclidean")
-    d, path = dtw_path(a, b)
-    assert dtw_distance(a, b) == pytest.approx(ref.distance, rel=1e-12)
-    assert d == pytest.approx(ref.distance, rel=1e-12)
-    np.testing.assert_array_equal(path[:, 0], ref.index1)
-    np.testing.assert_array_equal(path[:, 1], ref.index2)
+    _assert_equals_dtw_python_symmetric1(a, b)
 
 
 def test_differs_from_dtw_python_default_step_pattern():
