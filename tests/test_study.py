@@ -7,6 +7,7 @@ import csv
 import json
 import math
 import random
+import statistics
 from fractions import Fraction
 from pathlib import Path
 
@@ -397,6 +398,11 @@ def test_select_by_variance_rebuilds_weighted_from_most_variable_joints(tmp_path
     [sel] = chosen.selection
     assert sel.selected == ("beta", "theta")
     assert sel.variances["beta"] > sel.variances["theta"] > sel.variances["alpha"]
+    for t in plain.tables:  # each arm joint's sample variance over every subject and load
+        if t.joint != "weighted":
+            every = [v for col in t.values.values() for v in col.values()]
+            assert len(every) == 8 * len(LOADS)
+            assert sel.variances[t.joint] == pytest.approx(statistics.variance(every), rel=1e-12)
     w_plain = next(t for t in plain.tables if t.joint == "weighted")
     w_sel = next(t for t in chosen.tables if t.joint == "weighted")
     assert w_plain.values[5.0]["S3"] == 1.0

@@ -23,6 +23,7 @@ from zeno_session.study.stats import (
     WelchResult,
     holm,
     iqr_fences,
+    mean_var,
     welch_greater,
 )
 
@@ -259,8 +260,7 @@ def select_by_variance(cells: dict[tuple[str, str, str], dict[float, dict[str, f
                 continue
             vals = [v for col in by_load.values() for v in col.values()]
             if len(vals) >= 2:
-                m = math.fsum(vals) / len(vals)
-                variances[joint] = math.fsum((v - m) ** 2 for v in vals) / (len(vals) - 1)
+                variances[joint] = mean_var(vals)[1]
         if not variances:
             continue
         ranked = sorted(variances, key=lambda j: (-variances[j], ARM_JOINTS.index(j)))
