@@ -14,7 +14,6 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from zeno_session.errors import RobotError
-from zeno_session.robot import protocol as p
 from zeno_session.robot.config import RobotConfig
 
 
@@ -167,8 +166,7 @@ class Robot(ABC):
 
     def read_time_s(self) -> float:
         """Expected time of one present-position READ round trip."""
-        b = self.config.bus
-        return p.read_roundtrip_s(b.baud, 2, b.return_delay_us, b.latency_ms)
+        return self.config.bus.read_time_s()
 
     def _joints(self, joints: Iterable[str] | None) -> list[str]:
         names = list(self.config.joints) if joints is None else list(joints)

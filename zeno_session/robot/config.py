@@ -22,6 +22,7 @@ from zeno_session.robot.control_table import (
     POSITION_RANGE_DEG,
     servo_baud,
 )
+from zeno_session.robot.protocol import read_roundtrip_s
 from zeno_session.trajectory import COLUMNS
 
 #: every joint name a config may hold: the SPEC §3 angle columns plus the torso
@@ -78,6 +79,10 @@ class BusConfig:
     timeout_ms: float | None = None  # None: computed from wire time + delay + latency
     retries: int = 2
     status_return_level: int = 2
+
+    def read_time_s(self, baud: float | None = None) -> float:
+        """Expected time of one present-position READ round trip at `baud` (default: ours)."""
+        return read_roundtrip_s(baud or self.baud, 2, self.return_delay_us, self.latency_ms)
 
 
 @dataclass(frozen=True)

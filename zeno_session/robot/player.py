@@ -26,7 +26,7 @@ from zeno_session.errors import RobotError
 from zeno_session.robot.base import Clock, EmergencyStopped, Robot, VirtualClock
 from zeno_session.robot.config import RobotConfig
 from zeno_session.robot.control_table import DPS_PER_SPEED_UNIT, GOAL_BLOCK
-from zeno_session.robot.protocol import read_roundtrip_s, sync_write_size, wire_time_s
+from zeno_session.robot.protocol import sync_write_size, wire_time_s
 from zeno_session.trajectory import AngleTrajectory, interp_nan_aware
 
 #: fraction of each frame the plan fills with bus traffic (the rest absorbs jitter)
@@ -140,11 +140,6 @@ def reads_per_frame(rate_hz: float, baud: float, n_joints: int, read_time_s: flo
     return max(0, min(n_joints, math.floor(free / read_time_s + 1e-9)))
 
 
-def _config_read_time(config: RobotConfig, baud: float) -> float:
-    b = config.bus
-    return read_roundtrip_s(baud, 2, b.return_delay_us, b.latency_ms)
-
-
 # -- checks ----------------------------------------------------------------------------
 def _filled(values: np.ndarray) -> np.ndarray:
     """NaN replaced by the previous valid sample (leading NaN by the first valid one)."""
@@ -221,7 +216,7 @@ def plan_playback(traj: AngleTrajectory, config: RobotConfig, *, rate_hz: float 
     """Frames for `traj` at a rate within the bus limit; `problems` non-empty means refused."""
     joints = tuple(traj.columns)
     baud = float(baud or config.bus.baud)
-    rt = _config_read_time(config, baud) if read_time_s is None else read_time_s
+    rt = config.bus.read_time_s(baud) if read_time_s is None else read_time_s
     _, limit = bus_budget(baud, max(1, len(joints)), rt)
     warnings: list[str] = []
     empty = PlaybackPlan(joints, np.zeros(0), np.zeros((0, len(joints))),
