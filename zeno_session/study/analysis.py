@@ -14,7 +14,7 @@ import functools
 import math
 import re
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from zeno_session.study.inputs import ARM_JOINTS, JOINTS, Inputs, Observation, Problem
 from zeno_session.study.stats import (
@@ -392,8 +392,8 @@ def analyse(inputs: Inputs, alpha: float = 0.05, *, select_variance: bool = Fals
     if removed:  # trace each removed value back to its file and row
         sources = _sources(inputs.observations,
                            {(r.gesture, r.hand, r.joint, r.weight_lb, r.subject) for r in removed})
-        removed = [Removed(r.gesture, r.hand, r.joint, r.weight_lb, r.subject, r.dtw, r.fences,
-                           sources.get((r.gesture, r.hand, r.joint, r.weight_lb, r.subject), ()))
+        removed = [replace(r, sources=sources.get(
+                       (r.gesture, r.hand, r.joint, r.weight_lb, r.subject), ()))
                    for r in removed]
     adjusted = holm([res.p for *_, res in raw])
     tests = [TestRow(g, h, j, w, res, p_adj, alpha)
