@@ -875,11 +875,7 @@ class Trial:
                            subject_end=_end_pose(self.subject_angles(), self.hand),
                            robot_end=_end_pose(self.command(), self.hand))
         with self.session._lock:
-            d = self.folder / "decisions"
-            d.mkdir(exist_ok=True)
-            k = len(list(d.glob("proposal_*.json"))) + 1
-            while (d / f"proposal_{k:02d}.json").exists():
-                k += 1
+            d, k = self._next_record("proposal")
             proposal = proposal.with_id(f"{self.number}-{k}")
             atomic_write_json(d / f"proposal_{k:02d}.json", proposal.to_dict())
             if proposal.preview is not None:
@@ -942,12 +938,17 @@ class Trial:
         if changed:
             atomic_write_json(self.folder / store.TRIAL_FILE, data)
 
-    def _write_decision(self, record: dict[str, Any]) -> None:
+    def _next_record(self, kind: str) -> tuple[Path, int]:
+        """The decisions folder (made if needed) and the next free number of a `kind` file."""
         d = self.folder / "decisions"
         d.mkdir(exist_ok=True)
-        k = len(list(d.glob("decision_*.json"))) + 1
-        while (d / f"decision_{k:02d}.json").exists():
+        k = len(list(d.glob(f"{kind}_*.json"))) + 1
+        while (d / f"{kind}_{k:02d}.json").exists():
             k += 1
+        return d, k
+
+    def _write_decision(self, record: dict[str, Any]) -> None:
+        d, k = self._next_record("decision")
         atomic_write_json(d / f"decision_{k:02d}.json", record)
 
     def _capture(self, step: str, source: str | os.PathLike[str] | int,
