@@ -140,10 +140,8 @@ def _nan_to_none(obj: Any) -> Any:
         return {k: _nan_to_none(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [_nan_to_none(v) for v in obj]
-    try:
-        import numpy as np
-    except ImportError:  # pragma: no cover - numpy is a dependency
-        return obj
+    import numpy as np  # deferred: atomic is imported by modules that never touch numpy
+
     if isinstance(obj, np.ndarray):
         return _nan_to_none(obj.tolist())
     if isinstance(obj, np.generic):
