@@ -55,6 +55,10 @@ def test_limp_switches_torque_off_before_reading(emu, capsys):
         s.table[24] = 1
     assert main(["show", "--once", "--limp", "--port", emu.port]) == 0
     assert not any(s.torque_on for s in emu.servos.values())
+    kinds = [(sid, inst, prm[:2]) for sid, inst, prm in emu.packets]
+    torque_off = kinds.index((0xFE, 0x03, b"\x18\x00"))  # broadcast WRITE torque_enable = 0
+    first_read = next(i for i, (_, inst, _) in enumerate(kinds) if inst == 0x02)
+    assert torque_off < first_read  # limp before anything is read
 
 
 def test_cli_refuses_a_baud_the_servos_cannot_run_at(capsys):
