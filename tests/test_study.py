@@ -339,6 +339,7 @@ def test_session_study_equals_long_table_study(tmp_path):
     a = run_study([tmp_path / "sessions"])
     b = run_study([long])
     key = lambda t: (t.gesture, t.hand, t.joint, t.weight_lb)  # noqa: E731
+    assert len(a.tests) == 60 and not a.refused  # 2 gestures × 2 hands × 5 joints × 3 loads
     assert [(key(t), t.t, t.df, t.p) for t in a.tests] == [(key(t), t.t, t.df, t.p)
                                                            for t in b.tests]
 
