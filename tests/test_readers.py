@@ -449,3 +449,36 @@ def test_an_angle_csv_is_named_as_such_not_read_as_a_skeleton(tmp_path):
     p.write_text("time_s,right_alpha,right_beta,right_gamma,right_theta\n0,1,2,3,4\n")
     with pytest.raises(InputError, match="arm-angle CSV"):
         load_skeleton(p)
+
+
+def test_explicit_format_reader_refuses_binary_and_non_utf8_like_every_reader(tmp_path,
+                                                                               shared_data):
+    """The sensor readers share `inputfile.check_input_text` with the angle CSV reader."""
+    msr = (shared_data / "msr-action3d" / "a01_s01_e01_skeleton3D.txt").read_bytes()
+    binary, latin1, bom = tmp_path / "b.txt", tmp_path / "l.txt", tmp_path / "bom.txt"
+    binary.write_bytes(msr[:100] + b"\x00" + msr[100:])
+    latin1.write_bytes(msr[:100] + "\xe9".encode("latin-1") + msr[100:])
+    bom.write_bytes(b"\xef\xbb\xbf" + msr)
+    with pytest.raises(InputError) as info:
+        load_skeleton(binary, "msr3d")
+    assert info.value.message == "binary data, not a MSR Action3D skeleton3D file"
+    with pytest.raises(InputError) as info:
+        load_skeleton(latin1, "msr3d")
+    assert info.value.message == "not text (not UTF-8), not a MSR Action3D skeleton3D file"
+    plain = load_skeleton(shared_data / "msr-action3d" / "a01_s01_e01_skeleton3D.txt", "msr3d")
+    np.testing.assert_array_equal(load_skeleton(bom, "msr3d").positions, plain.positions)
+
+
+def test_check_input_text_probe_boundary(tmp_path):
+    """A multi-byte character cut by the 64 KiB probe is fine when the file goes on; a
+    bad byte inside the probe, or a file that ends in half a character, is not UTF-8."""
+    from zeno_session.inputfile import BINARY_PROBE, check_input_text
+
+    p = tmp_path / "f.txt"
+    cut = b"1" * (BINARY_PROBE - 1) + "é".encode() + b"2\n"  # é spans the probe's end
+    assert check_input_text(p, cut, "a file") is cut
+    with pytest.raises(InputError, match="not UTF-8"):
+        check_input_text(p, b"1" * (BINARY_PROBE - 1) + b"\xc3", "a file")  # ends mid-char
+    with pytest.raises(InputError, match="not UTF-8"):
+        check_input_text(p, b"12\xe9" + cut, "a file")
+    assert check_input_text(p, b"\xef\xbb\xbf1 2\n", "a file") == b"1 2\n"

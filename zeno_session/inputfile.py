@@ -14,12 +14,14 @@ from zeno_session.errors import InputError
 BINARY_PROBE = 65536
 
 
-def read_input_bytes(path: Path, what: str) -> bytes:
-    """The file's bytes; `InputError` for a directory, a missing, unreadable or empty file."""
+def read_input_bytes(path: Path, what: str, limit: int | None = None) -> bytes:
+    """The file's bytes (its first `limit` only, if given); `InputError` for a directory, a
+    missing, unreadable or empty file."""
     if path.is_dir():
         raise InputError(path, f"is a directory, not {what}")
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as fh:
+            raw = fh.read(-1 if limit is None else limit)
     except FileNotFoundError:
         raise InputError(path, "no such file") from None
     except OSError as exc:
@@ -29,10 +31,26 @@ def read_input_bytes(path: Path, what: str) -> bytes:
     return raw
 
 
+def check_input_text(path: Path, raw: bytes, what: str) -> bytes:
+    """`raw` without a UTF-8 BOM; `InputError` for binary or non-UTF-8 content.
+
+    Judged on the first `BINARY_PROBE` bytes only, so a big numeric table is not decoded
+    twice (its parser reads the bytes); a multi-byte character cut at the probe's end is fine.
+    """
+    head = raw[:BINARY_PROBE]
+    if b"\x00" in head:
+        raise InputError(path, f"binary data, not {what}")
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 4 or len(raw) <= len(head):
+            raise InputError(path, f"not text (not UTF-8), not {what}") from None
+    return raw[3:] if raw.startswith(b"\xef\xbb\xbf") else raw
+
+
 def decode_input_text(path: Path, raw: bytes, what: str) -> str:
     """`raw` as UTF-8 text (a BOM dropped); `InputError` for binary or non-UTF-8 content."""
-    if b"\x00" in raw[:BINARY_PROBE]:
-        raise InputError(path, f"binary data, not {what}")
+    check_input_text(path, raw, what)
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError:

@@ -29,7 +29,12 @@ import numpy as np
 from zeno_session.atomic import atomic_write_json, atomic_write_text
 from zeno_session.capture.skeleton import REQUIRED_JOINTS, Skeleton
 from zeno_session.errors import InputError
-from zeno_session.inputfile import decode_input_text, read_input_bytes
+from zeno_session.inputfile import (
+    BINARY_PROBE,
+    check_input_text,
+    decode_input_text,
+    read_input_bytes,
+)
 
 SKELETON_FORMATS: tuple[str, ...] = ("kinect2", "msrc12", "msr3d", "utkinect", "generic")
 VIDEO_FORMATS: tuple[str, ...] = ("video", "camera")
@@ -80,17 +85,8 @@ def _text(path: Path, raw: bytes, what: str) -> str:
     return decode_input_text(path, raw, f"a {what}")
 
 
-def _ascii(path: Path, raw: bytes, what: str) -> bytes:
-    """Refuse binary or non-UTF-8 content (judged on the first 64 KiB); strip a UTF-8 BOM."""
-    head = raw[:65536]
-    if b"\x00" in head:
-        raise InputError(path, f"binary data, not a {what}")
-    try:
-        head.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        if exc.start < len(head) - 4 or len(raw) <= len(head):
-            raise InputError(path, f"not text (not UTF-8), not a {what}") from None
-    return raw[3:] if raw.startswith(b"\xef\xbb\xbf") else raw
+def _text_bytes(path: Path, raw: bytes, what: str) -> bytes:
+    return check_input_text(path, raw, f"a {what}")
 
 
 def _numbers(path: Path, data: bytes, delimiter: str | None, what: str, *,
@@ -156,17 +152,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     Raises `InputError` when the content matches no known format.
     """
     path = Path(path)
-    if path.is_dir():
-        raise InputError(path, "is a directory, not a skeleton or video file")
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(65536)
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
-    if not head.strip():
-        raise InputError(path, "empty file")
+    head = read_input_bytes(path, "a skeleton or video file", limit=BINARY_PROBE)
     from zeno_session.capture.video import is_video_file
 
     if is_video_file(path):
@@ -228,7 +214,7 @@ def read_kinect2(path: str | os.PathLike[str]) -> Skeleton:
     """Labanotation KinectReader CSV (Kinect v2, 25 joints, 100 ns timestamps, tracking states)."""
     path = Path(path)
     what = "Kinect v2 (Labanotation) CSV"
-    raw = _ascii(path, _read_bytes(path), what)
+    raw = _text_bytes(path, _read_bytes(path), what)
     # every line ends with a trailing comma: an empty 102nd field, dropped by _numbers
     data = _numbers(path, raw, ",", what, trailing_comma=True)
     if data.shape[1] != 1 + 4 * 25:
@@ -251,7 +237,7 @@ def read_msrc12(path: str | os.PathLike[str]) -> Skeleton:
     """MSRC-12 Kinect v1 sequence (space-separated, µs timestamp, 20 joints × x y z w)."""
     path = Path(path)
     what = "MSRC-12 Kinect v1 file"
-    data = _numbers(path, _ascii(path, _read_bytes(path), what), None, what)
+    data = _numbers(path, _text_bytes(path, _read_bytes(path), what), None, what)
     if data.shape[1] != 1 + 4 * 20:
         raise InputError(path, f"{data.shape[1]} numbers per row, a {what} has 81")
     us = data[:, 0]
@@ -271,7 +257,7 @@ def read_msr3d(path: str | os.PathLike[str], rate_hz: float = MSR3D_RATE_HZ) -> 
     """MSR Action3D ``skeleton3D.txt`` (20 lines of ``x y z c`` per frame, no timestamps)."""
     path = Path(path)
     what = "MSR Action3D skeleton3D file"
-    data = _numbers(path, _ascii(path, _read_bytes(path), what), None, what)
+    data = _numbers(path, _text_bytes(path, _read_bytes(path), what), None, what)
     if data.shape[1] != 4:
         raise InputError(path, f"{data.shape[1]} numbers per line, a {what} has 4")
     if data.shape[0] % 20:
@@ -294,7 +280,7 @@ def read_utkinect(path: str | os.PathLike[str], clock_hz: float = UTKINECT_CLOCK
     """UTKinect ``joints_*.txt`` (frame number + 20 joints × xyz); repeated frames averaged."""
     path = Path(path)
     what = "UTKinect joints file"
-    data = _numbers(path, _ascii(path, _read_bytes(path), what), None, what)
+    data = _numbers(path, _text_bytes(path, _read_bytes(path), what), None, what)
     if data.shape[1] != 1 + 3 * 20:
         raise InputError(path, f"{data.shape[1]} numbers per row, a {what} has 61")
     frames = data[:, 0]
