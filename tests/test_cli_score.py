@@ -45,8 +45,14 @@ def test_json_document_matches_the_api(pair, capsys):
     assert doc["weighted"] == pytest.approx(want.weighted, rel=1e-12)
     assert doc["selected_joints"] == ["right_beta", "right_theta"]
     assert set(doc["joints"]) == {"right_alpha", "right_beta", "right_gamma", "right_theta"}
-    for v in doc["joints"].values():
+    for col, v in doc["joints"].items():
         assert {"dtw", "dtw_per_step", "range"} <= set(v)
+        js = want.joints[col]
+        assert v["dtw"] == pytest.approx(js.dtw, rel=1e-12)
+        assert v["dtw_per_step"] == pytest.approx(js.dtw_per_step, rel=1e-12)
+        assert v["range"] == pytest.approx(js.range, rel=1e-12)
+        assert v["selected"] == (col in ("right_beta", "right_theta"))
+    assert doc["timing"]["duration_ratio"] == pytest.approx(want.timing["duration_ratio"])
     assert doc["timing"]["lag_s"] == pytest.approx(want.timing["lag_s"])
     assert doc["params"]["window"] == 15 and doc["params"]["joints"] == "beta,theta"
     assert doc["params"]["version"]
