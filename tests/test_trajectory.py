@@ -65,6 +65,7 @@ def test_resample_is_linear_and_does_not_bridge_nan():
     [
         ("", "empty file"),
         ("a,b\n1,2\n", "header must start with 'time_s'"),
+        (",,,\n , ,\n", "no header and no data"),
         ("time_s,right_alpha\n0,1\n", "right arm is incomplete"),
         ("time_s,right_alpha,right_beta,right_gamma,right_theta\n0,1,2,3,x\n", "not a number"),
         ("time_s,right_alpha,right_beta,right_gamma,right_theta\n0,1,2,3\n",

@@ -212,6 +212,8 @@ def read_angles_csv(path: str | os.PathLike[str]) -> AngleTrajectory:
     text = decode_input_text(path, read_input_bytes(path, what), what)
     rows = list(csv.reader(io.StringIO(text)))
     rows = [r for r in rows if r and any(c.strip() for c in r)]
+    if not rows:
+        raise InputError(path, "no header and no data (only empty cells)")
     header = [c.strip() for c in rows[0]]
     if not header or header[0] != TIME_COLUMN:
         raise InputError(path, f"header must start with '{TIME_COLUMN}' (an angle CSV, SPEC §3); "
