@@ -307,8 +307,7 @@ def clean_table(table: JointTable, refused: list[Refusal], k: float = 1.5) -> li
                                    f"not cleaned and not tested: {exc}"))
             continue
         table.fences[load] = fences
-        low, high = fences.low, fences.high  # same rule as Fences.rejects, hoisted
-        gone = {s for s, v in col.items() if v < low or v > high}
+        gone = {s for s, v in col.items() if fences.rejects(v)}
         table.removed[load] = gone
         for s in sorted(gone, key=subject_key):
             removed.append(Removed(table.gesture, table.hand, table.joint, load, s, col[s],

@@ -9,6 +9,7 @@ comes from scipy (imported when first needed).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -56,15 +57,16 @@ class Fences:
     q3: float
     k: float = 1.5
 
-    @property
+    # derived once per Fences (cached: `rejects` runs once for every value of a column)
+    @functools.cached_property
     def iqr(self) -> float:
         return self.q3 - self.q1
 
-    @property
+    @functools.cached_property
     def low(self) -> float:
         return self.q1 - self.k * self.iqr
 
-    @property
+    @functools.cached_property
     def high(self) -> float:
         return self.q3 + self.k * self.iqr
 
