@@ -146,13 +146,14 @@ class Session:
         stored whole in session.json, so the folder records what limits were in force.
         """
         from zeno_session.paths import sessions_dir
+        from zeno_session.robot.config import load_robot_config
 
         code = validate_subject_code(subject_code)
         operator = validate_operator(operator)
         if robot not in ("sim", "serial"):
             raise InputError("robot", f"must be 'sim' or 'serial', not {robot!r}")
         root_path = Path(root) if root is not None else sessions_dir()
-        cfg = _load_robot_config(robot_config)
+        cfg = load_robot_config(robot_config)
         created = store.now_iso()
         stamp = created[:19].replace("-", "").replace(":", "").replace("T", "-")
         if folder is not None:
@@ -1076,12 +1077,6 @@ def _config_named(cfg: Any) -> dict[str, Any]:
     if isinstance(d.get("source"), str):
         d["source"] = Path(d["source"]).name
     return d
-
-
-def _load_robot_config(path: str | os.PathLike[str] | None) -> Any:
-    from zeno_session.robot.config import load_robot_config
-
-    return load_robot_config(path)
 
 
 def _config_as_toml_data(raw: dict[str, Any]) -> dict[str, Any]:

@@ -23,7 +23,7 @@ from zeno_session import __version__
 from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
 from zeno_session.session.store import file_sha256, now_iso, read_json
-from zeno_session.trajectory import AngleTrajectory, write_angles_csv
+from zeno_session.trajectory import AngleTrajectory, read_angles_csv, write_angles_csv
 
 GESTURE_FILE = "gesture.json"
 NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]{0,47}")
@@ -228,8 +228,6 @@ def save_gesture_from_trial(trial: Any, name: str, *,
     if trainer is None or dmp_take is None:
         raise InputError(f"trial {trial.number}", "needs a trainer take and a DMP before it "
                                                   "can be saved as a gesture")
-    from zeno_session.trajectory import read_angles_csv
-
     angles = read_angles_csv(trainer.file("angles.csv"))
     m = trainer.manifest
     provenance = {"kind": "session", "session_id": trial.session.session_id,

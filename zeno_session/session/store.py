@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from zeno_session.atomic import append_line, atomic_write_json
+from zeno_session.atomic import _nan_to_none, append_line, atomic_write_json
 from zeno_session.errors import InputError
 
 #: the steps of a trial, in SPEC §1 order; each has its own numbered takes
@@ -154,8 +154,6 @@ def file_sha256(path: Path) -> str:
 def append_event(session_dir: Path, action: str, **data: Any) -> dict[str, Any]:
     """Append one timestamped operator/engine action to events.jsonl (fsync'ed)."""
     event = {"time": now_iso(), "action": action, **data}
-    from zeno_session.atomic import _nan_to_none
-
     append_line(session_dir / EVENTS_FILE,
                 json.dumps(_nan_to_none(event), ensure_ascii=False, allow_nan=False))
     return event
