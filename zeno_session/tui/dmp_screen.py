@@ -78,7 +78,7 @@ class DmpScreen(StepScreen):
 
     def load(self) -> None:
         """Load the DMP in use and its fit error in a worker (the first rollout is slow)."""
-        from zeno_session.tui.driver import preview, slow_to_limits
+        from zeno_session.tui.driver import slow_to_limits
 
         app = self.zapp
         trial = app.trial
@@ -90,12 +90,11 @@ class DmpScreen(StepScreen):
             params, raised = chosen or trial.planned_params, None
             if chosen is None:
                 # the planned pace may be faster than the servos allow (the bundled wave is):
-                # start from the same movement slowed just enough, and say so
-                _m, _t, violations = preview(trial, params)
-                if violations and all("max speed" in v for v in violations):
-                    fixed = slow_to_limits(trial, params)
-                    if fixed is not None:
-                        raised, params = params.tau, fixed
+                # start from the same movement slowed just enough, and say so (the engine's
+                # rule gives None when a joint limit is broken: slowing down cannot fix that)
+                fixed = slow_to_limits(trial, params)
+                if fixed is not None and fixed.tau != params.tau:
+                    raised, params = params.tau, fixed
             return model, model.fit_rmse_deg, params, raised
 
         app.run_job("dmp-load", job, self)
