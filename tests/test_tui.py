@@ -95,6 +95,13 @@ async def run_trial(pilot: Any, app: ZenoApp) -> None:
     await press(pilot, app, "a")
     assert isinstance(app.screen, DmpScreen), app.errors_shown
     await settle(pilot, app)
+    # the screen opens on a runnable rollout: a planned pace too fast for the servos is
+    # slowed just enough, and the status says so
+    status = status_text(app)
+    assert "within the robot limits" in status, status
+    if float(app.screen.query_one("#tau").value) != pytest.approx(app.trial.planned_params.tau,
+                                                                  rel=1e-5):
+        assert status.startswith("tau raised from"), status
     await press(pilot, app, "f5")
     assert isinstance(app.screen, ReplayScreen), status_text(app)
     await press(pilot, app, "p")
