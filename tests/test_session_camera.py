@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
+import pytest
 
 from zeno_session.capture.skeleton import Skeleton
 from zeno_session.session import Session
@@ -41,6 +43,13 @@ def test_camera_subject_take_ends_on_stop_and_is_saved(tmp_path, monkeypatch):
     assert take.manifest["kind"] == "camera" and take.manifest["source"] == "camera:0"
     assert take.manifest["frames"] == 30
     assert (take.folder / "angles.csv").is_file() and (take.folder / "skeleton.csv").is_file()
+    # the saved angles are the frames' own: the right elbow ends flexed by atan(0.2 / 0.25)
+    # (forearm 0.25 m down, 0.2 m forward of a vertical upper arm); the left arm stays at 0
+    angles = trial.subject_angles()
+    assert angles.column("right_theta")[0] == pytest.approx(0.0, abs=1e-6)
+    assert angles.column("right_theta")[-1] == pytest.approx(
+        math.degrees(math.atan2(0.2, 0.25)), abs=0.01)
+    assert np.allclose(angles.arm("left").values, 0.0, atol=1e-6)
 
 
 def test_next_trial_carries_the_params_the_robot_ran_not_the_planned_ones(tmp_path):
