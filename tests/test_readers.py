@@ -482,3 +482,20 @@ def test_check_input_text_probe_boundary(tmp_path):
     with pytest.raises(InputError, match="not UTF-8"):
         check_input_text(p, b"12\xe9" + cut, "a file")
     assert check_input_text(p, b"\xef\xbb\xbf1 2\n", "a file") == b"1 2\n"
+
+
+@pytest.mark.parametrize("name", ["angles.csv", "angles.txt"])
+def test_angle_csv_written_by_trajectory_is_recognised_and_sidecars_agree(tmp_path, name):
+    """An angle CSV written by `trajectory` (all 8 columns) is named as such, and the
+    skeleton CSV's sidecar rule finds the `.meta.json` the angle writer made."""
+    from zeno_session.capture.readers import meta_path
+    from zeno_session.trajectory import COLUMNS, AngleTrajectory, write_angles_csv
+
+    p = tmp_path / name
+    traj = AngleTrajectory(np.array([0.0, 0.1]), COLUMNS, np.zeros((2, len(COLUMNS))),
+                           {"note": "x"})
+    write_angles_csv(traj, p)
+    assert meta_path(p).is_file()
+    assert sorted(f.name for f in tmp_path.iterdir()) == sorted([name, meta_path(p).name])
+    with pytest.raises(InputError, match="arm-angle CSV"):
+        load_skeleton(p)

@@ -35,6 +35,8 @@ from zeno_session.inputfile import (
     decode_input_text,
     read_input_bytes,
 )
+from zeno_session.trajectory import COLUMNS as ANGLE_COLUMNS
+from zeno_session.trajectory import _meta_path as _angle_meta_path
 
 SKELETON_FORMATS: tuple[str, ...] = ("kinect2", "msrc12", "msr3d", "utkinect", "generic")
 VIDEO_FORMATS: tuple[str, ...] = ("video", "camera")
@@ -72,7 +74,6 @@ MSR3D_JOINTS: tuple[str, ...] = (
 
 GENERIC_HEADER: tuple[str, ...] = ("time_s", "joint", "x", "y", "z", "confidence")
 _JOINT_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
-_ANGLE_COLUMN = re.compile(r"^(right|left)_(alpha|beta|gamma|theta)$")
 
 
 
@@ -169,7 +170,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     line = _first_data_line(text)
     header = [f.strip().lower() for f in line.split(",")]
     if header[0] == "time_s":
-        if len(header) > 1 and all(_ANGLE_COLUMN.match(f) for f in header[1:]):
+        if len(header) > 1 and all(f in ANGLE_COLUMNS for f in header[1:]):
             raise InputError(path, "is an arm-angle CSV (SPEC §3), not a skeleton source")
         return "generic"
     fmt = _format_of_line(line)
@@ -443,11 +444,8 @@ def read_skeleton_file(path: str | os.PathLike[str], format: str = "auto") -> Sk
 
 # -- generic CSV writing ------------------------------------------------------------------------
 def meta_path(path: str | os.PathLike[str]) -> Path:
-    """The `<name>.meta.json` sidecar of a CSV (the same rule as the angle CSV's)."""
-    path = Path(path)
-    if path.suffix == ".csv":
-        return path.with_suffix(".meta.json")
-    return Path(str(path) + ".meta.json")
+    """The `<name>.meta.json` sidecar of a CSV: the angle CSV's own rule, so the two agree."""
+    return _angle_meta_path(Path(path))
 
 
 def format_skeleton_csv(sk: Skeleton) -> str:
