@@ -297,6 +297,12 @@ def test_window_is_applied_and_recorded():
     assert tight.joints["right_alpha"].dtw > free.joints["right_alpha"].dtw
     with pytest.raises(ValueError, match="window"):
         score_trial(robot, subject, window=-1)
+    for bad in (2.0, True, "2"):  # the DTW module's own window rule, checked up front
+        with pytest.raises(ValueError, match="window must be None or an int"):
+            score_trial(robot, subject, window=bad)
+    np_window = score_trial(robot, subject, window=np.int64(2))
+    assert type(np_window.params["window"]) is int  # JSON-ready
+    assert np_window.weighted == tight.weighted
 
 
 def test_unknown_option_is_an_error():

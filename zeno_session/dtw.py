@@ -36,6 +36,7 @@ import numpy as np
 
 __all__ = [
     "band",
+    "check_window",
     "cores",
     "dtw_batch",
     "dtw_cost_matrix",
@@ -378,7 +379,8 @@ def _pair(a: Any, b: Any) -> tuple[np.ndarray, np.ndarray]:
     return x, y
 
 
-def _check_window(window: int | None) -> int | None:
+def check_window(window: int | None) -> int | None:
+    """`window` as a plain int (or None); ValueError unless None or an int >= 0."""
     if window is None:
         return None
     if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 0:
@@ -393,7 +395,7 @@ def band(n: int, m: int, window: int | None) -> tuple[np.ndarray, np.ndarray] | 
     (inclusive), or None when the window does not constrain anything. Exact integer
     arithmetic; the definition is in the module docstring.
     """
-    window = _check_window(window)
+    window = check_window(window)
     if window is None or n == 1 or m == 1 or window >= max(n, m) - 1:
         return None
     p, q = (n, m) if n <= m else (m, n)  # p shorter (rows of the canonical band), q longer
@@ -427,7 +429,7 @@ def dtw_distance(a: Any, b: Any, window: int | None = None) -> float:
     Distance only: keeps two rows of length min(n, m) + 1 (O(min(n, m)) memory).
     """
     x, y = _pair(a, b)
-    window = _check_window(window)
+    window = check_window(window)
     if x.shape[0] < y.shape[0]:  # inner loop over the shorter series keeps the rows short
         x, y = y, x
     lo, hi = _bounds(x.shape[0], y.shape[0], window)
@@ -439,7 +441,7 @@ def dtw_distance(a: Any, b: Any, window: int | None = None) -> float:
 def dtw_cost_matrix(a: Any, b: Any, window: int | None = None) -> np.ndarray:
     """The accumulated cost matrix D (n, m) of eq. (7); cells outside the window are inf."""
     x, y = _pair(a, b)
-    window = _check_window(window)
+    window = check_window(window)
     lo, hi = _bounds(x.shape[0], y.shape[0], window)
     x2 = x.reshape(x.shape[0], -1)
     y2 = y.reshape(y.shape[0], -1)
@@ -454,7 +456,7 @@ def dtw_path(a: Any, b: Any, window: int | None = None) -> tuple[float, np.ndarr
     uint8 matrix of chosen steps plus two rows (no n×m float64 matrix).
     """
     x, y = _pair(a, b)
-    window = _check_window(window)
+    window = check_window(window)
     lo, hi = _bounds(x.shape[0], y.shape[0], window)
     dist, path = _kernel("path")(x.reshape(x.shape[0], -1), y.reshape(y.shape[0], -1), lo, hi)
     return float(dist), path
@@ -488,7 +490,7 @@ def dtw_batch(A: Any, B: Any, window: int | None = None) -> np.ndarray:
         if not np.isfinite(arr).all():
             raise ValueError(f"{name} has non-finite value(s) (NaN/inf); drop or fill missing "
                              "samples before DTW")
-    window = _check_window(window)
+    window = check_window(window)
     out = np.empty(xa.shape[0])
     if xa.shape[0] == 0:
         return out

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from zeno_session import __version__
-from zeno_session.dtw import dtw_path
+from zeno_session.dtw import check_window, dtw_path
 from zeno_session.errors import InputError
 from zeno_session.trajectory import ARMS, JOINTS, AngleTrajectory, arm_columns
 
@@ -334,8 +334,7 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
     selection = parse_joints(arm, joints)
     if normalize not in NORMALIZATIONS:
         raise ValueError(f"normalize must be one of {', '.join(NORMALIZATIONS)}, not {normalize!r}")
-    if window is not None and (isinstance(window, bool) or int(window) != window or window < 0):
-        raise ValueError(f"window must be None or an int >= 0, not {window!r}")
+    window = check_window(window)
     rate = opt["rate_hz"]
     cols = arm_columns(arm)
     robot, robot_jumps = _unwrapped(robot, cols, robot_name)
