@@ -156,6 +156,7 @@ TABLE_SIZE = max(r.address + r.size for r in REGISTERS)
 
 #: the block the player writes every frame: goal position then moving speed (4 bytes at 30)
 GOAL_BLOCK = (REG["goal_position"], REG["moving_speed"])
+GOAL_BLOCK_SIZE = sum(r.size for r in GOAL_BLOCK)
 #: the block read for a state snapshot: present position .. moving (36..46, 11 bytes)
 STATE_BLOCK_START = REG["present_position"].address
 STATE_BLOCK_SIZE = REG["moving"].address + REG["moving"].size - STATE_BLOCK_START

@@ -25,7 +25,7 @@ import numpy as np
 from zeno_session.errors import RobotError
 from zeno_session.robot.base import Clock, EmergencyStopped, Robot, VirtualClock
 from zeno_session.robot.config import RobotConfig
-from zeno_session.robot.control_table import DPS_PER_SPEED_UNIT, GOAL_BLOCK
+from zeno_session.robot.control_table import DPS_PER_SPEED_UNIT, GOAL_BLOCK_SIZE
 from zeno_session.robot.protocol import sync_write_size, wire_time_s
 from zeno_session.trajectory import AngleTrajectory, interp_nan_aware
 
@@ -129,7 +129,7 @@ class PlaybackResult:
 # -- bus budget ----------------------------------------------------------------------------
 def bus_budget(baud: float, n_joints: int, read_time_s: float) -> tuple[float, float]:
     """(command frame seconds, highest rate in Hz that fits one frame plus one READ)."""
-    cmd = wire_time_s(sync_write_size(n_joints, sum(r.size for r in GOAL_BLOCK)), baud)
+    cmd = wire_time_s(sync_write_size(n_joints, GOAL_BLOCK_SIZE), baud)
     return cmd, min(MAX_RATE_HZ, BUS_SHARE / (cmd + read_time_s))
 
 

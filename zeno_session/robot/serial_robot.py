@@ -17,6 +17,8 @@ from zeno_session.robot.base import Robot, ServoState
 from zeno_session.robot.bus import DynamixelBus
 from zeno_session.robot.config import RobotConfig
 from zeno_session.robot.control_table import (
+    GOAL_BLOCK,
+    GOAL_BLOCK_SIZE,
     REG,
     RX28_MODEL_NUMBER,
     deg_to_ticks,
@@ -48,8 +50,6 @@ class SerialRobot(Robot):
         self._srl: dict[int, int] = {}
         self._max_torque: dict[int, int] = {}
         self.warnings: list[str] = []
-        self.read_failures: dict[str, int] = {}
-        self.last_errors: dict[str, tuple[str, ...]] = {}
 
     @property
     def baud(self) -> int:
@@ -137,10 +137,8 @@ class SerialRobot(Robot):
         return self._srl.get(servo_id, self.bus.status_return_level) >= 2
 
     def _check_reply(self, name: str, pkt: p.StatusPacket) -> None:
-        errs = pkt.errors
-        self.last_errors[name] = errs
-        if set(errs) & p.ALARM_ERRORS:
-            raise p.ServoAlarm(pkt.servo_id, errs, name)
+        if set(pkt.errors) & p.ALARM_ERRORS:
+            raise p.ServoAlarm(pkt.servo_id, pkt.errors, name)
 
     def _write(self, name: str, address: int, data: bytes) -> None:
         sid = self.config.joints[name].id
@@ -199,7 +197,7 @@ class SerialRobot(Robot):
         # no frame may follow an emergency stop's torque-off (which sets the flag first)
         with self.bus.lock:
             self._check_armed()
-            self.bus.sync_write(REG["goal_position"].address, 4, data)
+            self.bus.sync_write(GOAL_BLOCK[0].address, GOAL_BLOCK_SIZE, data)
 
     def _read_positions_ticks(self, names: list[str], *, strict: bool,
                               deadline: float | None = None) -> dict[str, int]:
@@ -212,7 +210,6 @@ class SerialRobot(Robot):
                 pkt = self.bus.read(sid, reg.address, reg.size, retries=retries,
                                     deadline=deadline)
             except (p.BusTimeout, p.CorruptPacket):
-                self.read_failures[n] = self.read_failures.get(n, 0) + 1
                 if strict:
                     raise
                 continue
