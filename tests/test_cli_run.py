@@ -100,7 +100,7 @@ def test_run_on_video(shared_data, tmp_path, assets):
     assert rc == 0
     _complete(out, 1)
     man = json.loads((out / "trial_001/subject/take_01/take.json").read_text())
-    assert man["format"] == "video" or man["source_name"].endswith(".mp4")
+    assert man["format"] == "video" and man["source_name"] == "a02_s05_e02.mp4"
     assert man["frames"] > 40
 
 
