@@ -650,3 +650,18 @@ def test_the_thesis_own_table_5_1_sheets_are_read(tmp_path):
     [p] = result.problems
     assert p.text() == (f"{paths[0]}: row 14, column Type of Motion: 'Hand Wave' does not "
                         "start with the hand (R or L, as in 'R Hand Wave'); row skipped")
+
+
+def test_text_summary_lists_ten_problems_and_three_averages_then_counts_the_rest(tmp_path):
+    rows = [(f"S{s}", "wave", "left", w, "theta", 10 + s + w) for s in range(1, 7)
+            for w in (0, 5)]
+    rows += [(f"S{s}", "wave", "left", 0, "theta", 11 + s) for s in range(1, 5)]  # 4 repeats
+    rows += [("S9", "wave", f"hand{k}", 0, "theta", 3.0) for k in range(12)]  # 12 bad hands
+    result = run_study([write_long(tmp_path / "t.csv", rows)])
+    lines = summary_text(result).splitlines()
+    skipped = lines.index("skipped input: 12 problem(s)")
+    assert all("column hand" in ln for ln in lines[skipped + 1:skipped + 11])
+    assert lines[skipped + 11] == "  … 2 more (see the 'skipped' sheet)"
+    averaged = lines.index("averaged: 4 cell group(s) with several values (the mean is used)")
+    assert all("their mean is used" in ln for ln in lines[averaged + 1:averaged + 4])
+    assert lines[averaged + 4] == "  … 1 more (see the 'skipped' sheet)"

@@ -240,16 +240,15 @@ def summary_text(result: StudyResult) -> str:
             lines.append("  " + "  ".join(str(v).ljust(wd) for v, wd in zip(r, widths,
                                                                            strict=True)))
     lines.append(f"removed by the IQR rule: {len(result.removed)} value(s)")
-    for kind, title in (("skipped", "skipped input: {} problem(s)"),
-                        ("averaged", "averaged: {} cell group(s) with several values (the "
-                                     "mean is used)")):
+    for kind, shown, title in (("skipped", 10, "skipped input: {} problem(s)"),
+                               ("averaged", 3, "averaged: {} cell group(s) with several "
+                                               "values (the mean is used)")):
         found = [p for p in result.problems if p.kind == kind]
         if found:
             lines.append(title.format(len(found)))
-            lines += [f"  {p.text()}" for p in found[:10 if kind == "skipped" else 3]]
-            if len(found) > (10 if kind == "skipped" else 3):
-                lines.append(f"  … {len(found) - (10 if kind == 'skipped' else 3)} more (see "
-                             "the 'skipped' sheet)")
+            lines += [f"  {p.text()}" for p in found[:shown]]
+            if len(found) > shown:
+                lines.append(f"  … {len(found) - shown} more (see the 'skipped' sheet)")
     if result.refused:
         lines.append(f"refused: {len(result.refused)} step(s)")
         lines += [f"  {f.text()}" for f in result.refused[:10]]
