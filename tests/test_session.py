@@ -343,6 +343,10 @@ def test_cancel_leaves_no_take(tmp_path, recs):
     with pytest.raises(InputError, match="cancelled"):
         t.capture_trainer(recs["trainer"], cancel=ev)
     assert t.takes("trainer") == [] and t.status()["trainer"] is None
+    # not even an incomplete take folder is left behind, and the cancel is not a capture
+    assert store.incomplete_takes(t.folder, "trainer") == []
+    assert not any((t.folder / "trainer").glob("take_*"))
+    assert not any(e["action"] == "trainer_captured" for e in s.events())
 
 
 def test_export_xlsx_matches_scores_csv(tmp_path, recs):
