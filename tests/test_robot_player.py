@@ -340,6 +340,7 @@ def test_serial_replay_alarm_and_closed_port_are_faults_with_logs(zeno_bus):
                           progress=lambda i, *_: emu.close_port() if i == 5 else None)
     assert res.status == "fault" and "failed" in res.message
     assert isinstance(robot.stop_error, str)  # the torque-off could not be sent: said so
+    assert robot.stop_error and f"could not be sent ({robot.stop_error})" in res.message
     assert "the torque-off could not be sent" in res.message
     assert "robot stopped (torque off)" not in res.message
     assert 6 <= len(res.command) < len(_nine())
