@@ -359,6 +359,27 @@ def test_nan_interior_interpolated_edges_held_and_recorded():
                                                     "right_gamma": 2}
 
 
+def test_uneven_timestamps_are_resampled_at_the_median_rate():
+    """Camera frames arrive unevenly: the demonstration is resampled (linearly) to a uniform
+    grid at the median rate, starting at 0 s, and the report says so."""
+    demo = smooth_demo(n=181, T=3.0)
+    rng = np.random.default_rng(5)
+    t = 10.0 + demo.time_s + np.concatenate([[0.0], rng.uniform(-4e-3, 4e-3, 179), [0.0]])
+    model = DMP.fit(AngleTrajectory(t, RIGHT, demo.values))
+    rep = model.meta["demo"]
+    assert rep["resampled"] is True
+    step = float(np.median(np.diff(t)))
+    assert rep["rate_hz"] == pytest.approx(1.0 / step)
+    assert model.dt == pytest.approx(step, rel=1e-9)
+    n = int(np.floor((t[-1] - t[0]) / step + 1e-9)) + 1
+    assert len(model.demo_time_s) == n and model.demo_time_s[0] == 0.0
+    for j in range(4):  # independent truth: np.interp on the original samples
+        want = np.interp(model.demo_time_s, t - t[0], demo.values[:, j])
+        np.testing.assert_allclose(model.demo_values[:, j], want, rtol=0, atol=1e-9)
+    assert max(model.fit_rmse_deg.values()) < 1.0
+    assert DMP.fit(demo).meta["demo"]["resampled"] is False
+
+
 @pytest.mark.parametrize(("change", "match"), [
     (lambda v: v[:, 1].fill(np.nan), "right_beta has no tracked samples"),
     (lambda v: v[:200, 1].fill(np.nan), "right_beta is tracked in only"),

@@ -264,11 +264,10 @@ def _prepare_demo(traj: AngleTrajectory, source: str) -> tuple[np.ndarray, np.nd
     dts = np.diff(t)
     rate = 1.0 / float(np.median(dts))
     uniform = bool(np.allclose(dts, 1.0 / rate, rtol=1e-6, atol=1e-12))
-    if not uniform:
-        n = math.floor(t[-1] * rate + 1e-9) + 1
-        t_new = np.arange(n) * (1.0 / rate)
-        vals = np.column_stack([np.interp(t_new, t, vals[:, j]) for j in range(vals.shape[1])])
-        t = t_new
+    if not uniform:  # gaps are filled, so the trajectory's resampling is plain linear here
+        res = AngleTrajectory(t, traj.columns, vals).resample(rate)
+        t, vals = res.time_s, res.values
+        n = len(t)
         if n < MIN_SAMPLES:
             raise InputError(source, f"demonstration resamples to {n} samples; a DMP fit needs "
                                      f"at least {MIN_SAMPLES}")
