@@ -195,6 +195,11 @@ def test_retakes_add_and_never_overwrite(tmp_path, recs):
     assert t.next_step() == "score"
     t.score()
     assert t.next_step() is None and t.stale_steps() == []
+    # scores.csv traces the latest score back: robot take 3 <- dmp take 2 <- trainer take 2
+    with open(s.folder / "scores.csv", newline="") as fh:
+        row = next(r for r in csv.DictReader(fh) if r["take"] == "1")
+    assert (row["robot_take"], row["dmp_take"], row["trainer_take"], row["score_take"]) \
+        == ("3", "2", "2", "4")
     with pytest.raises(InputError, match="no complete take 9"):
         t.use_take("subject", 9)
 

@@ -73,6 +73,7 @@ def score_rows(session_dir: str | os.PathLike[str], *,
         robot = {t.number: t for t in store.list_takes(tdir, "robot")}
         trainer = {t.number: t for t in store.list_takes(tdir, "trainer")}
         subjects = {t.number: t for t in store.list_takes(tdir, "subject")}
+        dmps = {t.number: t for t in store.list_takes(tdir, "dmp")}
         latest: dict[int, store.TakeRecord] = {}
         for sc in store.list_takes(tdir, "score"):
             latest[int(sc.manifest.get("subject_take", 0))] = sc  # later takes win
@@ -90,10 +91,8 @@ def score_rows(session_dir: str | os.PathLike[str], *,
             rt = robot.get(int(sc.manifest.get("robot_take", 0)))
             params = (rt.manifest.get("params") if rt else None) or {}
             dmp_take = rt.manifest.get("dmp_take") if rt else None
-            tr_take = None
-            if dmp_take is not None:
-                dm = [t for t in store.list_takes(tdir, "dmp") if t.number == dmp_take]
-                tr_take = dm[0].manifest.get("trainer_take") if dm else None
+            dm = dmps.get(dmp_take) if dmp_take is not None else None
+            tr_take = dm.manifest.get("trainer_take") if dm else None
             tr = trainer.get(tr_take) if tr_take is not None else None
             sub = subjects.get(sn)
 
