@@ -13,6 +13,7 @@ from zeno_session.trajectory import (
     AngleTrajectory,
     arm_columns,
     read_angles_csv,
+    unwrap_degrees,
     write_angles_csv,
 )
 
@@ -108,3 +109,15 @@ def test_sub_microsecond_steps_are_written_exactly(tmp_path):
                                      "left_gamma", "left_theta"), np.zeros((3, 4))),
                      tmp_path / "g.csv")
     assert (tmp_path / "g.csv").read_text().splitlines()[2].startswith("0.500000,")
+
+
+def test_unwrap_degrees_removes_wraps_between_tracked_samples():
+    """Hand-worked: 170 -> -170 is a 20° step over the ±180° wrap, not -340°; a NaN between
+    two tracked samples does not stop the unwrap; the input is left as it was."""
+    x = np.array([170.0, -170.0, -150.0, np.nan, 170.0])
+    y, jumps = unwrap_degrees(x)
+    np.testing.assert_array_equal(y, [170.0, 190.0, 210.0, np.nan, 170.0])
+    assert jumps == 2
+    assert x[1] == -170.0
+    assert unwrap_degrees(np.array([10.0, 100.0, 179.0]))[1] == 0
+    assert unwrap_degrees(np.array([np.nan, 5.0]))[1] == 0

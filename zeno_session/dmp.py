@@ -31,7 +31,7 @@ import numpy as np
 from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
 from zeno_session.inputfile import decode_input_text, read_input_bytes
-from zeno_session.trajectory import AngleTrajectory
+from zeno_session.trajectory import AngleTrajectory, unwrap_degrees
 
 FORMAT = "zeno-session.dmp"
 FORMAT_VERSION = 1
@@ -257,10 +257,10 @@ def _prepare_demo(traj: AngleTrajectory, source: str) -> tuple[np.ndarray, np.nd
             vals[:, j] = np.interp(t, t[ok], col[ok])  # holds the edge values outside
     unwrapped: dict[str, int] = {}
     for j, name in enumerate(traj.columns):
-        jumps = int(np.sum(np.abs(np.diff(vals[:, j])) > 180.0))
-        if jumps:  # an angle wrapping at +-180 deg is one continuous motion, not a 360 deg swing
+        # an angle wrapping at +-180 deg is one continuous motion, not a 360 deg swing
+        vals[:, j], jumps = unwrap_degrees(vals[:, j])
+        if jumps:
             unwrapped[name] = jumps
-            vals[:, j] = np.unwrap(vals[:, j], period=360.0)
     dts = np.diff(t)
     rate = 1.0 / float(np.median(dts))
     uniform = bool(np.allclose(dts, 1.0 / rate, rtol=1e-6, atol=1e-12))

@@ -49,7 +49,7 @@ import numpy as np
 from zeno_session import __version__
 from zeno_session.dtw import check_window, dtw_path
 from zeno_session.errors import InputError
-from zeno_session.trajectory import ARMS, JOINTS, AngleTrajectory, arm_columns
+from zeno_session.trajectory import ARMS, JOINTS, AngleTrajectory, arm_columns, unwrap_degrees
 
 NORMALIZATIONS: tuple[str, ...] = ("robot", "zscore", "none")
 
@@ -266,23 +266,6 @@ def duration_ratio(path: np.ndarray, t_robot: np.ndarray, t_subject: np.ndarray,
 
 
 # -- the trial scorer ---------------------------------------------------------------------
-def unwrap_degrees(x: np.ndarray) -> tuple[np.ndarray, int]:
-    """Remove ±360° jumps between consecutive tracked samples; returns (copy, jumps removed).
-
-    alpha and gamma are atan2 angles (SPEC §3) and wrap at ±180° when the arm is overhead;
-    a wave that crosses the wrap would otherwise look like a 360° swing to DTW.
-    """
-    y = np.array(x, dtype=float)
-    ok = np.isfinite(y)
-    if ok.sum() < 2:
-        return y, 0
-    v = y[ok]
-    u = np.unwrap(v, period=360.0)
-    jumps = int(np.count_nonzero(np.abs(np.diff(u - v)) > 1e-9))
-    y[ok] = u
-    return y, jumps
-
-
 def _unwrapped(traj: AngleTrajectory, cols: tuple[str, ...], name: str,
                reference: AngleTrajectory | None = None) -> tuple[AngleTrajectory, int]:
     """The arm's columns unwrapped; with `reference`, each column shifted by whole turns so

@@ -166,6 +166,24 @@ def interp_nan_aware(t: np.ndarray, values: np.ndarray, t_new: np.ndarray) -> np
     return out
 
 
+def unwrap_degrees(x: np.ndarray) -> tuple[np.ndarray, int]:
+    """Remove ±360° jumps between consecutive tracked samples; returns (copy, jumps removed).
+
+    alpha and gamma are atan2 angles (SPEC §3) and wrap at ±180° when the arm is overhead;
+    a wave that crosses the wrap would otherwise look like a 360° swing (to DTW scoring
+    and to a DMP fit alike).
+    """
+    y = np.array(x, dtype=float)
+    ok = np.isfinite(y)
+    if ok.sum() < 2:
+        return y, 0
+    v = y[ok]
+    u = np.unwrap(v, period=360.0)
+    jumps = int(np.count_nonzero(np.abs(np.diff(u - v)) > 1e-9))
+    y[ok] = u
+    return y, jumps
+
+
 # -- CSV ------------------------------------------------------------------------
 def _meta_path(path: Path) -> Path:
     if path.suffix == ".csv":
