@@ -92,7 +92,7 @@ class DmpScreen(StepScreen):
                 # the planned pace may be faster than the servos allow (the bundled wave is):
                 # start from the same movement slowed just enough, and say so (the engine's
                 # rule gives None when a joint limit is broken: slowing down cannot fix that)
-                fixed = slow_to_limits(trial, params)
+                fixed = slow_to_limits(trial, params, model=model)
                 if fixed is not None and fixed.tau != params.tau:
                     raised, params = params.tau, fixed
             return model, model.fit_rmse_deg, params, raised
@@ -183,10 +183,11 @@ class DmpScreen(StepScreen):
         except ValueError as exc:
             self.status(f"[b yellow]{escape(str(exc))}[/]")
             return
-        trial = self.zapp.trial
+        trial, model = self.zapp.trial, self._model
         self._preview_seq = seq = getattr(self, "_preview_seq", 0) + 1
-        self.zapp.run_job("preview",
-                          lambda p, c: (seq, params, width, *preview(trial, params, width)), self)
+        self.zapp.run_job("preview", lambda p, c: (seq, params, width,
+                                                   *preview(trial, params, width, model=model)),
+                          self)
 
     @guarded
     def on_job_finished(self, event: JobFinished) -> None:
@@ -260,7 +261,7 @@ class DmpScreen(StepScreen):
         except ValueError as exc:
             self.status(f"[b red]{escape(str(exc))}[/]")
             return
-        fixed = slow_to_limits(self.zapp.trial, params, width)
+        fixed = slow_to_limits(self.zapp.trial, params, width, model=self._model)
         if fixed is None:
             self.status("[b red]slowing down cannot fix this[/]: a joint limit is broken; "
                         "change amplitude or goal")

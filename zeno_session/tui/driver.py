@@ -194,26 +194,34 @@ class Driver:
         return job
 
 
+def _model_for(trial: Any, width: float | None, model: Any = None) -> Any:
+    """The DMP in use (`model` when the screen holds it already, else read from the trial),
+    refit in memory with basis width `width` when that differs (`DMP.with_width`)."""
+    model = trial.model() if model is None else model
+    if width is not None and abs(float(width) - float(model.params["width"])) > 1e-12:
+        model = model.with_width(float(width))
+    return model
 
-def preview(trial: Any, params: Any, width: float | None = None) -> tuple[Any, Any, list[str]]:
+
+def preview(trial: Any, params: Any, width: float | None = None, *,
+            model: Any = None) -> tuple[Any, Any, list[str]]:
     """(model, rollout, limit violations) for `params`, with the basis width `width` if given.
 
-    Nothing is saved and nothing moves: the DMP in use (refit in memory with another width
-    when asked, `DMP.with_width`) is rolled out and checked by the engine's limit check.
+    Nothing is saved and nothing moves: the DMP in use (`model` if given, so a live re-plot
+    does not read model.json again) is rolled out and checked by the engine's limit check.
     """
     from zeno_session.adapt import check_params
 
-    model = trial.model()
-    if width is not None and abs(float(width) - float(model.params["width"])) > 1e-12:
-        model = model.with_width(float(width))
+    model = _model_for(trial, width, model)
     violations, traj = check_params(model, params, trial.session.robot_config, arm=trial.hand)
     return model, traj, list(violations)
 
 
-def slow_to_limits(trial: Any, params: Any, width: float | None = None) -> Any:
+def slow_to_limits(trial: Any, params: Any, width: float | None = None, *,
+                   model: Any = None) -> Any:
     """`params` with tau enlarged just enough for the robot's speed limits (engine's rule),
     or None when slowing down alone cannot make the rollout safe."""
     from zeno_session.adapt import stretch_for_speed
 
-    model, _traj, _violations = preview(trial, params, width)
-    return stretch_for_speed(model, params, trial.session.robot_config, arm=trial.hand)
+    return stretch_for_speed(_model_for(trial, width, model), params,
+                             trial.session.robot_config, arm=trial.hand)
