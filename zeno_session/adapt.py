@@ -64,21 +64,6 @@ class RolloutParams:
         return cls(tau=float(d.get("tau", 1.0)), amplitude=float(d.get("amplitude", 1.0)),
                    goal={str(k): float(v) for k, v in (d.get("goal") or {}).items()})
 
-    def is_ideal(self, model: Any = None, *, tol: float = 1e-9, goal_tol_deg: float = 1e-6,
-                 ) -> bool:
-        """True when tau and amplitude are 1 and no goal differs from the demonstrated one.
-
-        That is the demonstration's own pace; the ideal on a robot whose speed limits are
-        slower than the demonstration is `ideal_params(model, robot_config)` (tau > 1).
-        """
-        if abs(self.tau - 1.0) > tol or abs(self.amplitude - 1.0) > tol:
-            return False
-        if not self.goal:
-            return True
-        if model is None:
-            return False
-        return all(abs(v - model.goal[k]) <= goal_tol_deg for k, v in self.goal.items())
-
 
 @dataclass(frozen=True)
 class AdaptConfig(DictFields):
