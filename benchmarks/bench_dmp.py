@@ -25,6 +25,7 @@ OUT = HERE / "results" / "dmp.md"
 sys.path.insert(0, str(HERE.parent))
 
 from zeno_session import dmp as D  # noqa: E402
+from zeno_session.atomic import atomic_write_text  # noqa: E402
 from zeno_session.dmp import DMP  # noqa: E402
 from zeno_session.trajectory import COLUMNS, AngleTrajectory  # noqa: E402
 
@@ -232,8 +233,7 @@ def main() -> int:
               "none or Savitzky-Golay on the skeleton); cell = max over the 4 joints of the "
               "tau = 1 rollout's RMSE as % of that joint's range.", "",
               *reproduction_table(), ""]
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text("\n".join(lines))
+    atomic_write_text(OUT, "\n".join(lines))  # creates benchmarks/results/ when missing
     print("\n".join(lines))
     return 0 if all(c < 1e-9 for c in checks) else 1
 
