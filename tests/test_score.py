@@ -162,6 +162,11 @@ def test_still_robot_joint_does_not_blow_up():
     subject.values[:, 2] += np.random.default_rng(0).normal(0, 0.5, len(subject))
     sc = score_trial(robot, subject)
     assert math.isfinite(sc.joints["right_gamma"].dtw) and sc.joints["right_gamma"].dtw < 1e3
+    # floor exactly 1°: (x - mean) / 1 is a shift of the degrees, which DTW does not see
+    degrees = score_trial(robot, subject, normalize="none").joints["right_gamma"].dtw
+    assert sc.joints["right_gamma"].dtw == pytest.approx(degrees, rel=1e-9)
+    halved = score_trial(robot, subject, min_std_deg=2.0).joints["right_gamma"].dtw
+    assert halved == pytest.approx(degrees / 2.0, rel=1e-9)
 
 
 def test_robot_that_moves_nothing_is_refused():
