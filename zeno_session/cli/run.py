@@ -107,12 +107,12 @@ def _check_sources(args: argparse.Namespace) -> None:
 def _check_options(args: argparse.Namespace) -> None:
     """Refuse bad option values before any folder is made (same rules as the engine)."""
     from zeno_session.score import parse_joints
-    from zeno_session.session.engine import _nonneg, validate_gesture
+    from zeno_session.session.engine import validate_gesture, validate_weight_lb
 
     validate_gesture(_default_gesture(args), source="--gesture")
-    _nonneg("--weight-lb", args.weight_lb)
+    validate_weight_lb("--weight-lb", args.weight_lb)
     if args.body_weight_lb is not None:
-        _nonneg("--body-weight-lb", args.body_weight_lb)
+        validate_weight_lb("--body-weight-lb", args.body_weight_lb)
     try:
         parse_joints(args.hand, args.joints)
     except ValueError as exc:

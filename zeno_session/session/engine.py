@@ -315,8 +315,9 @@ class Session:
         gesture = validate_gesture(gesture)
         if hand not in ARMS:
             raise InputError("hand", f"must be right or left, not {hand!r}")
-        weight = _nonneg("weight_lb", weight_lb)
-        body = None if body_weight_lb is None else _nonneg("body_weight_lb", body_weight_lb)
+        weight = validate_weight_lb("weight_lb", weight_lb)
+        body = (None if body_weight_lb is None
+                else validate_weight_lb("body_weight_lb", body_weight_lb))
         if params is not None:
             planned, origin = params, {"kind": "given"}
         else:
@@ -1061,7 +1062,9 @@ def validate_gesture(gesture: str, *, source: str = "gesture") -> str:
     return gesture
 
 
-def _nonneg(name: str, value: Any) -> float:
+def validate_weight_lb(name: str, value: Any) -> float:
+    """A weight in lb (load lifted, body weight): a number from 0 to 10000; `name` is the
+    option or field named in the error."""
     try:
         v = float(value)
     except (TypeError, ValueError):
