@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
 
         robot = SerialRobot(config, args.port or config.bus.port, baud)
     robot.connect()
-    for w in getattr(robot, "warnings", []):
+    for w in robot.warnings:
         print(f"warning: {w}", file=sys.stderr)
     previous: dict[int, object] = {}
     stoppers: list[threading.Thread] = []

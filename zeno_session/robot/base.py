@@ -87,6 +87,8 @@ class Robot(ABC):
         self._gen_lock = threading.Lock()
         #: why the last emergency stop's torque-off could not be sent (None: it was sent)
         self.stop_error: str | None = None
+        #: what `connect()` noticed that the operator should know (empty: nothing)
+        self.warnings: list[str] = []
 
     # -- lifecycle ------------------------------------------------------------------
     @abstractmethod

@@ -451,7 +451,7 @@ def _safe_stop(robot: Robot) -> str:
     except Exception as exc:  # the fault being reported matters more than this one
         problem: str | None = str(exc)
     else:
-        problem = getattr(robot, "stop_error", None)
+        problem = robot.stop_error
     if problem:
         return (f"the torque-off could not be sent ({problem}): the servos may still hold "
                 "their last goal; switch the robot's power off if it does not go limp")

@@ -49,7 +49,6 @@ class SerialRobot(Robot):
         self._latency_ms = self.bus.latency_ms
         self._srl: dict[int, int] = {}
         self._max_torque: dict[int, int] = {}
-        self.warnings: list[str] = []
 
     @property
     def baud(self) -> int:
