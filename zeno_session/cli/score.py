@@ -5,8 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
 
 from zeno_session.errors import InputError
+
+if TYPE_CHECKING:  # the scorer (numpy) is imported only when a score is run
+    from zeno_session.score import Score
 
 #: above this the DTW matrices of a few-second trial get huge (1e9 Hz asked for 38 GiB)
 MAX_RATE_HZ = 1000.0
@@ -35,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def format_table(score) -> str:
+def format_table(score: Score) -> str:
     """Human-readable per-joint table, weighted score and timing."""
     lines = [f"{'joint':<13}{'DTW':>10}{'DTW/step':>10}{'range°':>9}{'ampl.':>7}  used"]
     for col, js in score.joints.items():
