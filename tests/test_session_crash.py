@@ -157,6 +157,8 @@ def test_kill_9_inside_an_atomic_write(tmp_path, recs, kill_at):
     assert len(rows) - 1 == sum(1 for t in s.trials if t.used_take("score"))
     reopened = [e for e in s.events() if e["action"] == "session_reopened"]
     assert len(reopened) == 1
+    # the reopen (which cleared every temp file, see _finish) reports the interrupted one
+    assert reopened[0]["removed_temp_files"] >= len(temps)
 
 
 def test_kill_9_at_an_arbitrary_moment(tmp_path, recs):
