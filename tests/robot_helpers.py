@@ -11,11 +11,15 @@ from zeno_session.robot.config import RobotConfig
 from zeno_session.robot.serial_robot import SerialRobot
 
 
+def centred_emulator(cfg: RobotConfig) -> ServoEmulator:
+    """An emulator (use it with `with`) with one RX-28 per configured joint at tick 512."""
+    return ServoEmulator([EmulatedServo(j.id, position=512) for j in cfg.joints.values()])
+
+
 @contextlib.contextmanager
 def emulated_serial_robot(cfg: RobotConfig) -> Iterator[tuple[SerialRobot, ServoEmulator]]:
     """Yield a connected SerialRobot and its emulator, every servo at centre (tick 512)."""
-    servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
-    with ServoEmulator(servos) as emu:
+    with centred_emulator(cfg) as emu:
         robot = SerialRobot(cfg, emu.port, 1_000_000, timeout_s=0.05)
         robot.connect()
         try:

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from servo_emulator import EmulatedServo, ServoEmulator
+from robot_helpers import centred_emulator
 
 from zeno_session.cli.main import main
 from zeno_session.robot.config import load_robot_config
@@ -94,8 +94,7 @@ def test_unwritable_log_paths_are_refused_before_the_robot_moves(tmp_path, capsy
     a_file = tmp_path / "taken"
     a_file.write_text("x", encoding="utf-8")
     (tmp_path / "adir").mkdir()
-    servos = [EmulatedServo(j.id, position=512) for j in load_robot_config().joints.values()]
-    with ServoEmulator(servos) as emu:
+    with centred_emulator(load_robot_config()) as emu:
         for opts, needle in ((["-o", str(a_file / "sub")], f"{a_file}: is a file, not a folder"),
                              (["-o", str(a_file)], f"{a_file}: is a file, not a folder"),
                              (["--command-log", str(tmp_path / "adir")], "is a directory"),
@@ -121,8 +120,7 @@ def test_bad_trajectory_file_is_one_line_exit_2_without_traceback(tmp_path):
 def test_replay_on_the_serial_robot_through_the_emulator(tmp_path, capsys):
     cfg = load_robot_config()
     traj = _traj(tmp_path / "s.csv", duration=0.3, rate=50.0)
-    servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
-    with ServoEmulator(servos) as emu:
+    with centred_emulator(cfg) as emu:
         code = main(["replay", str(traj), "--robot", "serial", "--port", emu.port,
                      "--baud", "1000000", "--start-speed", "150", "-o", str(tmp_path / "o")])
         out = capsys.readouterr().out
@@ -136,8 +134,7 @@ def test_replay_on_the_serial_robot_through_the_emulator(tmp_path, capsys):
 def test_serial_fault_keeps_logs_and_exits_2(tmp_path, capsys):
     cfg = load_robot_config()
     traj = _traj(tmp_path / "s.csv", duration=0.3, rate=50.0)
-    servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
-    with ServoEmulator(servos) as emu:
+    with centred_emulator(cfg) as emu:
         emu.servo(2).set_alarm(0x20)  # overload on right_beta before the start
         code = main(["replay", str(traj), "--robot", "serial", "--port", emu.port,
                      "-o", str(tmp_path / "o")])
@@ -156,8 +153,7 @@ def test_ctrl_c_is_an_emergency_stop_that_keeps_the_logs(tmp_path, sig):
 
     cfg = load_robot_config()
     traj = _traj(tmp_path / "long.csv", duration=3.0, rate=50.0, speed=5.0)
-    servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
-    with ServoEmulator(servos) as emu:
+    with centred_emulator(cfg) as emu:
         proc = subprocess.Popen([sys.executable, "-m", "zeno_session", "replay", str(traj),
                                  "--robot", "serial", "--port", emu.port, "--start-speed",
                                  "150", "-o", str(tmp_path / "o")],
