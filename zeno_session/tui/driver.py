@@ -54,17 +54,13 @@ class Driver:
         return sorted(p.name for p in d.iterdir() if p.is_dir() and not p.name.startswith("."))
 
     def gesture_sources(self, gesture: str) -> set[str]:
-        """Recordings (relative to assets/recordings) the bundled `gesture` was learned from."""
-        import json
+        """Recordings (resolved paths) the bundled `gesture`'s versions were learned from, as
+        the gesture library records them (provenance.recording, relative to assets/recordings)."""
+        from zeno_session.session.library import list_gestures
 
-        out = set()
-        for meta in (self.assets / "gestures" / gesture).glob("v*/gesture.json"):
-            try:
-                rec = json.loads(meta.read_text(encoding="utf-8"))["provenance"]["recording"]
-            except (OSError, ValueError, KeyError, TypeError):
-                continue
-            out.add(str((self.assets / "recordings" / rec).resolve()))
-        return out
+        return {str((self.assets / "recordings" / g.provenance["recording"]).resolve())
+                for g in list_gestures(self.assets / "gestures", all_versions=True)
+                if g.name == gesture and isinstance(g.provenance.get("recording"), str)}
 
     def _matching(self, gesture: str, role: str, exclude: set[str]) -> list[Path]:
         """Bundled recordings whose name mentions `gesture`: skeleton files before videos,
