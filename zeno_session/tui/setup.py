@@ -20,6 +20,7 @@ from textual.widget import Widget
 from textual.widgets import DataTable, Footer, Input, Label, Select, Static
 
 from zeno_session.tui.dialogs import FilePicker, estop_hint
+from zeno_session.tui.driver import VIDEO_SUFFIXES
 from zeno_session.tui.messages import JobFailed, JobFinished
 
 GESTURES: tuple[tuple[str, str], ...] = (("Wave", "wave"), ("Tummy rub", "tummy_rub"),
@@ -267,7 +268,7 @@ class SetupScreen(Screen[None]):
             if path is None:
                 return
             kind = self.query_one("#source-kind", Select)
-            video = path.suffix.lower() in (".mp4", ".avi", ".mov", ".mkv", ".webm")
+            video = path.suffix.lower() in VIDEO_SUFFIXES
             kind.value = "video" if video else "file"
             self.query_one("#source", Input).value = str(path)
 
