@@ -24,7 +24,7 @@ import numpy as np
 
 from zeno_session.errors import RobotError
 from zeno_session.robot.base import Clock, EmergencyStopped, Robot, VirtualClock
-from zeno_session.robot.config import RobotConfig
+from zeno_session.robot.config import JointConfig, RobotConfig
 from zeno_session.robot.control_table import DPS_PER_SPEED_UNIT, GOAL_BLOCK_SIZE
 from zeno_session.robot.protocol import sync_write_size, wire_time_s
 from zeno_session.trajectory import AngleTrajectory, interp_nan_aware
@@ -155,6 +155,11 @@ def _filled(values: np.ndarray) -> np.ndarray:
     return out
 
 
+def _clamped_speed(col: np.ndarray, t: np.ndarray, joint: JointConfig) -> np.ndarray:
+    """|d angle / dt| between samples once the column is clamped to the joint's limits."""
+    return np.abs(np.diff(np.clip(col, joint.min_deg, joint.max_deg))) / np.diff(t)
+
+
 def trajectory_problems(traj: AngleTrajectory, config: RobotConfig) -> list[Problem]:
     """Every limit, speed, column and emptiness problem of `traj` for this robot."""
     out: list[Problem] = []
@@ -180,8 +185,7 @@ def trajectory_problems(traj: AngleTrajectory, config: RobotConfig) -> list[Prob
             out.append(Problem("limit", name, f"{name}: {col[hi_i]:.1f}° at t={t[hi_i]:.2f} s is "
                                               f"above the limit {joint.max_deg:g}°"))
         if len(t) > 1:
-            clamped = np.clip(col, joint.min_deg, joint.max_deg)
-            speed = np.abs(np.diff(clamped)) / np.diff(t)
+            speed = _clamped_speed(col, t, joint)
             k = int(np.argmax(speed))
             if speed[k] > joint.max_speed_dps * (1 + 1e-9):
                 out.append(Problem("speed", name,
@@ -199,14 +203,13 @@ def _peak_speed_ratio(traj: AngleTrajectory, config: RobotConfig) -> float:
     if len(traj) < 2:
         return 0.0
     values = _filled(traj.values)
-    dt = np.diff(traj.time_s)
     ratio = 0.0
     for j, name in enumerate(traj.columns):
         joint = config.joints[name]
-        col = np.clip(values[:, j], joint.min_deg, joint.max_deg)
-        if np.isnan(col).all():
+        if np.isnan(values[:, j]).all():
             continue
-        ratio = max(ratio, float(np.max(np.abs(np.diff(col)) / dt)) / joint.max_speed_dps)
+        speed = _clamped_speed(values[:, j], traj.time_s, joint)
+        ratio = max(ratio, float(np.max(speed)) / joint.max_speed_dps)
     return ratio
 
 
