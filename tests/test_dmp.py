@@ -410,6 +410,15 @@ def test_too_few_samples_and_bad_parameters():
                {"phase": "cubic"}, {"method": "magic"}, {"D": float("nan")}):
         with pytest.raises(ValueError):
             DMP.fit(demo, **kw)
+    # each refusal names its parameter (the CLI turns that into the option)
+    for kw, param in (({"n_basis": 501}, "n_basis"), ({"n_basis": 2.5}, "n_basis"),
+                      ({"K": -1.0}, "K"), ({"D": float("nan")}, "D"), ({"width": 0.0}, "width"),
+                      ({"alpha": 1.5}, "alpha"), ({"phase": "cubic"}, "phase"),
+                      ({"method": "magic"}, "method"),
+                      ({"alpha": 1e6, "phase": "exponential"}, "alpha")):
+        with pytest.raises(D.ParameterError) as ei:
+            DMP.fit(demo, **kw)
+        assert ei.value.param == param, kw
     model = DMP.fit(demo)
     for kw in ({"tau": 0}, {"goal": {"left_alpha": 1}}, {"amplitude": {"nope": 2}},
                {"max_time_factor": 0.5}, {"goal_change": (1.0,)}, {"dt": -1},

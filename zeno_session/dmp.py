@@ -279,21 +279,35 @@ def _prepare_demo(traj: AngleTrajectory, source: str) -> tuple[np.ndarray, np.nd
     return t, vals, report
 
 
+class ParameterError(ValueError):
+    """A refused DMP parameter; `param` names it (n_basis, alpha, K, D, width, phase, method),
+    so a caller can point at the option that set it without reading the message."""
+
+    def __init__(self, param: str, message: str) -> None:
+        super().__init__(message)
+        self.param = param
+
+
 def _check_params(n_basis: int, alpha: float, K: float, D: float, phase_kind: str,
                   width: float) -> None:
     if not isinstance(n_basis, (int, np.integer)) or isinstance(n_basis, bool) or n_basis < 1:
-        raise ValueError(f"n_basis must be a positive integer, not {n_basis}")
+        raise ParameterError("n_basis", f"n_basis must be a positive integer, not {n_basis}")
     if n_basis > MAX_N_BASIS:
-        raise ValueError(f"n_basis must be at most {MAX_N_BASIS}, not {n_basis}")
+        raise ParameterError("n_basis", f"n_basis must be at most {MAX_N_BASIS}, not {n_basis}")
     for name, val in (("alpha", alpha), ("K", K), ("D", D), ("width", width)):
         if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-            raise ValueError(f"{name} must be a positive finite number, not {val!r}")
+            raise ParameterError(name, f"{name} must be a positive finite number, not {val!r}")
     if phase_kind not in PHASES:
-        raise ValueError(f"phase must be one of {', '.join(PHASES)}, not {phase_kind!r}")
+        raise ParameterError("phase", f"phase must be one of {', '.join(PHASES)}, not "
+                                      f"{phase_kind!r}")
     if phase_kind == "linear" and alpha > 1.0:
-        raise ValueError(f"alpha must be at most 1 for the linear phase, not {alpha:g}: the "
-                         "phase would reach 0 (no forcing) before the demonstration ends")
-    basis_widths(basis_centers(int(n_basis), alpha, phase_kind), width)  # centres must differ
+        raise ParameterError("alpha", f"alpha must be at most 1 for the linear phase, not "
+                                      f"{alpha:g}: the phase would reach 0 (no forcing) before "
+                                      "the demonstration ends")
+    try:
+        basis_widths(basis_centers(int(n_basis), alpha, phase_kind), width)  # centres differ
+    except ValueError as exc:  # width is valid here: the centres (set by alpha) coincide
+        raise ParameterError("alpha", str(exc)) from None
 
 
 # -- the model -----------------------------------------------------------------------------------
@@ -401,7 +415,8 @@ class DMP:
             width = default_width(int(n_basis))
         _check_params(n_basis, alpha, K, D, phase, width)
         if method not in METHODS:
-            raise ValueError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+            raise ParameterError("method", f"method must be one of {', '.join(METHODS)}, not "
+                                           f"{method!r}")
         t, x, report = _prepare_demo(traj, source)
         params = {"n_basis": int(n_basis), "alpha": float(alpha), "K": float(K), "D": float(D),
                   "phase": phase, "width": float(width), "method": method}

@@ -43,17 +43,13 @@ def number(option: str, text: str | None, *, integer: bool = False) -> float | i
     return val
 
 
-#: first words of DMP.fit's parameter errors -> the option that sets that parameter
-_OPTIONS = (("n_basis", "--n-basis"), ("alpha", "--alpha"), ("the basis centres", "--alpha"),
-            ("K ", "--K"), ("D ", "--D"), ("width", "--width"), ("basis width", "--width"))
-
-
-def _option_of(message: str) -> str | None:
-    return next((opt for word, opt in _OPTIONS if message.startswith(word)), None)
+#: DMP.fit's parameter (`ParameterError.param`) -> the option that sets it
+_OPTIONS = {"n_basis": "--n-basis", "alpha": "--alpha", "K": "--K", "D": "--D",
+            "width": "--width", "phase": "--phase", "method": "--method"}
 
 
 def run(args: argparse.Namespace) -> int:
-    from zeno_session.dmp import DMP
+    from zeno_session.dmp import DMP, ParameterError
     from zeno_session.errors import InputError
     from zeno_session.trajectory import read_angles_csv
 
@@ -66,8 +62,10 @@ def run(args: argparse.Namespace) -> int:
         model = DMP.fit(traj, **opts)
     except InputError as exc:
         raise InputError(args.angles, exc.message) from None
-    except ValueError as exc:  # a parameter DMP.fit refuses: name its option
-        raise InputError(_option_of(str(exc)) or args.angles, str(exc)) from None
+    except ParameterError as exc:  # a parameter DMP.fit refuses: name its option
+        raise InputError(_OPTIONS.get(exc.param, args.angles), str(exc)) from None
+    except ValueError as exc:
+        raise InputError(args.angles, str(exc)) from None
     rmse = model.fit_rmse_deg
     model.save(args.output)
     p = model.params
