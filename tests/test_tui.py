@@ -702,6 +702,7 @@ def test_dmp_edits_replot_live_and_save_nothing_until_f5(tmp_path: Path,
     assert d3 / d2 == pytest.approx(1.5, rel=0.02)
     assert end_theta == pytest.approx(30.0, abs=0.5)
     assert "cannot run" in refused and still_dmp
+    assert "F7 slows it down to fit" in refused  # offered, and F7 then did fix it (above)
     refit = json.loads((trial_dir / "dmp/take_02/take.json").read_text())
     assert refit["params"]["width"] == pytest.approx(width, rel=1e-6)
 

@@ -174,7 +174,7 @@ class DmpScreen(StepScreen):
 
     def run_preview(self) -> None:
         """Roll out the current fields in a worker; the plots follow when it ends."""
-        from zeno_session.tui.driver import preview
+        from zeno_session.tui.driver import preview, slow_to_limits
 
         if self._model is None:
             return
@@ -185,16 +185,22 @@ class DmpScreen(StepScreen):
             return
         trial, model = self.zapp.trial, self._model
         self._preview_seq = seq = getattr(self, "_preview_seq", 0) + 1
-        self.zapp.run_job("preview", lambda p, c: (seq, params, width,
-                                                   *preview(trial, params, width, model=model)),
-                          self)
+
+        def job(progress: Any, cancel: Any) -> Any:
+            model_w, traj, violations = preview(trial, params, width, model=model)
+            # F7 is offered when the engine's slow-down rule can make this rollout safe
+            fixable = bool(violations) and slow_to_limits(trial, params, model=model_w) \
+                is not None
+            return seq, params, width, model_w, traj, violations, fixable
+
+        self.zapp.run_job("preview", job, self)
 
     @guarded
     def on_job_finished(self, event: JobFinished) -> None:
         if event.job == "dmp-load":
             self.loaded(*event.result)
         elif event.job == "preview":
-            seq, params, width, model, traj, violations = event.result
+            seq, params, width, model, traj, violations, fixable = event.result
             if seq != self._preview_seq:
                 return  # an older edit's rollout finished late: the newer one will draw
             self._violations = violations
@@ -202,9 +208,7 @@ class DmpScreen(StepScreen):
             self.query_one(JointPlots).show([(demo, "original", "cyan"),
                                              (traj, "learned", "magenta")])
             if violations:
-                hint = (" — [b]F7[/] slows it down to fit" if all("max speed" in v
-                                                                    for v in violations)
-                        else "")
+                hint = " — [b]F7[/] slows it down to fit" if fixable else ""
                 self.status("[b red]cannot run[/]: " + escape("; ".join(violations)) + hint)
             elif traj is not None:
                 settle = traj.meta.get("settled_s")
