@@ -62,3 +62,23 @@ def test_write_errors_name_the_target_not_the_temporary_file(tmp_path, monkeypat
         atomic_write_text(target, "data")
     assert ei.value.filename == str(target) and ei.value.errno == errno.ENOSPC
     assert list(tmp_path.iterdir()) == []
+
+
+def test_check_writable_refuses_before_any_work(tmp_path):
+    from zeno_session.atomic import check_writable
+    from zeno_session.errors import InputError
+
+    a_file = tmp_path / "f"
+    a_file.write_text("x")
+    check_writable(tmp_path / "new" / "deeper" / "out.csv")  # missing folders can be made
+    check_writable(tmp_path / "plots", folder=True)
+    for target, folder, message in (
+            (tmp_path, False, f"{tmp_path}: is a folder, not a file"),
+            (a_file, True, f"{a_file}: is a file, not a folder"),
+            (a_file / "x.csv", False, f"{a_file}: is a file, not a folder"),
+            ("/dev/null", False, "/dev/null: is not a regular file"),
+            ("/proc/zeno/x.csv", False, "/proc: cannot write there")):
+        with pytest.raises(InputError) as err:
+            check_writable(target, folder=folder)
+        assert str(err.value).startswith(message)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # the probes leave nothing

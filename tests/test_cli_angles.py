@@ -113,8 +113,9 @@ def test_unwritable_outputs_exit_2_and_leave_nothing(tmp_path, shared_data, caps
     out = tmp_path / "o.csv"
     blocked = tmp_path / "a_file" / "skel.csv"   # its folder is a file: cannot be created
     cases = [  # (argv, the file the one error line must name, words)
-        ([str(src), "-o", str(tmp_path / "a_dir")], tmp_path / "a_dir", "is a directory"),
-        ([str(src), "-o", str(out), "--skeleton-out", str(blocked)], blocked, "not a folder"),
+        ([str(src), "-o", str(tmp_path / "a_dir")], tmp_path / "a_dir", "is a folder, not a file"),
+        ([str(src), "-o", str(out), "--skeleton-out", str(blocked)], tmp_path / "a_file",
+         "is a file, not a folder"),  # the error names the file standing in the way
         ([str(src), "-o", str(out), "--skeleton-out", str(out)], out, "overwrite"),
         ([str(copy), "-o", str(copy)], copy, "overwrite this source"),
     ]

@@ -160,8 +160,8 @@ def test_unwritable_or_wrong_outputs_write_nothing(tmp_path, capsys):
     cases = [
         (["-o", str(tmp_path / "r.csv")], f"{tmp_path / 'r.csv'}: the report name must end"),
         (["-o", str(tmp_path)], "is a folder, not a file"),
-        (["-o", str(a_file / "r.xlsx")], f"{a_file} is a file, not a folder"),
-        (["-o", str(out), "--csv", str(a_file / "x.csv")], f"{a_file} is a file, not a folder"),
+        (["-o", str(a_file / "r.xlsx")], f"{a_file}: is a file, not a folder"),
+        (["-o", str(out), "--csv", str(a_file / "x.csv")], f"{a_file}: is a file, not a folder"),
         (["-o", str(out), "--csv", str(tmp_path)], "is a folder, not a file"),
         (["-o", str(out), "--plots", str(a_file)], f"{a_file}: is a file, not a folder"),
     ]

@@ -97,8 +97,9 @@ def test_unwritable_log_paths_are_refused_before_the_robot_moves(tmp_path, capsy
     with centred_emulator(load_robot_config()) as emu:
         for opts, needle in ((["-o", str(a_file / "sub")], f"{a_file}: is a file, not a folder"),
                              (["-o", str(a_file)], f"{a_file}: is a file, not a folder"),
-                             (["--command-log", str(tmp_path / "adir")], "is a directory"),
-                             (["-o", "/proc/zeno-logs"], "/proc: cannot write the logs there")):
+                             (["--command-log", str(tmp_path / "adir")],
+                              "adir: is a folder, not a file"),
+                             (["-o", "/proc/zeno-logs"], "/proc: cannot write there")):
             code = main(["replay", str(traj), "--robot", "serial", "--port", emu.port, *opts])
             err = capsys.readouterr().err
             assert code == 2 and err.startswith("error: ") and needle in err, err

@@ -58,6 +58,37 @@ def _check_target(target: Path) -> None:
         raise _about(target, exc, f"cannot create the folder {target.parent}: ") from None
 
 
+def check_writable(path: str | os.PathLike[str], *, folder: bool = False) -> None:
+    """`InputError` unless `path` (a file, or with `folder=True` a folder) can be written.
+
+    Called before long work so a bad output neither wastes a run nor leaves some outputs
+    written and others not: the target's kind, then a temporary file made and removed in the
+    nearest existing folder on its way (permissions, read-only or pseudo file systems).
+    """
+    from zeno_session.errors import InputError
+
+    target = Path(path)
+    if folder:
+        if target.exists() and not target.is_dir():
+            raise InputError(target, "is a file, not a folder")
+        where = target
+    else:
+        if target.is_dir():
+            raise InputError(target, "is a folder, not a file")
+        if target.exists() and not target.is_file():
+            raise InputError(target, "is not a regular file (a device, pipe or socket)")
+        where = target.parent
+    while not where.exists() and where != where.parent:
+        where = where.parent
+    if not where.is_dir():
+        raise InputError(where, "is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=where):
+            pass
+    except OSError as exc:
+        raise InputError(where, f"cannot write there: {exc.strerror or exc}") from None
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w", *, fsync: bool = True,
                 **kwargs: Any) -> Iterator[IO[Any]]:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
-import os
 import signal
 import sys
 import threading
@@ -99,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
 def _check_outputs(source: str, output: str, skeleton_out: str | None) -> list[Path]:
     """Every file this run may write (CSVs and their .meta.json), refused early if unwritable
     or if it would overwrite the source or one another."""
+    from zeno_session.atomic import check_writable
     from zeno_session.capture.readers import meta_path
     from zeno_session.errors import InputError
 
@@ -111,15 +111,7 @@ def _check_outputs(source: str, output: str, skeleton_out: str | None) -> list[P
     if Path(source).resolve() in resolved:
         raise InputError(source, "an output file would overwrite this source")
     for f in files:
-        if f.is_dir():
-            raise InputError(f, "is a directory, not an output file")
-        folder = f.parent
-        while not folder.exists() and folder != folder.parent:
-            folder = folder.parent
-        if not folder.is_dir():
-            raise InputError(f, f"cannot write here: {folder} is not a folder")
-        if not os.access(folder, os.W_OK | os.X_OK):
-            raise InputError(f, f"cannot write here: no permission in {folder}")
+        check_writable(f)
     return files
 
 

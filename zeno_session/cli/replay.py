@@ -64,28 +64,9 @@ def _log_paths(args: argparse.Namespace) -> tuple[Path, Path]:
     return cmd, fb
 
 
-def _check_writable(path: Path) -> None:
-    """InputError unless `path` can be written (its folder exists or can be made, writable)."""
-    import tempfile
-
-    from zeno_session.errors import InputError
-
-    if path.is_dir():
-        raise InputError(path, "is a directory, not a log file")
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise InputError(parent, "is a file, not a folder for the logs")
-    try:  # a real probe (permissions, read-only or pseudo file systems), leaving nothing behind
-        with tempfile.TemporaryFile(dir=parent):
-            pass
-    except OSError as exc:
-        raise InputError(parent, f"cannot write the logs there: {exc.strerror or exc}") from None
-
-
 def run(args: argparse.Namespace) -> int:
     """Plan or play the trajectory and write the logs; 0 completed, 1 stopped, 2 errors."""
+    from zeno_session.atomic import check_writable
     from zeno_session.errors import InputError, RobotError
     from zeno_session.robot.config import baud_problem, load_robot_config
     from zeno_session.robot.player import (
@@ -111,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     cmd_path, fb_path = _log_paths(args)
     if not args.dry_run:  # before anything moves: a replay whose logs cannot be kept is refused
         for path in (cmd_path, fb_path):
-            _check_writable(path)
+            check_writable(path)
 
     if args.dry_run:
         plan = plan_playback(traj, config, rate_hz=args.rate, stretch=args.stretch, baud=baud)

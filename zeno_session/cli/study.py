@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
+from zeno_session.atomic import check_writable
 from zeno_session.errors import InputError
 
 
@@ -60,41 +59,17 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def _probe(target: Path, *, folder: bool = False) -> None:
-    """Refuse an output that cannot be written, before anything is written (so a bad --csv
-    or --plots never leaves the workbook behind): the target's kind, and a temporary file
-    made and removed in the nearest existing folder on its way."""
-    if folder:
-        if target.exists() and not target.is_dir():
-            raise InputError(target, "is a file, not a folder")
-        where = target
-    else:
-        if target.is_dir():
-            raise InputError(target, "is a folder, not a file")
-        where = target.parent
-    while not where.exists():
-        where = where.parent
-    if not where.is_dir():
-        raise InputError(target, f"{where} is a file, not a folder")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".zeno-probe.", dir=where)
-    except OSError as exc:
-        raise InputError(target, f"cannot write in {where}: {exc.strerror or exc}") from None
-    os.close(fd)
-    os.unlink(tmp)
-
-
 def run(args: argparse.Namespace) -> int:
     from zeno_session.study import run_study, summary_text, write_csv, write_plots, write_xlsx
 
     out = Path(args.output)
-    _probe(out)
+    check_writable(out)
     if out.suffix.lower() != ".xlsx":
         raise InputError(out, "the report name must end in .xlsx")
     if args.csv:
-        _probe(Path(args.csv))
+        check_writable(args.csv)
     if args.plots:
-        _probe(Path(args.plots), folder=True)
+        check_writable(args.plots, folder=True)
     result = run_study(args.inputs, alpha=args.alpha, select_by_variance=args.select_by_variance,
                        keep_joints=args.keep_joints, loads=args.loads)
     write_xlsx(result, args.output)
