@@ -116,6 +116,8 @@ def test_bundled_gesture_runs_a_trial(tmp_path):
     t.capture_trainer(gesture_name="wave", library=bundled_library_dir())
     take = t.rollout()
     assert t.data["library"] == {"name": "wave", "version": 1,
-                                 "folder": str(bundled_library_dir() / "wave" / "v001"),
-                                 "bundled": True}
+                                 "folder": "wave/v001", "bundled": True}
+    # no absolute path (it could hold a home folder's name) reaches the session folder
+    for f in s.folder.rglob("*.json*"):
+        assert str(bundled_library_dir()) not in f.read_text(encoding="utf-8"), f
     assert take.manifest["params"]["tau"] >= 1.0

@@ -895,7 +895,7 @@ class Trial:
 
         info = save_gesture_from_trial(self, name, library=library, description=description)
         self.session.log("gesture_saved", trial=self.number, name=info.name,
-                         version=info.version, library=str(info.folder.parent.parent))
+                         version=info.version, library=info.folder.parent.parent.name)
         return info
 
     # internals ------------------------------------------------------------------------
@@ -995,7 +995,8 @@ class Trial:
         g = find_gesture(name, version=version, library=library)
         n, folder = store.new_take_dir(self.folder, "trainer")
         shutil.copyfile(g.folder / "angles.csv", folder / "angles.csv")
-        lib = {"name": g.name, "version": g.version, "folder": str(g.folder),
+        # the gesture's folder relative to its library: an absolute path could name a person
+        lib = {"name": g.name, "version": g.version, "folder": f"{g.name}/{g.folder.name}",
                "bundled": g.bundled}
         arm_from = arm or g.hand or self.hand
         take = self._finish("trainer", folder, n, {"step": "trainer", "take": n,
