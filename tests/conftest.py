@@ -1,21 +1,48 @@
-"""Shared fixtures: where the real recordings live, and a skip when they are absent."""
+"""Shared fixtures: where the real recordings live, and a skip when they are absent.
+
+In a user's clone without `../shared` the tests that need the recordings skip with the
+reason. Under CI (`CI` set to anything but "", "0", "false" or "no", as CI services and
+`.ci/run` do) the run fails at start instead, so a CI job cannot pass without testing a
+single real recording. `ZENO_SHARED_DATA` names another folder (the check's own test).
+"""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-SHARED_DATA = REPO.parent / "shared" / "data"
+SHARED_DATA = Path(os.environ.get("ZENO_SHARED_DATA") or REPO.parent / "shared" / "data")
 ASSETS = REPO / "assets"
+
+
+def running_in_ci(env: dict[str, str] | os._Environ[str] = os.environ) -> bool:
+    """True when `CI` is set to a true value (GitHub/GitLab set CI=true; .ci/run does too)."""
+    return env.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def shared_data_problem(folder: Path = SHARED_DATA) -> str | None:
+    """Why the real recordings cannot be used, or None when `folder` has them."""
+    if (folder / "README.md").is_file():
+        return None
+    return f"{folder} is absent"
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    problem = shared_data_problem()
+    if problem and running_in_ci():
+        raise pytest.UsageError(f"CI needs the real recordings: {problem}; the tests that "
+                                "use them would all be skipped (see tests/conftest.py)")
 
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """`../shared/data` (the real recordings); skips when this clone has no ../shared."""
-    if not (SHARED_DATA / "README.md").is_file():
-        pytest.skip(f"real recordings not available: {SHARED_DATA} is absent (a user's own clone)")
+    problem = shared_data_problem()
+    if problem:
+        pytest.skip(f"real recordings not available: {problem} (a user's own clone)")
     return SHARED_DATA
 
 
