@@ -48,6 +48,8 @@ def test_run_on_kinect_recordings(shared_data, tmp_path, capsys, trainer, subjec
     assert (row["subject"], row["Type of Motion"], row["Weight Lifted"], row["Human Weight"]) \
         == ("P-07", "R wave", "5.0", "140.0")
     assert float(row["Weighted"]) > 0 and float(row["Speed"]) >= 1.0
+    # the weighted score is over beta and theta unless told otherwise (thesis §4.2.2)
+    assert row["selected_joints"] == "right_beta right_theta"
     text = capsys.readouterr().out
     assert "trial 1:" in text and "weighted" in text
 

@@ -58,6 +58,28 @@ def test_json_document_matches_the_api(pair, capsys):
     assert doc["params"]["version"]
 
 
+def test_default_joints_are_beta_and_theta_and_recorded(pair, capsys):
+    r, s = pair
+    assert main(["score", str(r), str(s), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["selected_joints"] == ["right_beta", "right_theta"]
+    assert doc["params"]["joints_used"] == ["right_beta", "right_theta"]
+    j = doc["joints"]
+    by_hand = ((j["right_beta"]["range"] * j["right_beta"]["dtw"]
+                + j["right_theta"]["range"] * j["right_theta"]["dtw"])
+               / (j["right_beta"]["range"] + j["right_theta"]["range"]))
+    assert doc["weighted"] == pytest.approx(by_hand, rel=1e-12)
+    assert main(["score", str(r), str(s), "--json", "--joints", "all"]) == 0
+    assert json.loads(capsys.readouterr().out)["selected_joints"] == list(COLS[:4])
+
+
+def test_help_says_the_thesis_never_states_its_normalisation(capsys):
+    with pytest.raises(SystemExit):
+        main(["score", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "never says how" in text and "none: degrees" in text and "beta,theta (default" in text
+
+
 def test_table_left_arm_and_options(pair, capsys):
     r, s = pair
     assert main(["score", str(r), str(s), "--arm", "left", "--normalize", "zscore",

@@ -21,6 +21,7 @@ from zeno_session.score import (
     movement_onset,
     parse_joints,
     score_trial,
+    select_by_variance,
     weighted_score,
 )
 from zeno_session.trajectory import AngleTrajectory, arm_columns
@@ -67,7 +68,7 @@ def test_joint_range_is_max_minus_min_ignoring_nan():
 def test_score_trial_weights_by_robot_range_and_equals_direct_dtw():
     robot = trial()
     subject = trial(t0=1.3, dur=2.4, total=4.5, amps=(50.0, 20.0, 3.0, 70.0))
-    sc = score_trial(robot, subject, normalize="none")
+    sc = score_trial(robot, subject, normalize="none", joints="all")
     ranges = {c: sc.joints[c].range for c in RIGHT}
     assert ranges == pytest.approx({"right_alpha": 60.0, "right_beta": 30.0,
                                     "right_gamma": 0.0, "right_theta": 80.0})
@@ -92,6 +93,28 @@ def test_identical_trials_score_zero():
     assert sc.timing["duration_ratio"] == pytest.approx(1.0)
 
 
+def test_default_weighted_score_is_eq10_over_beta_and_theta_by_hand():
+    # three samples at the scoring rate, degrees (normalize none); the DTW sums by hand:
+    # beta  robot 0,10,0 vs 0,6,0:    diagonal path |0|+|4|+|0| = 4,        W = 10
+    # theta robot 20,50,20 vs 20,40,30: D(3,3) = 0+10+10 = 20 (diagonal),   W = 30
+    # alpha robot 0,40,0 vs 0,0,0:    every path crosses row 2 once: 40,   W = 40
+    # gamma still (W = 0, D = 0)
+    t = np.arange(3) / RATE
+    robot = AngleTrajectory(t, RIGHT, np.array([[0, 0, 5, 20], [40, 10, 5, 50], [0, 0, 5, 20]],
+                                               float))
+    subject = AngleTrajectory(t, RIGHT, np.array([[0, 0, 5, 20], [0, 6, 5, 40], [0, 0, 5, 30]],
+                                                 float))
+    sc = score_trial(robot, subject, normalize="none")
+    assert [sc.joints[c].dtw for c in RIGHT] == pytest.approx([40.0, 4.0, 0.0, 20.0])
+    assert sc.selected_joints == ["right_beta", "right_theta"]
+    assert sc.weighted == pytest.approx((10 * 4 + 30 * 20) / (10 + 30))  # 16.0
+    assert sc.params["joints"] == ["beta", "theta"]
+    assert sc.params["joints_used"] == ["right_beta", "right_theta"]
+    every = score_trial(robot, subject, normalize="none", joints="all")
+    assert every.weighted == pytest.approx((40 * 40 + 10 * 4 + 0 + 30 * 20) / 80)  # 28.0
+    assert every.params["joints_used"] == list(RIGHT)
+
+
 # -- joint selection ---------------------------------------------------------------------------
 def test_explicit_selection_beta_theta():
     robot, subject = trial(), trial(t0=1.2, amps=(40.0, 20.0, 0.0, 60.0))
@@ -113,6 +136,28 @@ def test_auto_selection_by_robot_variance():
     assert sc.params["joints"] == "auto"
     std = {"a": 10.0, "b": 1.9, "c": 0.5}
     assert auto_select({k: np.array([0.0, 2 * v]) for k, v in std.items()}, 0.2, 1.0) == ["a"]
+
+
+def test_auto_selection_uses_the_robot_variance_not_the_outcome():
+    # a square wave of amplitude A about its mean has population variance A² exactly:
+    # robot alpha ±20 (400 deg²), beta ±3 (9), gamma ±0.5 (0.25), theta ±10 (100)
+    n = 60
+    sq = np.where(np.arange(n) % 20 < 10, 1.0, -1.0)
+    amps = np.array([20.0, 3.0, 0.5, 10.0])
+    robot = AngleTrajectory(np.arange(n) / RATE, RIGHT, sq[:, None] * amps[None, :] + 30.0)
+    # the subject copies alpha and theta and gets beta and gamma wildly wrong: the DTW
+    # outcome is largest on beta/gamma, which must not matter for the selection
+    wrong = sq[:, None] * np.array([20.0, 60.0, 50.0, 10.0])[None, :] + 30.0
+    subject = AngleTrajectory(robot.time_s, RIGHT, wrong)
+    sc = score_trial(robot, subject, joints="auto")
+    var = sc.params["robot_variance_deg2"]
+    assert [var[c] for c in RIGHT] == pytest.approx([400.0, 9.0, 0.25, 100.0])
+    # beta: 9 >= 0.04 * 400 = 16? no; theta: 100 >= 16 and >= 1: yes
+    assert sc.selected_joints == ["right_alpha", "right_theta"]
+    assert sc.weighted == pytest.approx(
+        (40 * sc.joints["right_alpha"].dtw + 20 * sc.joints["right_theta"].dtw) / 60)
+    assert select_by_variance({c: var[c] for c in RIGHT}, keep=3) == \
+        ["right_alpha", "right_beta", "right_theta"]
     # nothing moves: the most-varying joint is kept so a score still exists
     assert auto_select({"a": np.zeros(5), "b": np.array([0, 0.1, 0, 0, 0])}) == ["b"]
 

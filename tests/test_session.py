@@ -148,6 +148,14 @@ def test_full_chain_saves_every_step(tmp_path, recs):
     for col, j in (("Theta", "theta"), ("Gamma", "gamma"), ("Beta", "beta"), ("Alpha", "alpha")):
         assert float(row[col]) == pytest.approx(score["joints"][f"right_{j}"]["dtw"], rel=1e-5)
     assert float(row["Weighted"]) == pytest.approx(score["weighted"], rel=1e-5)
+    # the engine's default joint set is beta + theta (thesis §4.2.2), recorded with the score
+    assert score["selected_joints"] == ["right_beta", "right_theta"]
+    assert score["params"]["joints_used"] == ["right_beta", "right_theta"]
+    assert row["selected_joints"] == "right_beta right_theta"
+    js = score["joints"]
+    assert score["weighted"] == pytest.approx(
+        sum(js[c]["range"] * js[c]["dtw"] for c in ("right_beta", "right_theta"))
+        / sum(js[c]["range"] for c in ("right_beta", "right_theta")), rel=1e-12)
     # the subject was 1.5x slower: the timing metric says so
     assert float(row["duration_ratio"]) == pytest.approx(1.5, abs=0.15)
     actions = [e["action"] for e in s.events()]
@@ -408,6 +416,13 @@ def test_folder_never_holds_a_name_beyond_the_note(tmp_path, recs):
     hits = [p for p in s.folder.rglob("*") if p.is_file()
             and "Jane Roe" in p.read_text(errors="ignore")]
     assert [p.name for p in hits] == ["events.jsonl"]
+
+
+def test_engine_score_default_is_the_scorer_default_beta_theta():
+    from zeno_session.score import DEFAULT_JOINTS
+    from zeno_session.session import ScoreParams
+
+    assert ScoreParams().joints == DEFAULT_JOINTS == ("beta", "theta")
 
 
 def test_score_values_are_finite(tmp_path, recs):

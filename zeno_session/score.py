@@ -21,11 +21,13 @@ timing metrics (onset lag, duration ratio from the warping path). The pipeline, 
 4. **Per-joint DTW** ``D_j`` and the path-length-normalised ``D_j / L_j``; ``window`` is the
    Sakoe–Chiba half-width in samples at the common rate (`zeno_session.dtw`).
 5. **Weighted score** ``A_w = Σ W_j·D_j / Σ W_j`` over the selected joints, ``W_j`` = max − min
-   of the robot's (original, un-normalised) trajectory of joint j.
-   Selection: ``"all"`` four joints, an explicit list (``["beta", "theta"]``), or ``"auto"``
-   (thesis §6.1.2/§6.2: drop joints that hardly vary): keep joint j when the robot's
-   standard deviation of j is at least ``auto_rel_std`` (0.2) × the largest joint's and at
-   least ``auto_min_std_deg`` (1°); the most-varying joint is always kept.
+   of the robot's (original, un-normalised) trajectory of joint j. Selection: **beta and
+   theta by default** (``DEFAULT_JOINTS``; thesis §4.2.2: "this weighted average is taken
+   only for the beta and the theta angles"), ``"all"`` four joints, an explicit list
+   (``["alpha", "theta"]``), or ``"auto"`` (thesis §6.1.2/§6.2: choose by the variance of
+   the *robot's* joint angles, never by the DTW outcome): keep joint j when the robot's
+   variance of j is at least ``auto_rel_std``² (0.2² = 0.04) × the largest joint's and at
+   least ``auto_min_std_deg``² (1 deg²); the most-varying joint is always kept.
 6. **Timing.** Movement onset of a trajectory (selected joints, degrees): the first time
    the largest joint deviation from the start pose (median of the first 0.2 s) reaches
    ``onset_frac`` (10 %) of its maximum and stays there for ``onset_hold_s`` (0.1 s);
@@ -52,6 +54,8 @@ from zeno_session.errors import InputError
 from zeno_session.trajectory import ARMS, JOINTS, AngleTrajectory, arm_columns, unwrap_degrees
 
 NORMALIZATIONS: tuple[str, ...] = ("robot", "zscore", "none")
+#: the joints of the weighted score unless told otherwise (thesis §4.2.2)
+DEFAULT_JOINTS: tuple[str, ...] = ("beta", "theta")
 
 #: every tunable of the scorer with its default (all are recorded in `Score.params`)
 DEFAULTS: dict[str, float] = {
@@ -167,15 +171,35 @@ def parse_joints(arm: str, joints: str | list[str] | tuple[str, ...]) -> str | l
     return out
 
 
+def robot_variances(robot_values: dict[str, np.ndarray]) -> dict[str, float]:
+    """Population variance (deg²) of each joint's robot angles, NaN ignored (0 if none)."""
+    return {c: float(np.nanvar(v)) if np.isfinite(v).any() else 0.0
+            for c, v in robot_values.items()}
+
+
+def select_by_variance(variances: dict[str, float], rel_std: float = 0.2,
+                       min_std_deg: float = 1.0, keep: int | None = None) -> list[str]:
+    """Thesis §6.1.2/§6.2: the joints the robot moves, chosen by the robot's variance.
+
+    With `keep`, the `keep` joints of largest variance (ties: the earlier joint). Else every
+    joint whose variance is at least rel_std² × the largest and at least min_std_deg²; the
+    most-varying joint is always kept. Returned in the order of `variances`.
+    """
+    order = list(variances)
+    ranked = sorted(order, key=lambda c: (-variances[c], order.index(c)))
+    if keep is not None:
+        chosen = set(ranked[:max(1, keep)])
+    else:
+        top = variances[ranked[0]]
+        chosen = {c for c in order if variances[c] >= rel_std ** 2 * top
+                  and variances[c] >= min_std_deg ** 2} or {ranked[0]}
+    return [c for c in order if c in chosen]
+
+
 def auto_select(robot_values: dict[str, np.ndarray], rel_std: float = 0.2,
                 min_std_deg: float = 1.0) -> list[str]:
-    """Joints the robot actually moves (thesis §6.2 variance rule; see module docstring)."""
-    std = {c: float(np.nanstd(v)) if np.isfinite(v).any() else 0.0
-           for c, v in robot_values.items()}
-    top = max(std, key=lambda c: std[c])
-    keep = [c for c in robot_values
-            if std[c] >= rel_std * std[top] and std[c] >= min_std_deg]
-    return keep or [top]
+    """`joints="auto"`: `select_by_variance` on the robot's own joint angles."""
+    return select_by_variance(robot_variances(robot_values), rel_std, min_std_deg)
 
 
 def fill_gaps(x: np.ndarray, max_gap: int) -> tuple[np.ndarray, int]:
@@ -302,7 +326,8 @@ def _opt_float(x: float | None) -> float | None:
 
 
 def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = "right",
-                joints: str | list[str] = "all", normalize: str = "robot",
+                joints: str | list[str] | tuple[str, ...] = DEFAULT_JOINTS,
+                normalize: str = "robot",
                 window: int | None = None, robot_name: str = "robot",
                 subject_name: str = "subject", **options: float) -> Score:
     """Score a subject's trial against the robot trajectory (module docstring has each step).
@@ -339,11 +364,12 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
             entry[f"{who}_filled"] = n_filled
         series[c] = entry
 
+    variances: dict[str, float] | None = None
     if selection == "all":
         selected = list(cols)
     elif selection == "auto":
-        selected = auto_select({c: series[c]["robot"] for c in cols}, opt["auto_rel_std"],
-                               opt["auto_min_std_deg"])
+        variances = robot_variances({c: series[c]["robot"] for c in cols})
+        selected = select_by_variance(variances, opt["auto_rel_std"], opt["auto_min_std_deg"])
     else:
         selected = list(selection)
 
@@ -384,12 +410,15 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
 
     timing = _timing(rob, sub, series, selected, normalize, window, opt)
     params = {"arm": arm, "joints": joints if isinstance(joints, str) else list(joints),
-              "normalize": normalize, "window": window, **opt, "dtw": DTW_DEFINITION,
+              "joints_used": list(selected), "normalize": normalize, "window": window, **opt,
+              "dtw": DTW_DEFINITION,
               "weights": "W_j = max - min of the robot trajectory (thesis eq. 9-10)",
               "unwrap": "±360° jumps removed per joint; subject shifted by whole turns to the "
                         "robot's median",
               "unwrapped_jumps": {"robot": robot_jumps, "subject": subject_jumps},
               "version": __version__}
+    if variances is not None:
+        params["robot_variance_deg2"] = variances
     return Score(joints=results, weighted=weighted, selected_joints=selected, timing=timing,
                  params=params)
 

@@ -62,8 +62,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=30.0, help="resample rate Hz (default 30)")
     p.add_argument("--smooth", default="none",
                    help="smoothing: none (default), savgol or one-euro")
-    p.add_argument("--joints", default="all",
-                   help="scored joints: all, auto or a list such as beta,theta (default all)")
+    p.add_argument("--joints", default="beta,theta",
+                   help="joints of the weighted score: beta,theta (default, thesis §4.2.2), "
+                        "all, auto (by the robot's variance) or a list such as alpha,theta")
     p.add_argument("--normalize", choices=("robot", "zscore", "none"), default=None,
                    help="score normalisation (default: the scorer's, robot)")
     p.add_argument("--root", metavar="DIR",

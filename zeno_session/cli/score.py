@@ -25,11 +25,15 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("subject", metavar="SUBJECT.csv", help="subject angle trajectory")
     p.add_argument("--arm", choices=("right", "left"), default="right",
                    help="arm to score (default right)")
-    p.add_argument("--joints", default="all",
-                   help="all (default), auto (by the robot's variance), or a list like beta,theta")
+    p.add_argument("--joints", default="beta,theta",
+                   help="joints of the weighted score: beta,theta (default, thesis §4.2.2), "
+                        "all, auto (by the variance of the robot's joint angles), or a list "
+                        "such as alpha,theta")
     p.add_argument("--normalize", choices=("robot", "zscore", "none"), default="robot",
-                   help="robot: both by the robot's mean/std (default); zscore: each its own; "
-                        "none: degrees")
+                   help="robot (default): both series by the robot's mean/std; zscore: each "
+                        "by its own; none: degrees. The default is our choice: the thesis "
+                        "normalises before DTW but never says how, and its Table 5.1 values "
+                        "(13-280) are neither raw degrees nor reproducible (docs/scoring.md)")
     p.add_argument("--window", type=int, default=None, metavar="N",
                    help="Sakoe-Chiba window half-width in samples (default: none)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",

@@ -74,9 +74,12 @@ class FitParams(DictFields):
 
 @dataclass(frozen=True)
 class ScoreParams(DictFields):
-    """Scorer parameters (SPEC §5); None means the scorer's documented default."""
+    """Scorer parameters (SPEC §5); None means the scorer's documented default.
 
-    joints: str | tuple[str, ...] = "all"
+    `joints` defaults to beta and theta (thesis §4.2.2, `score.DEFAULT_JOINTS`).
+    """
+
+    joints: str | tuple[str, ...] = ("beta", "theta")
     normalize: str | None = None
     window: int | None = None
 
