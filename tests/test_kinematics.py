@@ -170,6 +170,7 @@ def test_arm_sideways_is_beta_90_with_alpha_held_and_flagged():
     for side in ("right", "left"):
         assert tr.column(f"{side}_beta")[0] == pytest.approx(90)
         assert tr.meta["singular"][f"{side}_alpha"] == [0]
+        assert tr.meta["singular"][f"{side}_gamma"] == [0]  # from the held alpha
 
 
 def test_elbow_bent_90_and_forearm_swung_medially():
@@ -196,6 +197,8 @@ def test_singular_samples_hold_the_last_valid_value():
                   np.ones((len(betas), len(JOINTS))))
     tr = arm_angles(sk)
     assert tr.meta["singular"]["right_alpha"] == [3, 4, 5]
+    # gamma there is computed against the held alpha, not measured: flagged too
+    assert tr.meta["singular"]["right_gamma"] == [3, 4, 5]
     alpha = tr.column("right_alpha")
     np.testing.assert_allclose(alpha, 40.0, atol=1e-6)  # held: exact 40 before, during, after
     np.testing.assert_allclose(tr.column("right_beta"), betas, atol=1e-6)

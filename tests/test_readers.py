@@ -193,19 +193,20 @@ def test_utkinect_figures(shared_data, name):
     assert sk.meta["rows"] == rows
     fn = np.array(sk.meta["frame_numbers"])
     assert (fn[0], fn[-1]) == (first, last)
-    # README: "the same frame number appears on two rows in about 3 % of rows" -> averaged
-    assert len(sk) == rows - sk.meta["duplicate_rows_averaged"]
-    assert 0.0 < sk.meta["duplicate_rows_averaged"] / rows < 0.08
+    # README: "the same frame number appears on two rows in about 3 % of rows" -> first kept
+    assert len(sk) == rows - sk.meta["duplicate_rows_dropped"]
+    assert 0.0 < sk.meta["duplicate_rows_dropped"] / rows < 0.08
     assert sk.duration == pytest.approx((last - first) / 30.0)
     np.testing.assert_allclose(sk.time_s, (fn - first) / 30.0)
     assert (np.diff(fn) % 2 == 0).all() and np.median(np.diff(fn)) in (2, 4, 6)
-    # positions: each frame is the mean of the rows with that frame number
+    # positions: each frame is the first row with that frame number (not a mean of rows)
     table = oracle_rows(path, None)
     assert all(len(r) == 61 for r in table)
     by_frame: dict[int, list[list[float]]] = {}
     for r in table:
         by_frame.setdefault(int(r[0]), []).append(r[1:])
-    want = np.array([np.mean(by_frame[int(f)], axis=0) for f in fn]).reshape(-1, 20, 3)
+    assert any(len(v) > 1 and v[0] != v[1] for v in by_frame.values())  # the rows differ
+    want = np.array([by_frame[int(f)][0] for f in fn]).reshape(-1, 20, 3)
     np.testing.assert_allclose(sk.positions, want, rtol=0, atol=1e-12)
     assert sk.joints == KINECT1_JOINTS
     assert np.median(sk.joint("right_shoulder")[:, 0] - sk.joint("left_shoulder")[:, 0]) > 0

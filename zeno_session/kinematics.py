@@ -8,7 +8,9 @@ gives identical angles. All functions are vectorised over frames (numpy, no Pyth
 Singular cases: alpha is undefined when the upper arm points straight out (|beta| → 90°),
 gamma when the elbow is straight (theta → 0) or, the same singularity (the forearm along
 the upper arm), folded flat (theta → 180°). Samples within `SINGULAR_DEG` of those cases
-hold the last valid value and are listed in the trajectory's meta.
+hold the last valid value and are listed in the trajectory's meta. Gamma is measured against
+alpha's reference `r0`, so where alpha is held, gamma (recomputed from the held alpha, not
+from the sample's own) is flagged too.
 """
 
 from __future__ import annotations
@@ -120,7 +122,9 @@ def arm_angles(sk: Skeleton, side: str = "both", *, singular_deg: float = SINGUL
     """SPEC §3 angles of one arm ("right", "left") or "both", degrees, with singular samples held.
 
     `meta["singular"]` lists, per column (e.g. "right_alpha"), the sample indices that were
-    held; `meta["untracked"]` counts samples that are NaN because a joint was not tracked.
+    held — for gamma also the samples where alpha was held (gamma is then computed against
+    the held alpha, not measured against the sample's own); `meta["untracked"]` counts
+    samples that are NaN because a joint was not tracked.
     """
     sides = ARMS if side == "both" else (side,)
     for s in sides:
@@ -146,10 +150,11 @@ def arm_angles(sk: Skeleton, side: str = "both", *, singular_deg: float = SINGUL
         cols.extend(names)
         blocks.append(np.stack([alpha, beta, gamma, theta], axis=1))
         singular[names[0]] = np.flatnonzero(sing_a).tolist()
-        singular[names[2]] = np.flatnonzero(sing_g).tolist()
+        singular[names[2]] = np.flatnonzero(sing_g | sing_a).tolist()
         untracked[s] = int((~finite).sum())
     values = np.concatenate(blocks, axis=1)
     meta = {"source": sk.meta.get("source"), "angles": "SPEC §3", "side": side,
             "singular_deg": singular_deg, "singular": singular, "untracked": untracked,
-            "singular_policy": "held at the last valid value"}
+            "singular_policy": "held at the last valid value; gamma also flagged where "
+                               "alpha is held (recomputed from the held alpha)"}
     return AngleTrajectory(sk.time_s.copy(), tuple(cols), values, meta)

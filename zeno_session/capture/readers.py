@@ -9,7 +9,8 @@ Formats (exact layouts in `../shared/data/README.md`, joint mappings in `docs/ca
 - ``msr3d``    MSR Action3D ``skeleton3D.txt``: 20 lines of ``x y z c`` per frame, own joint
   order, no timestamps (assumed `MSR3D_RATE_HZ`, recorded in meta).
 - ``utkinect`` UTKinect ``joints_*.txt``: frame number + 20 joints × xyz; frame numbers are a
-  30 Hz clock (`UTKINECT_CLOCK_HZ`), rows sharing a frame number are averaged.
+  30 Hz clock (`UTKINECT_CLOCK_HZ`); of rows sharing a frame number the first is kept (the
+  sensor's own frame: a mean of rows from different tracking instants is no frame at all).
 - ``generic``  the app's own CSV: header ``time_s,joint,x,y,z,confidence``, one row per frame
   and joint, empty cell = NaN.
 
@@ -278,7 +279,12 @@ def read_msr3d(path: str | os.PathLike[str], rate_hz: float = MSR3D_RATE_HZ) -> 
 
 
 def read_utkinect(path: str | os.PathLike[str], clock_hz: float = UTKINECT_CLOCK_HZ) -> Skeleton:
-    """UTKinect ``joints_*.txt`` (frame number + 20 joints × xyz); repeated frames averaged."""
+    """UTKinect ``joints_*.txt`` (frame number + 20 joints × xyz).
+
+    Of several rows with one frame number the first is kept: it is the sensor's own frame,
+    while a mean of rows that may come from different tracking instants is a pose nobody
+    held. The dropped rows are counted in ``meta["duplicate_rows_dropped"]``.
+    """
     path = Path(path)
     what = "UTKinect joints file"
     data = _numbers(path, _text_bytes(path, _read_bytes(path), what), None, what)
@@ -289,8 +295,7 @@ def read_utkinect(path: str | os.PathLike[str], clock_hz: float = UTKINECT_CLOCK
         raise InputError(path, "frame numbers are not sorted")
     pos_rows = data[:, 1:].reshape(-1, 20, 3)
     uniq, first, counts = np.unique(frames, return_index=True, return_counts=True)
-    sums = np.add.reduceat(pos_rows, first, axis=0)
-    pos = sums / counts[:, None, None]
+    pos = pos_rows[first].copy()
     zero_joint = np.all(pos == 0.0, axis=2)
     pos[zero_joint] = np.nan
     conf = np.where(zero_joint, 0.0, 1.0)
@@ -298,7 +303,8 @@ def read_utkinect(path: str | os.PathLike[str], clock_hz: float = UTKINECT_CLOCK
     return _finish(path, t, KINECT1_JOINTS, pos, conf, "utkinect",
                    {"frame_clock_hz": clock_hz, "first_frame_number": int(uniq[0]),
                     "frame_numbers": uniq.astype(int).tolist(), "rows": int(data.shape[0]),
-                    "duplicate_rows_averaged": int((counts - 1).sum())})
+                    "duplicate_rows_dropped": int((counts - 1).sum()),
+                    "duplicate_policy": "first row of a repeated frame number kept"})
 
 
 def _check_field_counts(path: Path, raw: bytes, n_fields: int) -> None:
