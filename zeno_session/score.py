@@ -290,7 +290,7 @@ def duration_ratio(path: np.ndarray, t_robot: np.ndarray, t_subject: np.ndarray,
 
 
 # -- the trial scorer ---------------------------------------------------------------------
-def _unwrapped(traj: AngleTrajectory, cols: tuple[str, ...], name: str,
+def unwrapped_arm(traj: AngleTrajectory, cols: tuple[str, ...], name: str,
                reference: AngleTrajectory | None = None) -> tuple[AngleTrajectory, int]:
     """The arm's columns unwrapped; with `reference`, each column shifted by whole turns so
     its median lies within 180° of the reference's (the same pose, not one turn away)."""
@@ -312,7 +312,7 @@ def _unwrapped(traj: AngleTrajectory, cols: tuple[str, ...], name: str,
 
 
 def _prepared(traj: AngleTrajectory, name: str, rate: float) -> AngleTrajectory:
-    """`traj` (the arm's columns, from `_unwrapped`) re-timed from 0 s and resampled."""
+    """`traj` (the arm's columns, from `unwrapped_arm`) re-timed from 0 s and resampled."""
     if len(traj) < 2:
         raise InputError(name, f"needs at least 2 samples to score, has {len(traj)}")
     out = traj.shifted(0.0).resample(rate)
@@ -345,8 +345,8 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
     window = check_window(window)
     rate = opt["rate_hz"]
     cols = arm_columns(arm)
-    robot, robot_jumps = _unwrapped(robot, cols, robot_name)
-    subject, subject_jumps = _unwrapped(subject, cols, subject_name, reference=robot)
+    robot, robot_jumps = unwrapped_arm(robot, cols, robot_name)
+    subject, subject_jumps = unwrapped_arm(subject, cols, subject_name, reference=robot)
     rob = _prepared(robot, robot_name, rate)
     sub = _prepared(subject, subject_name, rate)
     max_gap = math.floor(opt["max_gap_s"] * rate + 1e-9)

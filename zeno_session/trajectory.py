@@ -25,6 +25,9 @@ from zeno_session.errors import InputError
 from zeno_session.inputfile import decode_input_text, read_input_bytes
 
 JOINTS: tuple[str, ...] = ("alpha", "beta", "gamma", "theta")
+#: the joints' plain names (thesis Fig. 3.15), for titles a therapist reads
+JOINT_PLAIN_NAMES: dict[str, str] = {"alpha": "shoulder flexion", "beta": "shoulder abduction",
+                                     "gamma": "upper-arm rotation", "theta": "elbow flexion"}
 ARMS: tuple[str, ...] = ("right", "left")
 COLUMNS: tuple[str, ...] = tuple(f"{arm}_{j}" for arm in ARMS for j in JOINTS)
 TIME_COLUMN = "time_s"

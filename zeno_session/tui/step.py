@@ -14,13 +14,13 @@ from textual.containers import Grid, Horizontal
 from textual.screen import Screen
 from textual.widgets import Footer, Static
 
+from zeno_session.trajectory import JOINT_PLAIN_NAMES
 from zeno_session.tui.dialogs import estop_hint
 from zeno_session.tui.messages import JobFailed
 from zeno_session.tui.plot import LinePlot, Series
 
 JOINTS: tuple[str, ...] = ("alpha", "beta", "gamma", "theta")
-JOINT_NAMES = {"alpha": "shoulder flexion", "beta": "shoulder abduction",
-               "gamma": "upper-arm rotation", "theta": "elbow flexion"}
+JOINT_NAMES = JOINT_PLAIN_NAMES
 
 
 def series_of(traj: Any, column: str, label: str, color: str = "") -> Series | None:
