@@ -46,6 +46,7 @@ DEFAULT_K = 100.0
 #: alpha for the exponential phase when none is given: s falls to 1 % at t = tau
 DEFAULT_ALPHA_EXPONENTIAL = math.log(100.0)
 #: default basis width as a multiple of 1/spacing^2: neighbouring Gaussians cross at psi = 0.5
+#: (our choice: Table 3.1 gives no width; docs/dmp.md lists the thesis' alternatives)
 DEFAULT_OVERLAP = 4.0 * math.log(2.0)
 #: a demonstration needs at least this many samples, and each joint this many tracked ones
 MIN_SAMPLES = 5
