@@ -292,6 +292,50 @@ def test_amplitude_on_a_start_equal_goal_wave_scales_the_wave_about_its_start():
     assert np.allclose(peak15 / peak1, 1.5, rtol=1e-6)
 
 
+def _ranges(traj: AngleTrajectory) -> np.ndarray:
+    return traj.values.max(axis=0) - traj.values.min(axis=0)
+
+
+@pytest.mark.parametrize(("demo", "scale"), [
+    (smooth_demo, {"right_alpha": 0.3, "right_beta": 1.4, "right_gamma": 0.5,
+                   "right_theta": 0.6}),                   # start != goal, except gamma
+    (wave_demo, {"right_alpha": 0.3, "right_beta": 0.5, "right_gamma": 1.5}),  # start = goal
+])
+def test_range_scale_reaches_the_range_it_aims_at_measured_on_the_rollout(demo, scale):
+    model = DMP.fit(demo())
+    base = model.rollout().trajectory
+    ro = model.rollout(range_scale=scale).trajectory
+    want = np.array([scale.get(c, 1.0) for c in RIGHT])
+    r0, r1 = _ranges(base), _ranges(ro)
+    # the ranges, measured: r x the unscaled range, up to where each run is cut once settled
+    # (settle_tol_deg = 0.1 deg of the goal, absolute)
+    np.testing.assert_allclose(r1, want * r0, atol=2 * 0.1)
+    assert np.all(np.abs(r1 - want * r0) <= 0.01 * want * r0 + 1e-9)
+    # exactly start + r (unscaled - start) sample for sample
+    n = min(len(base), len(ro))
+    x0 = base.values[0]
+    np.testing.assert_allclose(ro.values[:n] - x0, want * (base.values[:n] - x0), atol=1e-9)
+    # the end of a start != goal joint moves with its range: start + r (goal - start)
+    start, goal = np.array(list(model.start.values())), np.array(list(model.goal.values()))
+    np.testing.assert_allclose(ro.values[-1], start + want * (goal - start), atol=0.2)
+    assert ro.meta["dmp_rollout"]["range_scale"] == {c: scale.get(c, 1.0) for c in RIGHT}
+
+
+def test_a_weight_amplitude_cannot_shrink_a_start_to_goal_joint_but_range_scale_can():
+    # theta of smooth_demo is a pure 5 -> 35 deg rise: scaling the weights (thesis Fig.
+    # 5.22) only scales the excursion about the start -> goal line, the range stays ~30 deg
+    model = DMP.fit(smooth_demo())
+    r1 = _ranges(model.rollout().trajectory)[3]
+    weights = _ranges(model.rollout(amplitude=0.3).trajectory)[3]
+    ranged = _ranges(model.rollout(range_scale={"right_theta": 0.3}).trajectory)[3]
+    assert weights / r1 > 0.9
+    assert ranged / r1 == pytest.approx(0.3, rel=1e-3)
+    with pytest.raises(ValueError, match="range_scale"):
+        model.rollout(range_scale={"right_theta": -1.0})
+    with pytest.raises(ValueError, match="range_scale"):
+        model.rollout(range_scale={"left_theta": 0.5})
+
+
 def test_runs_past_tau_until_settled_or_the_cap():
     model = DMP.fit(smooth_demo())
     ro = model.rollout(goal={"right_alpha": 100.0})

@@ -441,14 +441,19 @@ class DMP:
                 amplitude: float | Mapping[str, float] = 1.0,
                 goal_change: tuple[float, Mapping[str, float]] | None = None,
                 dt: float | None = None, settle_tol_deg: float = 0.1,
-                max_time_factor: float = 3.0) -> Rollout:
+                max_time_factor: float = 3.0,
+                range_scale: Mapping[str, float] | None = None) -> Rollout:
         """Integrate eq. (5) (RK4) from rest at `start` towards `goal`.
 
         tau: time-scale factor on the demonstration (2 = twice as slow); dt defaults to the
         demonstration's step times tau, which makes tau = k exactly the tau = 1 rollout
         stretched k times. amplitude: factor on the weights (all joints, or a dict per joint;
         unnamed joints keep 1). goal_change: (t_s, {joint: new goal}) switches the goal of
-        those joints at rollout time t_s. The run continues past the phase end until every
+        those joints at rollout time t_s. range_scale: {joint: r}, the per-joint amplitude as
+        a range: the joint's motion is scaled about its start by r (weights × r, every goal's
+        offset from the start × r), so the rollout is exactly start + r·(unscaled − start) and
+        its range is r × the unscaled range — also for a joint that does not end where it
+        starts (whose end moves with it); r >= 0. The run continues past the phase end until every
         joint has settled — (x - g)^2 + v^2 / K <= tol^2, a bound that can only shrink once
         the forcing has stopped — or until max_time_factor * tau * duration.
         """
@@ -473,6 +478,9 @@ class DMP:
             if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude)):
                 raise ValueError(f"amplitude must be a finite number or a dict, not {amplitude!r}")
             amp = np.full(len(self.columns), float(amplitude))
+        scale = self._per_joint(range_scale, np.ones(len(self.columns)), "range_scale")
+        if (scale < 0).any():
+            raise ValueError(f"range_scale must be >= 0, not {scale.min():g}")
         t_change, g1 = math.inf, g0
         if goal_change is not None:
             try:
@@ -483,6 +491,9 @@ class DMP:
             if not (math.isfinite(t_change) and t_change >= 0):
                 raise ValueError(f"goal change time must be >= 0 s, not {t_change}")
             g1 = self._per_joint(new_goals, g0, "goal_change")
+        # eq. (5) is linear in (x - x0, v, g - x0, w): scaling the goals' offsets and the
+        # weights (below) by r scales the whole motion about the start by r, exactly
+        g0, g1 = x0 + scale * (g0 - x0), x0 + scale * (g1 - x0)
 
         t_end = phase_end(tau_s, alpha, kind)
         cap = max_time_factor * tau_s
@@ -497,7 +508,7 @@ class DMP:
                              f"max_time_factor = {max_time_factor:g} too large")
         h = dt / m
         A, B = step_map(h, K, D, tau_s)
-        w_amp = self.weights * amp[None, :]
+        w_amp = self.weights * (amp * scale)[None, :]
         centers, widths = self.centers, self.widths
 
         def attractor(i0: int, i1: int) -> np.ndarray:
@@ -539,6 +550,7 @@ class DMP:
             "start": dict(zip(self.columns, x0.tolist(), strict=True)),
             "goal": dict(zip(self.columns, g0.tolist(), strict=True)),
             "amplitude": dict(zip(self.columns, amp.tolist(), strict=True)),
+            "range_scale": dict(zip(self.columns, scale.tolist(), strict=True)),
             "goal_change": None if goal_change is None else {
                 "t_s": t_change, "goal": dict(zip(self.columns, g1.tolist(), strict=True))},
             "phase_end_s": t_end, "cap_s": cap, "settle_tol_deg": float(settle_tol_deg),
