@@ -235,7 +235,8 @@ def test_ideal_is_the_fastest_safe_tau_of_the_demonstration(wave, config):
     ideal = ideal_params(wave, config)
     assert (ideal.amplitude, ideal.goal) == (1.0, {})
     # the wave's demonstration is faster than 180°/s: its ideal is slowed to the cap ...
-    demo = rollout_params(wave, RolloutParams())
+    # (at the robot's control rate, which robot commands are rolled out at)
+    demo = rollout_params(wave, RolloutParams(), rate_hz=config.bus.rate_hz)
     peak = max(float(np.max(np.abs(np.diff(np.clip(demo.column(c), config.joints[c].min_deg,
                                                        config.joints[c].max_deg)))
                                 / np.diff(demo.time_s))) / config.joints[c].max_speed_dps

@@ -11,7 +11,13 @@ from robot_helpers import centred_emulator
 
 from zeno_session.cli.main import main
 from zeno_session.robot.config import load_robot_config
-from zeno_session.trajectory import AngleTrajectory, arm_columns, read_angles_csv, write_angles_csv
+from zeno_session.trajectory import (
+    AngleTrajectory,
+    arm_columns,
+    interp_nan_aware,
+    read_angles_csv,
+    write_angles_csv,
+)
 
 
 def _traj(path, *, speed=20.0, arm="right", duration=1.0, rate=30.0):
@@ -26,12 +32,14 @@ def test_replay_fast_on_the_sim_writes_both_logs(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["replay", str(traj), "--fast", "-o", str(out)]) == 0
     stdout = capsys.readouterr().out
-    assert "completed: played 31 frames at 30.0 Hz" in stdout
+    # a 30 Hz trajectory is streamed at the robot's 50 Hz control rate (resampled)
+    assert "completed: played 51 frames at 50.0 Hz" in stdout
     cmd = read_angles_csv(out / "command.csv")
     fb = read_angles_csv(out / "feedback.csv")
     src = read_angles_csv(traj)
     assert cmd.columns == fb.columns == arm_columns("left")
-    assert np.allclose(cmd.values, src.values, atol=1e-6)
+    assert np.allclose(np.diff(cmd.time_s), 0.02)
+    assert np.allclose(cmd.values, interp_nan_aware(src.time_s, src.values, cmd.time_s), atol=1e-6)
     assert np.allclose(fb.time_s, cmd.time_s)
     assert not np.isnan(fb.values).any()
     assert cmd.meta["status"] == "completed" and "timing" in cmd.meta
@@ -53,7 +61,7 @@ def test_dry_run_checks_without_moving(tmp_path, capsys):
     traj = _traj(tmp_path / "ok.csv")
     assert main(["replay", str(traj), "--dry-run", "--baud", "57600"]) == 0
     out = capsys.readouterr().out
-    assert "ok: 31 frames" in out and "at 57600 bps" in out
+    assert "ok: 51 frames over 1.00 s at 50.0 Hz" in out and "at 57600 bps" in out
     assert not (tmp_path / "ok.command.csv").exists()
     fast = _traj(tmp_path / "fast.csv", speed=400.0, duration=0.3)
     assert main(["replay", str(fast), "--dry-run"]) == 2

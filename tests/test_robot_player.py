@@ -8,6 +8,7 @@ through the pty emulator, with no timing asserts (timing goals are in the benchm
 from __future__ import annotations
 
 import threading
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -57,10 +58,13 @@ def test_bus_limit_at_57600_is_enforced_and_picked():
     # 80 % of a frame must hold both: rate <= 0.8 / 13.479 ms = 59.35 Hz
     cols = (*RIGHT, *arm_columns("left"), "torso")
     traj = AngleTrajectory(np.arange(201) / 100.0, cols, np.full((201, 9), 10.0))
-    plan = plan_playback(traj, CFG, baud=57600)
+    plan = plan_playback(traj, CFG, baud=57600)  # the control rate (50 Hz) fits: kept
     assert plan.bus_limit_hz == pytest.approx(59.35, abs=0.01)
-    assert plan.rate_hz == pytest.approx(59.35, abs=0.01)
-    assert any("rate lowered from 100.0 to 59.4 Hz" in w for w in plan.warnings)
+    assert plan.rate_hz == 50.0 and not plan.warnings
+    fast_cfg = replace(CFG, bus=replace(CFG.bus, rate_hz=100.0))
+    lowered = plan_playback(traj, fast_cfg, baud=57600)
+    assert lowered.rate_hz == pytest.approx(59.35, abs=0.01)
+    assert any("rate lowered from 100.0 to 59.4 Hz" in w for w in lowered.warnings)
     refused = plan_playback(traj, CFG, baud=57600, rate_hz=100)
     assert refused.refused and "exceeds the bus limit of 59.4 Hz" in refused.problems[0].text
     at50 = plan_playback(traj, CFG, baud=57600, rate_hz=50)
@@ -86,7 +90,7 @@ def test_plan_resamples_clamps_and_holds_nan():
     assert np.allclose(plan.speeds[1:, 0], 50.0)
 
 
-def test_a_sparse_trajectory_is_streamed_at_the_default_rate():
+def test_every_trajectory_is_streamed_at_the_control_rate():
     # two samples one second apart: streamed at 50 Hz on the straight line between them
     t = np.array([0.0, 1.0])
     v = np.array([[10.0, 0, 0, 10], [100.0, 0, 0, 10]])
@@ -94,8 +98,11 @@ def test_a_sparse_trajectory_is_streamed_at_the_default_rate():
     assert plan.rate_hz == 50.0 and len(plan.times) == 51
     assert np.allclose(plan.goals[:, 0], 10.0 + 90.0 * plan.times)
     assert np.allclose(plan.speeds[:, 0], 90.0)
-    dense = plan_playback(ramp(rate=12.0), CFG)  # 12 Hz is kept as it is
-    assert dense.rate_hz == pytest.approx(12.0)
+    for native in (12.0, 30.0, 100.0):  # whatever the trajectory's own rate: 50 Hz
+        other = plan_playback(ramp(rate=native), CFG)
+        assert other.rate_hz == 50.0 and np.allclose(np.diff(other.times), 0.02)
+    slower = replace(CFG, bus=replace(CFG.bus, rate_hz=25.0))
+    assert plan_playback(ramp(rate=100.0), slower).rate_hz == 25.0
 
 
 def test_too_fast_is_refused_unless_stretched():

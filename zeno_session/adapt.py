@@ -143,14 +143,27 @@ class Proposal:
 #: tau is enlarged to this factor times the exact speed-limit tau, so the stretched rollout
 #: clears the limit despite rounding (the same factor everywhere: rollout, proposals, ideal)
 SPEED_MARGIN = 1.01
+#: at most this many tau corrections when stretching a rollout to the speed limits
+STRETCH_ROUNDS = 4
 
 
-def rollout_params(model: Any, params: RolloutParams) -> AngleTrajectory:
-    """The DMP rolled out with `params` (goal overrides for joints the model has)."""
+def rollout_params(model: Any, params: RolloutParams, *,
+                   rate_hz: float | None = None) -> AngleTrajectory:
+    """The DMP rolled out with `params` (goal overrides for joints the model has).
+
+    `rate_hz`: sample the rollout at this rate (the robot's control rate, so tau changes the
+    duration, never the command rate); None = the demonstration's rate stretched by tau.
+    """
     goal = {k: v for k, v in params.goal.items() if k in model.columns}
     r = model.rollout(tau=float(params.tau), amplitude=float(params.amplitude),
-                      goal=goal or None)
+                      goal=goal or None, dt=None if rate_hz is None else 1.0 / rate_hz)
     return r.trajectory.with_meta(settled_s=r.settled_s)
+
+
+def _control_rate(robot_config: Any) -> float | None:
+    """The robot's control rate (`[bus] rate_hz`): robot commands are rolled out at it."""
+    bus = getattr(robot_config, "bus", None)
+    return float(bus.rate_hz) if bus is not None else None
 
 
 def _param_problems(params: RolloutParams) -> list[str]:
@@ -197,7 +210,7 @@ def check_params(model: Any, params: RolloutParams, robot_config: Any, *,
     unknown = [k for k in params.goal if k not in model.columns]
     if unknown:
         return [f"goal for {', '.join(unknown)}: not a joint of this gesture"], None
-    traj = rollout_params(model, params)
+    traj = rollout_params(model, params, rate_hz=_control_rate(robot_config))
     if isinstance(reference, str):
         reference = ideal_rollout(model)
     ref_excess = _excess(reference, robot_config) if reference is not None else {}
@@ -248,7 +261,7 @@ def fastest_tau(model: Any, params: RolloutParams, robot_config: Any, *,
                 margin: float = SPEED_MARGIN) -> float:
     """The smallest tau at which `params`' amplitude and goal keep every joint within its
     max speed (DMP time scaling is exact, SPEC §4: speeds scale by 1/tau)."""
-    traj = rollout_params(model, replace(params, tau=1.0))
+    traj = rollout_params(model, replace(params, tau=1.0), rate_hz=_control_rate(robot_config))
     return _peak_speed_ratio(traj, robot_config) * margin
 
 
@@ -273,12 +286,18 @@ def stretch_for_speed(model: Any, params: RolloutParams, robot_config: Any, *,
         return params
     if traj is None:
         return None
-    ratio = _peak_speed_ratio(traj, robot_config)
-    if ratio <= 1.0:
-        return None
-    stretched = replace(params, tau=params.tau * ratio * margin)
-    v2, _ = check_params(model, stretched, robot_config, arm=arm)
-    return stretched if not v2 else None
+    stretched = params
+    for _ in range(STRETCH_ROUNDS):  # nearly exact at a fixed control rate: see safe_command
+        ratio = _peak_speed_ratio(traj, robot_config)
+        if ratio <= 1.0 and stretched is params:
+            return None
+        stretched = replace(stretched, tau=stretched.tau * max(ratio, 1.0) * margin)
+        v2, traj = check_params(model, stretched, robot_config, arm=arm)
+        if not v2:
+            return stretched
+        if traj is None:
+            return None
+    return None
 
 
 # -- the strategy ---------------------------------------------------------------------------
@@ -522,7 +541,8 @@ def safe_command(model: Any, params: RolloutParams, robot_config: Any, *,
     bad = _param_problems(params)
     if bad:
         return AngleTrajectory(np.zeros(0), (), np.zeros((0, 0))), params, [], bad
-    traj = rollout_params(model, params)
+    rate = _control_rate(robot_config)
+    traj = rollout_params(model, params, rate_hz=rate)
     problems = trajectory_problems(traj, robot_config)
     refusals = [p.text for p in problems if p.kind not in ("limit", "speed")]
     notes: list[str] = []
@@ -531,15 +551,22 @@ def safe_command(model: Any, params: RolloutParams, robot_config: Any, *,
     if any(p.kind == "speed" for p in problems):
         if not time_stretch:
             return traj, params, notes, [p.text for p in problems if p.kind == "speed"]
-        ratio = _peak_speed_ratio(traj, robot_config)
-        new = replace(params, tau=params.tau * ratio * SPEED_MARGIN)
-        notes.append(f"tau {params.tau:.3f} → {new.tau:.3f} (×{ratio * SPEED_MARGIN:.2f}) so every "
-                     "joint stays within its max speed: "
-                     + "; ".join(p.text for p in problems if p.kind == "speed"))
-        params = new
-        traj = rollout_params(model, params)
-        problems = trajectory_problems(traj, robot_config)
-        left = [p.text for p in problems if p.kind == "speed"]
+        first = params.tau
+        why = "; ".join(p.text for p in problems if p.kind == "speed")
+        left: list[str] = []
+        # at a fixed control rate the samples fall at other phases of the motion once tau
+        # changes, so the sampled peak speed scales by 1/tau only nearly: repeat the (tiny)
+        # correction until the rollout fits
+        for _ in range(STRETCH_ROUNDS):
+            ratio = _peak_speed_ratio(traj, robot_config)
+            params = replace(params, tau=params.tau * max(ratio, 1.0) * SPEED_MARGIN)
+            traj = rollout_params(model, params, rate_hz=rate)
+            problems = trajectory_problems(traj, robot_config)
+            left = [p.text for p in problems if p.kind == "speed"]
+            if not left:
+                break
+        notes.append(f"tau {first:.3f} → {params.tau:.3f} (×{params.tau / first:.2f}) so every "
+                     f"joint stays within its max speed: {why}")
         if left:
             return traj, params, notes, left
     lo = np.array([robot_config.joints[c].min_deg for c in traj.columns])

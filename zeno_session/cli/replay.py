@@ -30,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--port", help="serial port (default: the config's [bus] port)")
     p.add_argument("--baud", type=int, help="bus baud rate (default: the config's)")
     p.add_argument("--rate", type=float, metavar="HZ",
-                   help="command rate (default: the trajectory's, capped to the bus limit)")
+                   help="command rate override (default: the robot config's [bus] rate_hz, 50 Hz, "
+                        "capped to the bus limit)")
     p.add_argument("--dry-run", action="store_true",
                    help="check limits, speeds and the bus rate only; move nothing")
     p.add_argument("--fast", action="store_true",

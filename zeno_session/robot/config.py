@@ -79,6 +79,9 @@ class BusConfig:
     timeout_ms: float | None = None  # None: computed from wire time + delay + latency
     retries: int = 2
     status_return_level: int = 2
+    #: the one control rate: goals go out at this rate whatever the trajectory's own rate or
+    #: tau (lowered, with a warning, only when the baud rate cannot carry it)
+    rate_hz: float = 50.0
 
     def read_time_s(self, baud: float | None = None) -> float:
         """Expected time of one present-position READ round trip at `baud` (default: ours)."""
@@ -115,6 +118,7 @@ _BUS_RANGES: tuple[tuple[str, float, float, bool, str], ...] = (
     ("latency_ms", 0, 100, False, ""),
     ("timeout_ms", 0.5, 1000, False, ""),
     ("retries", 0, 10, True, ""),
+    ("rate_hz", 1, 500, False, " (the control rate)"),
 )
 _JOINT_REQUIRED = ("id", "offset_deg", "direction", "min_deg", "max_deg", "max_speed_dps")
 _JOINT_KEYS = set(_JOINT_REQUIRED) | {"rest_deg"}

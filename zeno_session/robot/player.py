@@ -1,6 +1,7 @@
 """The safe trajectory player: plan, approach the start pose, stream, read back (SPEC §7).
 
-`plan_playback` turns an `AngleTrajectory` into frames at a fixed rate within the bus limit:
+`plan_playback` turns an `AngleTrajectory` into frames at the robot's control rate
+(`[bus] rate_hz`, lowered only to what the bus carries), resampling it:
 NaN held, goals clamped to the joint limits, speeds checked against each joint's max speed
 (refused, or time-stretched when asked). `play_trajectory` then moves the robot to the first
 frame at a capped speed, streams goal + moving speed frames paced against absolute deadlines
@@ -33,9 +34,6 @@ from zeno_session.trajectory import AngleTrajectory, interp_nan_aware
 BUS_SHARE = 0.8
 #: reads may go on until this fraction of the frame (measured times, not the plan's)
 READ_UNTIL = 0.9
-DEFAULT_RATE_HZ = 50.0
-#: a trajectory sampled more sparsely than this is streamed at DEFAULT_RATE_HZ
-MIN_NATIVE_RATE_HZ = 10.0
 MAX_RATE_HZ = 500.0
 DEFAULT_START_SPEED_DPS = 30.0
 #: a joint counts as at the start pose within this many degrees
@@ -240,14 +238,10 @@ def plan_playback(traj: AngleTrajectory, config: RobotConfig, *, rate_hz: float 
             return empty
         factor = _peak_speed_ratio(traj, config) * 1.001
         warnings.append(f"time-stretched ×{factor:.3f} to respect the joints' max speeds")
-    # rate
+    # rate: the robot's one control rate ([bus] rate_hz), whatever the trajectory's own sample
+    # rate or tau; the trajectory is resampled to it below
     if rate_hz is None:
-        native = traj.rate_hz
-        # a time-stretched trajectory keeps its sample rate: more frames, not coarser ones;
-        # a sparse one is streamed at the default rate (interpolated), so feedback and the
-        # watchdog work at frame scale rather than once a second
-        rate = DEFAULT_RATE_HZ if native is None or native < MIN_NATIVE_RATE_HZ else native
-        rate = min(rate, DEFAULT_RATE_HZ * 2)
+        rate = float(config.bus.rate_hz)
         if rate > limit:
             warnings.append(f"rate lowered from {rate:.1f} to {limit:.1f} Hz: the bus limit for "
                             f"{len(joints)} servos at {baud:.0f} bps")
