@@ -14,6 +14,7 @@ import pytest
 from zeno_session.cli.main import main
 from zeno_session.session import Session
 from zeno_session.session.export import SCORE_COLUMNS
+from zeno_session.trajectory import read_angles_csv
 
 
 def _rows(folder: Path) -> list[dict[str, str]]:
@@ -284,3 +285,99 @@ def test_no_path_reaches_the_folder_so_a_name_in_a_path_stays_out(tmp_path, shar
     opts = run_event["options"]
     assert (opts["subject"], opts["trainer"], opts["out"]) == (["wave.txt"], "trainer.csv",
                                                                "session")
+
+
+# -- a robot fault ends the run (SPEC §7, issue 10) ---------------------------------------
+def _servos_at_start(cfg, trainer: Path):
+    """An emulated RX-28 per configured joint, the right arm already at the gesture's first
+    pose (so the approach is short and the test fast), every other servo at centre."""
+    from servo_emulator import EmulatedServo
+
+    from zeno_session.capture import angles_from_source
+    from zeno_session.robot.control_table import deg_to_ticks
+
+    _, angles = angles_from_source(trainer)
+    first = dict(zip(angles.columns, angles.values[0], strict=True))
+    servos = []
+    for name, j in cfg.joints.items():
+        ticks = deg_to_ticks(j.to_servo_deg(j.clamp(first[name]))) if name.startswith(
+            "right_") else 512
+        servos.append(EmulatedServo(j.id, position=ticks))
+    return servos
+
+
+def test_a_servo_overload_in_trial_1_ends_the_run_with_exit_2(tmp_path, capsys):
+    """Issue 10 as reported: `run --robot serial`, a servo overload during trial 1's replay.
+    Before, the run exited 0, scored and adapted trial 1 and "played" trial 2 with 0 frames.
+    Now: exit 2, one error line naming the port and the fault, trial 1's robot take marked
+    faulted and not scored, no trial 2, a complete folder that reopens and exports."""
+    import threading
+    import time
+
+    from servo_emulator import ServoEmulator
+    from test_session import synthetic_recording
+
+    from zeno_session.errors import InputError
+    from zeno_session.robot.config import load_robot_config
+
+    cfg = load_robot_config()
+    trainer = synthetic_recording(tmp_path / "trainer.csv", duration=1.5)
+    subjects = [synthetic_recording(tmp_path / f"subject{k}.csv", duration=1.5 + 0.3 * k)
+                for k in (1, 2)]
+    out = tmp_path / "s"
+    beta = cfg.joints["right_beta"].id
+    with ServoEmulator(_servos_at_start(cfg, trainer)) as emu:
+        done = threading.Event()
+        alarm_at: list[int] = []
+
+        def overload_after_ten_frames() -> None:
+            while not done.is_set():
+                if len(emu.frames) >= 11:  # the approach, then 10 streamed goal frames
+                    alarm_at.append(len(emu.frames))
+                    emu.servo(beta).set_alarm(0x20)  # overload (in the Alarm Shutdown mask)
+                    return
+                time.sleep(0.002)
+
+        injector = threading.Thread(target=overload_after_ten_frames, daemon=True)
+        injector.start()
+        try:
+            rc = main(["run", "--trainer", str(trainer), "--subject", str(subjects[0]),
+                       "--subject", str(subjects[1]), "--adapt", "--robot", "serial",
+                       "--port", emu.port, "--baud", "1000000", "--out", str(out)])
+        finally:
+            done.set()
+            injector.join(1.0)
+        frames_sent = len(emu.frames)
+        assert not any(s.torque_on for s in emu.servos.values())  # the stop went out
+    err = capsys.readouterr().err
+    assert rc == 2 and alarm_at, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"error: {emu.port}: trial 1 robot take 1: ")
+    assert f"servo {beta} (right_beta) reports overload" in lines[0]
+    assert "robot stopped (torque off)" in lines[0] and str(out) in lines[0]
+    assert frames_sent < 11 + 20  # stopped within a few frames of the alarm
+
+    s = Session.open(out)  # complete and reopenable
+    assert [t.number for t in s.trials] == [1]  # no trial 2 was started
+    t = s.trial(1)
+    take = t.used_take("robot")
+    assert take.manifest["status"] == "fault"
+    assert take.manifest["fault"]["robot"] == emu.port
+    assert "overload" in take.manifest["fault"]["message"]
+    assert t.robot_fault() == take.manifest["fault"] and not t.robot_played()
+    assert t.used_take("subject") is None and t.used_take("score") is None
+    assert t.next_step() == "replay"  # the trial's next step is a robot retake
+    assert (take.folder / "feedback.csv").is_file()  # the logs up to the fault are kept
+    assert 9 <= len(read_angles_csv(take.folder / "sent.csv")) < 30
+    actions = [e["action"] for e in s.events()]
+    assert "headless_run_fault" in actions and "headless_run_failed" in actions
+    assert "scored" not in actions and "proposal" not in actions and "decision" not in actions
+    assert _rows(out) == [] and (out / "session.xlsx").is_file()
+    assert main(["export", str(out), "-o", str(tmp_path / "again.xlsx")]) == 0
+    # carried on by hand, the faulted take is still never scored nor adapted from
+    t.capture_subject(subjects[0])
+    for call in (t.score, t.propose):
+        with pytest.raises(InputError, match=r"robot take 1 ended with a fault \(/dev/"):
+            call()
+    assert t.used_take("score") is None and t.proposals() == []

@@ -611,13 +611,31 @@ def test_a_servo_alarm_mid_replay_is_a_clear_message_and_the_logs_are_kept(
             await press(pilot, app, "enter")
             assert isinstance(app.screen, ReplayScreen)
             assert "fault" in status_text(app)
+            assert "retakes the robot step" in status_text(app)
             assert not app.robot_moving
+            # a faulted take is not a way on to the subject, and is never scored
+            await press(pilot, app, "n")
+            assert isinstance(app.screen, ReplayScreen)
+            assert "cannot be scored" in status_text(app)
+            app.goto("score")
+            await settle(pilot, app)
+            assert isinstance(app.screen, ScoreScreen)
+            assert "ended with a fault" in status_text(app) and "overheating" in \
+                status_text(app)
+            assert len(app.trial.takes("score")) == 1  # nothing scored from the fault
+            # the offered retake: p (to the robot), the servo cleared, p, p (re-arm) plays
+            await press(pilot, app, "p")
+            assert isinstance(app.screen, ReplayScreen)
+            app.robot._servos["right_alpha"].alarm = ()  # the operator fixed the servo
+            await press(pilot, app, "p", "p")
+            assert app.trial.used_take("robot").number == 3, status_text(app)
+            assert app.trial.robot_fault() is None and app.trial.robot_played()
             return app.session.folder, list(app.errors_shown)
 
     folder, errors = asyncio.run(go())
     assert len(errors) == 1 and "overheating" in errors[0]
     take = json.loads((folder / "trial_001/robot/take_02/take.json").read_text())
-    assert take["status"] == "fault"
+    assert take["status"] == "fault" and "overheating" in take["fault"]["message"]
     lines = (folder / "trial_001/robot/take_02/feedback.csv").read_text().splitlines()
     assert 2 < len(lines) < 60  # the frames up to the alarm, not the whole gesture
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -151,6 +152,17 @@ def _options_without_paths(args: argparse.Namespace) -> dict[str, Any]:
     return {k: name(v) for k, v in sorted(vars(args).items()) if not callable(v)}
 
 
+def _stop_on_fault(session: Any, trial: Any, take: int, fault: dict[str, Any]) -> None:
+    """A faulted replay ends the run (SPEC §7): the folder is made complete (scores.csv and
+    session.xlsx written from what is on disk) and the fault is raised as the one error line
+    `error: <port or robot>: trial N robot take K: <fault>`; the trial is not scored."""
+    session.log("headless_run_fault", trial=trial.number, take=take, fault=fault)
+    session.write_scores_csv()
+    session.export_xlsx()
+    raise InputError(str(fault["robot"]), f"trial {trial.number} robot take {take}: "
+                                          f"{fault['message']}")
+
+
 def _say(args: argparse.Namespace, text: str) -> None:
     if not args.quiet:
         print(text, flush=True)
@@ -205,7 +217,11 @@ def run(args: argparse.Namespace) -> int:
             else:
                 trial.reuse_trainer(first)
             robot_take = trial.rollout(time_stretch=not args.no_stretch)
-            trial.replay(realtime=not args.fast)
+            played = trial.replay(realtime=not args.fast)
+            for w in played.manifest.get("warnings") or ():
+                print(f"warning: trial {i}: {w}", file=sys.stderr, flush=True)
+            if (fault := trial.robot_fault()) is not None:
+                _stop_on_fault(session, trial, played.number, fault)
             trial.capture_subject(subject)
             trial.score()
             sc = trial.score_result()

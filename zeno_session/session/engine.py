@@ -34,6 +34,7 @@ from zeno_session import __version__
 from zeno_session.adapt import AdaptConfig, DictFields, Proposal, RolloutParams
 from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
+from zeno_session.session import robot_take as rt
 from zeno_session.session import store
 from zeno_session.session.codes import validate_operator, validate_subject_code
 from zeno_session.session.store import TakeRecord
@@ -548,8 +549,13 @@ class Trial:
         return None
 
     def robot_played(self) -> bool:
+        """True when the robot take in use was played to the end or stopped (not faulted)."""
         t = self.used_take("robot")
-        return bool(t and t.manifest.get("status") in ("played", "stopped", "fault"))
+        return bool(t and t.manifest.get("status") in (rt.PLAYED, rt.STOPPED))
+
+    def robot_fault(self) -> dict[str, Any] | None:
+        """The fault of the robot take in use ({robot, message, ...}), or None."""
+        return rt.fault_of(self.used_take("robot"))
 
     def use_take(self, step: str, number: int) -> None:
         """Mark take `number` of `step` as the one in use (the others stay on disk)."""
@@ -788,11 +794,15 @@ class Trial:
         try:
             result = play_trajectory(robot, command, self.session.robot_config, rate_hz=rate_hz,
                                      realtime=realtime, progress=progress, stop_event=stop_event)
+            # connect-time notes and alarms of servos the gesture does not move stay with the take
+            warnings = [*result.warnings, *robot.warnings,
+                        *(rt.outside_alarms(robot, command.columns)
+                          if result.status != "refused" else [])]
         finally:
             if own:
                 robot.close()
         playback = {"status": result.status, "message": result.message, "realtime": realtime,
-                    "rate_hz": result.rate_hz, "warnings": list(result.warnings),
+                    "rate_hz": result.rate_hz, "warnings": warnings,
                     "stretch_factor": result.stretch_factor, "timing": result.timing.to_dict(),
                     "robot": type(robot).__name__, "time": store.now_iso()}
         if result.status == "refused":
@@ -804,13 +814,14 @@ class Trial:
         if len(result.feedback):
             write_angles_csv(result.feedback, take.folder / "feedback.csv")
         atomic_write_json(take.folder / "playback.json", playback)
-        status = {"completed": "played", "stopped": "stopped"}.get(result.status, "fault")
-        manifest = {**take.manifest, "status": status, "playback_status": result.status,
-                    "playback_message": result.message, "played": store.now_iso(),
-                    "realtime": realtime}
+        manifest = {**take.manifest, "status": rt.take_status(result.status),
+                    "playback_status": result.status, "playback_message": result.message,
+                    "played": store.now_iso(), "realtime": realtime, "warnings": warnings,
+                    "fault": rt.fault_record(result.status, result.message, robot)}
         store.complete_take(take.folder, manifest)
         self.session.log("replay_finished", trial=self.number, take=take.number,
-                         status=result.status, message=result.message)
+                         status=result.status, message=result.message,
+                         fault=manifest["fault"], warnings=warnings)
         return store.TakeRecord("robot", take.number, take.folder, manifest)
 
     def capture_subject(self, source: str | os.PathLike[str] | int, *,
@@ -837,8 +848,9 @@ class Trial:
         from zeno_session.score import score_trial
 
         params = params or self.session.score_params
-        subject_take = self._need("subject")
         robot_take = self._need("robot")
+        rt.refuse_faulted(self.number, robot_take, "score")
+        subject_take = self._need("subject")
         robot = read_angles_csv(robot_take.file("command.csv"))
         subject = read_angles_csv(subject_take.file("angles.csv"))
         if self.hand not in subject.arms:
@@ -870,6 +882,7 @@ class Trial:
 
         config = config or self.session.adapt_config
         robot_take = self._need("robot")
+        rt.refuse_faulted(self.number, robot_take, "propose from it")
         current = RolloutParams.from_dict(robot_take.manifest.get("params"))
         history = [t.score_result() for t in self.session.trials
                    if t.number < self.number and t.gesture == self.gesture

@@ -119,6 +119,10 @@ class ReplayScreen(StepScreen):
         feedback = trial.feedback()
         self.query_one(JointPlots).show([(command, "commanded", "cyan"),
                                          (feedback, "present", "yellow")])
+        if trial.robot_fault() is not None:  # never scored: the way on is a robot retake
+            self.status(f"[b red]robot take {take.number} ended with a fault[/]: "
+                        f"{outcome(take.manifest)} — [b]p[/] retakes the robot step")
+            return
         self.status(f"robot take {take.number}: {outcome(take.manifest)} — "
                     "[b]p[/] play again · [b]n[/] subject")
 
@@ -210,6 +214,10 @@ class ReplayScreen(StepScreen):
         trial = self.zapp.trial
         if self.zapp.job_running(self.JOB):
             self.status("wait for the replay to end (s stops it)")
+            return
+        if trial.robot_fault() is not None:
+            self.status("[b red]the robot take in use ended with a fault[/]: it cannot be "
+                        "scored — [b]p[/] retakes the robot step")
             return
         if not trial.robot_played():
             self.status("play the gesture on the robot first ([b]p[/])")

@@ -135,6 +135,13 @@ class ScoreScreen(StepScreen):
         trial = self.zapp.trial
         score = trial.used_take("score")
         subject = trial.used_take("subject")
+        fault = trial.robot_fault()
+        if fault is not None:  # a faulted take is never scored: offer the robot retake
+            self.status(f"[b red]robot take {trial.used_take('robot').number} ended with a "
+                        f"fault[/] ({escape(str(fault['robot']))}: "
+                        f"{escape(str(fault['message']))}) — it is not scored; [b]p[/] retakes "
+                        "the robot step")
+            return
         if subject is None:
             self.status("no subject take yet: press [b]s[/] to capture the subject")
             return
