@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import os
 import stat
+from pathlib import Path
 
 import pytest
 
@@ -82,3 +83,164 @@ def test_check_writable_refuses_before_any_work(tmp_path):
             check_writable(target, folder=folder)
         assert str(err.value).startswith(message)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # the probes leave nothing
+
+
+# -- file modes and symbolic links ------------------------------------------------------------
+def test_new_files_get_the_umask_and_replaced_files_keep_their_mode(tmp_path):
+    old = os.umask(0o027)
+    try:
+        atomic_write_text(tmp_path / "new.txt", "x")
+        assert stat.S_IMODE(os.stat(tmp_path / "new.txt").st_mode) == 0o640  # 0666 & ~027
+        kept = tmp_path / "kept.txt"
+        kept.write_text("old")
+        os.chmod(kept, 0o604)
+        atomic_write_text(kept, "new")
+        assert stat.S_IMODE(os.stat(kept).st_mode) == 0o604 and kept.read_text() == "new"
+    finally:
+        os.umask(old)
+
+
+def test_current_umask_reads_without_changing_it():
+    from zeno_session.atomic import current_umask
+
+    old = os.umask(0o077)
+    try:
+        assert current_umask() == 0o077
+        assert os.umask(0o077) == 0o077  # unchanged by the read
+    finally:
+        os.umask(old)
+
+
+def test_a_symbolic_link_output_is_written_through_and_stays_a_link(tmp_path):
+    real = tmp_path / "data" / "real.csv"
+    real.parent.mkdir()
+    real.write_text("old")
+    link = tmp_path / "link.csv"
+    link.symlink_to(real)
+    atomic_write_text(link, "new")
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert real.read_text() == "new"
+    dangling = tmp_path / "dangling.csv"
+    dangling.symlink_to(tmp_path / "data" / "later.csv")
+    atomic_write_text(dangling, "made")  # like open(..., "w"): the link's target is created
+    assert dangling.is_symlink() and (tmp_path / "data" / "later.csv").read_text() == "made"
+
+
+def test_a_symbolic_link_loop_is_refused_naming_the_link(tmp_path):
+    loop = tmp_path / "loop.csv"
+    loop.symlink_to(loop)
+    with pytest.raises(OSError, match="symbolic link loop") as ei:
+        atomic_write_text(loop, "x")
+    assert ei.value.filename == str(loop) and loop.is_symlink()
+
+
+# -- output sets -------------------------------------------------------------------------------
+def _fail_nth_write(monkeypatch, n):
+    """Make the n-th fsync of a file fail as a full disk would (the write layer's last step)."""
+    real = os.fsync
+    calls = {"n": 0}
+
+    def fsync(fd):
+        if stat.S_ISREG(os.fstat(fd).st_mode):
+            calls["n"] += 1
+            if calls["n"] == n:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+
+
+def test_an_output_set_lands_all_or_nothing_on_a_full_disk(tmp_path, monkeypatch):
+    from zeno_session.atomic import output_set
+
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_text("old a")
+    _fail_nth_write(monkeypatch, 2)
+    with pytest.raises(OSError, match="No space left") as ei, output_set():
+        atomic_write_text(a, "new a")
+        assert a.read_text() == "old a"  # held back until the set ends
+        atomic_write_text(b, "new b")
+    assert ei.value.filename == str(b)
+    assert a.read_text() == "old a" and not b.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv"]  # no temporary left
+    monkeypatch.undo()
+    with output_set() as s:
+        atomic_write_text(a, "new a")
+        atomic_write_text(b, "new b")
+        assert s.targets == [a, b]
+    assert (a.read_text(), b.read_text()) == ("new a", "new b")
+
+
+def test_an_output_set_is_discarded_when_its_block_fails(tmp_path):
+    from zeno_session.atomic import output_set
+
+    with pytest.raises(KeyboardInterrupt), output_set():
+        atomic_write_text(tmp_path / "a.txt", "x")
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_rename_in_a_set_restores_the_files_already_renamed(tmp_path, monkeypatch):
+    from zeno_session.atomic import output_set
+
+    a, b, c = tmp_path / "a.txt", tmp_path / "b.txt", tmp_path / "c.txt"
+    a.write_text("old a")
+    real = os.replace
+
+    def replace(src, dst):
+        if Path(dst) == c:
+            raise OSError(errno.EIO, "Input/output error")
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(OSError, match="Input/output error") as ei, output_set():
+        for p in (a, b, c):
+            atomic_write_text(p, "new")
+    assert ei.value.filename == str(c)
+    assert a.read_text() == "old a" and not b.exists() and not c.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+
+
+def test_one_file_twice_in_a_set_is_a_bug(tmp_path):
+    from zeno_session.atomic import output_set
+
+    with pytest.raises(ValueError, match="written twice"), output_set():
+        atomic_write_text(tmp_path / "a.txt", "1")
+        atomic_write_text(tmp_path / "." / "a.txt", "2")
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- outputs against inputs ------------------------------------------------------------------
+def test_check_outputs_catches_an_input_by_path_symbolic_and_hard_link(tmp_path):
+    from zeno_session.atomic import check_outputs
+    from zeno_session.errors import InputError
+
+    src = tmp_path / "A.csv"
+    src.write_text("data")
+    (tmp_path / "sym.csv").symlink_to(src)
+    os.link(src, tmp_path / "hard.csv")
+    (tmp_path / "sub").mkdir()
+    for out in (src, tmp_path / "sym.csv", tmp_path / "hard.csv",
+                tmp_path / "sub" / ".." / "A.csv"):
+        with pytest.raises(InputError) as err:
+            check_outputs([("-o", out)], [src])
+        assert str(err.value) == (f"{src}: is an input of this command; -o {out} would "
+                                  "overwrite it (give the output another name)")
+    check_outputs([("-o", tmp_path / "B.csv")], [src])  # a different file is fine
+    assert src.read_text() == "data"
+
+
+def test_check_outputs_catches_two_outputs_that_are_one_file(tmp_path):
+    from zeno_session.atomic import check_outputs
+    from zeno_session.errors import InputError
+
+    x = tmp_path / "X.csv"
+    (tmp_path / "Y.csv").symlink_to(x)
+    with pytest.raises(InputError) as err:
+        check_outputs([("--command-log", x), ("--feedback-log", tmp_path / "Y.csv")])
+    assert str(err.value) == (f"{tmp_path / 'Y.csv'}: --command-log and --feedback-log name "
+                              f"the same file ({x}); give each output its own name")
+    with pytest.raises(InputError, match="-o names the same file twice"):
+        check_outputs([("-o", x), ("-o", x)])
+    check_outputs([("-o", x), ("--csv", None)])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["Y.csv"]

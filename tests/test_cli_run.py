@@ -246,19 +246,20 @@ def test_export_reports_damaged_takes_and_unwritable_paths(tmp_path, shared_data
     assert main(["export", str(out), "-o", str(tmp_path / "x.xlsx")]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(e.startswith("warning: ") for e in err)
-    assert "trial 1 score take 1" in err[0] and "trial 2 subject take 1" in err[1]
+    assert "trial 1, trial_001/score/take_01/score.json: unreadable JSON" in err[0]
+    assert "trial 2, trial_002/subject/take_01/angles.csv: " in err[1]
     wb = load_workbook(tmp_path / "x.xlsx", read_only=True)
     trials = list(wb["Trials"].iter_rows(values_only=True))
     assert [r[2] for r in trials[1:]] == [2]  # trial 1's row is missing, and said so
     assert len(list(wb["Problems"].iter_rows(values_only=True))) == 3
     header = list(wb["Trial 002"].iter_rows(values_only=True))[1]
     assert header[0] == "robot time_s" and not any("subject" in str(h) for h in header)
-    # an output path that cannot be written: one line naming it (not a temp file), no file
+    # an output path that cannot be written: one line naming the path in the way, no file
     (tmp_path / "a_file").write_text("")
     bad = tmp_path / "a_file" / "y.xlsx"
     assert main(["export", str(out), "-o", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"error: {bad}: "), err
+    assert err == [f"error: {tmp_path / 'a_file'}: is a file, not a folder"]
     assert main(["export", wave, "-o", str(tmp_path / "z.xlsx")]) == 2
     assert "is a file, not a session folder" in capsys.readouterr().err
     assert not (tmp_path / "z.xlsx").exists()

@@ -23,6 +23,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from zeno_session.atomic import check_outputs, output_set
     from zeno_session.session import store
     from zeno_session.session.export import export_xlsx, write_scores_csv
 
@@ -33,12 +34,19 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(folder, "is a file, not a session folder")
     if not store.is_session_dir(folder):
         raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
-    if args.output and Path(args.output).is_dir():
-        raise InputError(args.output, "is a folder; give a file name ending in .xlsx")
-    if args.scores_csv:
-        write_scores_csv(folder)
+    out = Path(args.output) if args.output else folder / "session.xlsx"
+    if out.is_dir():
+        raise InputError(out, "is a folder; give a file name ending in .xlsx")
+    if out.suffix.lower() != ".xlsx":
+        raise InputError(out, "the workbook name must end in .xlsx")
+    check_outputs([("-o", out), ("--scores-csv", folder / "scores.csv" if args.scores_csv
+                                 else None)],
+                  [folder / store.SESSION_FILE, folder / store.EVENTS_FILE])
     problems: list[str] = []
-    out = export_xlsx(folder, args.output, problems=problems)
+    with output_set():  # scores.csv and the workbook land together, or neither changes
+        if args.scores_csv:
+            write_scores_csv(folder)
+        out = export_xlsx(folder, out, problems=problems)
     for text in problems:
         print(f"warning: {folder}: {text}", file=sys.stderr)
     print(out)

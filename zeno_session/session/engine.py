@@ -210,11 +210,7 @@ class Session:
         if not store.is_session_dir(folder):
             raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
         info = store.read_json(folder / store.SESSION_FILE)
-        version = info.get("format_version", 1)
-        if not isinstance(version, int) or version > store.FORMAT_VERSION:
-            raise InputError(folder / store.SESSION_FILE,
-                             f"session format {version!r} is newer than this app reads "
-                             f"({store.FORMAT_VERSION}); update zeno-session")
+        store.check_format(folder / store.SESSION_FILE, info)
         for key in ("subject_code", "robot"):
             if key not in info:
                 raise InputError(folder / store.SESSION_FILE, f"has no {key!r}")

@@ -17,6 +17,7 @@ import math
 import os
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,88 @@ COLUMNS: tuple[str, ...] = SCORE_COLUMNS + EXTRA_COLUMNS
 Progress = Callable[[float, float], None]
 
 
+@dataclass(frozen=True)
+class Problem:
+    """Something in a session folder that could not be exported: the trial (None for the
+    session's own files), the file relative to the folder (never an absolute path: the
+    workbook travels) and what is wrong and what was left out."""
+
+    trial: int | None
+    file: str
+    message: str
+
+    def text(self) -> str:
+        """One line: `trial 2, trial_002/subject/take_01/angles.csv: missing; left out`."""
+        return f"{'' if self.trial is None else f'trial {self.trial}, '}{self.file}: {self.message}"
+
+
+@dataclass
+class _Found:
+    """Problems met while reading one session folder, named relative to it."""
+
+    folder: Path
+    items: list[Problem] = field(default_factory=list)
+
+    def add(self, trial: int | None, path: Path, message: str) -> None:
+        try:
+            name = path.relative_to(self.folder).as_posix()
+        except ValueError:
+            name = path.name
+        self.items.append(Problem(trial, name, message))
+
+    def error(self, trial: int | None, exc: InputError, what: str) -> None:
+        """An InputError from a reader: its file and message (without the path) and `what`
+        happened because of it."""
+        self.add(trial, Path(exc.source), f"{exc.message}; {what}")
+
+
+@dataclass
+class _Trial:
+    """One trial's trial.json and complete takes of every step, read once."""
+
+    number: int
+    folder: Path
+    data: dict[str, Any]
+    takes: dict[str, dict[int, store.TakeRecord]]
+
+    def used(self, step: str) -> store.TakeRecord | None:
+        number = (self.data.get("used") or {}).get(step)
+        return self.takes[step].get(number) if isinstance(number, int) else None
+
+
+def _read_folder(folder: Path, found: _Found) -> tuple[dict[str, Any], list[_Trial]]:
+    """session.json (refused when damaged or of a newer format) and every readable trial;
+    a trial folder without a readable trial.json, a damaged take.json and an interrupted
+    take are described in `found`."""
+    if not store.is_session_dir(folder):
+        raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
+    info = store.read_json(folder / store.SESSION_FILE)
+    store.check_format(folder / store.SESSION_FILE, info)
+    trials = []
+    for n, tdir in store.trial_dirs(folder, all_numbered=True):
+        tfile = tdir / store.TRIAL_FILE
+        if not tfile.is_file():
+            found.add(n, tfile, "missing (gesture, hand and load unknown); the trial is left "
+                                "out, its takes stay in the folder")
+            continue
+        try:
+            data = store.read_json(tfile)
+        except InputError as exc:
+            found.error(n, exc, "the trial is left out, its takes stay in the folder")
+            continue
+        takes: dict[str, dict[int, store.TakeRecord]] = {}
+        for step in store.STEPS:
+            damaged: list[InputError] = []
+            takes[step] = {t.number: t for t in store.list_takes(tdir, step, damaged)}
+            for exc in damaged:
+                found.error(n, exc, "the take is left out")
+            for p in store.incomplete_takes(tdir, step):
+                found.add(n, p, f"incomplete take (no {store.TAKE_FILE}: the step was "
+                                "interrupted); left out")
+        trials.append(_Trial(n, tdir, data, takes))
+    return info, trials
+
+
 def _fmt(v: Any) -> Any:
     if v is None:
         return ""
@@ -58,34 +141,52 @@ def score_rows(session_dir: str | os.PathLike[str], *,
                problems: list[str] | None = None) -> list[dict[str, Any]]:
     """One row per scored subject take (its latest score), trials and takes in order.
 
-    A score take whose score.json cannot be read gives no row; it is described in
+    What cannot be read (a score.json, a trial.json) gives no row; it is described in
     `problems` (when a list is given) so the caller can say so instead of losing it silently.
     """
     folder = Path(session_dir)
-    if not store.is_session_dir(folder):
-        raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
-    info = store.read_json(folder / store.SESSION_FILE)
+    found = _Found(folder)
+    info, trials = _read_folder(folder, found)
+    rows = _rows(folder, info, trials, found)
+    if problems is not None:
+        problems.extend(p.text() for p in found.items)
+    return rows
+
+
+def _rows(folder: Path, info: dict[str, Any], trials: list[_Trial],
+          found: _Found) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
-    for n, tdir in store.trial_dirs(folder):
-        trial = store.read_json(tdir / store.TRIAL_FILE)
-        used = trial.get("used", {})
-        hand = trial.get("hand", "right")
-        robot = {t.number: t for t in store.list_takes(tdir, "robot")}
-        trainer = {t.number: t for t in store.list_takes(tdir, "trainer")}
-        subjects = {t.number: t for t in store.list_takes(tdir, "subject")}
-        dmps = {t.number: t for t in store.list_takes(tdir, "dmp")}
-        latest: dict[int, store.TakeRecord] = {}
-        for sc in store.list_takes(tdir, "score"):
-            latest[int(sc.manifest.get("subject_take", 0))] = sc  # later takes win
-        lib = trial.get("library") or {}
-        for sn in sorted(latest):
-            sc = latest[sn]
-            try:
-                doc = store.read_json(sc.file("score.json"))
-            except InputError as exc:
-                if problems is not None:
-                    problems.append(f"trial {n} score take {sc.number}: no row ({exc})")
-                continue
+    for td in trials:
+        try:
+            rows.extend(_trial_rows(folder, info, td, found))
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+            found.add(td.number, td.folder / store.TRIAL_FILE,
+                      f"a field of the wrong kind ({type(exc).__name__}: {exc}); no rows for "
+                      "this trial")
+    return rows
+
+
+def _trial_rows(folder: Path, info: dict[str, Any], td: _Trial,
+                found: _Found) -> list[dict[str, Any]]:
+    """The score rows of one trial (see `score_rows`)."""
+    rows: list[dict[str, Any]] = []
+    n, trial = td.number, td.data
+    used = trial.get("used", {})
+    hand = trial.get("hand", "right")
+    robot, trainer = td.takes["robot"], td.takes["trainer"]
+    subjects, dmps = td.takes["subject"], td.takes["dmp"]
+    latest: dict[int, store.TakeRecord] = {}
+    for sc in td.takes["score"].values():
+        latest[int(sc.manifest.get("subject_take", 0))] = sc  # later takes win
+    lib = trial.get("library") or {}
+    for sn in sorted(latest):
+        sc = latest[sn]
+        try:
+            doc = store.read_json(sc.file("score.json"))
+        except InputError as exc:
+            found.error(n, exc, f"no row for subject take {sn}")
+            continue
+        try:
             score = doc.get("score", {})
             joints = score.get("joints", {})
             rt = robot.get(int(sc.manifest.get("robot_take", 0)))
@@ -129,6 +230,9 @@ def score_rows(session_dir: str | os.PathLike[str], *,
                 or info.get("app_version"),
             }
             rows.append(row)
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+            found.add(n, sc.file("score.json"), f"not a score this program wrote "
+                      f"({type(exc).__name__}: {exc}); no row for subject take {sn}")
     return rows
 
 
@@ -168,28 +272,32 @@ def export_xlsx(session_dir: str | os.PathLike[str], path: str | os.PathLike[str
                 problems: list[str] | None = None) -> Path:
     """Write the session workbook (default `<session>/session.xlsx`) atomically.
 
-    Damaged files inside the folder (an unreadable score or angles file) do not stop the
-    export: what they would have given is left out, and each is described on a "Problems"
-    sheet and appended to `problems` (when a list is given).
+    Damaged or missing files inside the folder do not stop the export: what they would have
+    given is left out, and each is described (trial, file relative to the folder, what was
+    left out) on a "Problems" sheet and appended to `problems` (when a list is given).
+    A session.json that cannot be read, or of a newer format, is refused (InputError).
     """
     from openpyxl import Workbook
 
     folder = Path(session_dir)
-    found: list[str] = []
-    rows = score_rows(folder, problems=found)
-    info = store.read_json(folder / store.SESSION_FILE)
     out = Path(path) if path is not None else folder / "session.xlsx"
     if out.suffix.lower() != ".xlsx":
         raise InputError(out, "the workbook name must end in .xlsx")
-    trials = store.trial_dirs(folder)
+    found = _Found(folder)
+    info, trials = _read_folder(folder, found)
+    rows = _rows(folder, info, trials, found)
     # read every trial's data before the (streaming, write-only) workbook is opened
     sheets = []
-    for i, (n, tdir) in enumerate(trials):
+    for i, tr in enumerate(trials):
         if cancel is not None and cancel.is_set():
             raise InputError(out, "export cancelled; nothing written")
-        sheets.append(_trial_data(n, tdir, found))
+        sheets.append(_trial_data(tr, found))
         if progress:
             progress(i + 1, len(trials))
+    event_problems: list[str] = []
+    events = store.read_events(folder, event_problems)
+    for text in event_problems:
+        found.add(None, folder / store.EVENTS_FILE, text)
     wb = Workbook(write_only=True)
     ws = wb.create_sheet("Trials")
     ws.append(list(COLUMNS))
@@ -201,17 +309,17 @@ def export_xlsx(session_dir: str | os.PathLike[str], path: str | os.PathLike[str
         ws.append([k, _fmt(v) if not isinstance(v, bool) else str(v)])
     ws = wb.create_sheet("Events")
     ws.append(["time", "action", "trial", "details"])
-    for ev in store.read_events(folder):
+    for ev in events:
         rest = {k: v for k, v in ev.items() if k not in ("time", "action", "trial")}
-        ws.append([ev.get("time"), ev.get("action"), ev.get("trial"),
-                   json.dumps(rest, ensure_ascii=False)[:32000]])
+        ws.append([_fmt(_cell(ev.get("time"))), _fmt(_cell(ev.get("action"))),
+                   _fmt(_cell(ev.get("trial"))), json.dumps(rest, ensure_ascii=False)[:32000]])
     for data in sheets:
         _trial_sheet(wb, *data)
-    if found:
+    if found.items:
         ws = wb.create_sheet("Problems")
-        ws.append(["problem"])
-        for text in found:
-            ws.append([text])
+        ws.append(["trial", "file", "problem"])
+        for p in found.items:
+            ws.append([p.trial, p.file, p.message])
     buf = io.BytesIO()
     wb.save(buf)
     try:
@@ -219,26 +327,42 @@ def export_xlsx(session_dir: str | os.PathLike[str], path: str | os.PathLike[str
     except OSError as exc:
         raise InputError(out, f"cannot write: {exc.strerror or exc}") from None
     if problems is not None:
-        problems.extend(found)
+        problems.extend(p.text() for p in found.items)
     return out
 
 
-def _trial_data(n: int, tdir: Path, problems: list[str]) -> tuple[int, dict[str, Any], list]:
+def _cell(v: Any) -> Any:
+    """An event field as a cell: numbers and text as they are, anything else as JSON."""
+    if v is None or (isinstance(v, (str, int, float)) and not isinstance(v, bool)):
+        return v
+    return json.dumps(v, ensure_ascii=False)
+
+
+def _trial_data(tr: _Trial, found: _Found) -> tuple[int, dict[str, Any], list]:
     """A trial's header data and its (label, trajectory) blocks: robot command and subject
-    angles of the takes in use; an unreadable file is left out and noted in `problems`."""
-    trial = store.read_json(tdir / store.TRIAL_FILE)
+    angles of the takes in use; a missing or unreadable file is left out and noted."""
+    trial, n = tr.data, tr.number
     used = trial.get("used", {})
     blocks = []
     for step, fname, label in (("robot", "command.csv", "robot"),
                                ("subject", "angles.csv", "subject")):
-        take = next((t for t in store.list_takes(tdir, step) if t.number == used.get(step)),
-                    None)
-        if take is None or not take.file(fname).is_file():
+        number = used.get(step)
+        if number is None:
+            continue  # the step was not done yet: nothing is missing
+        take = tr.used(step)
+        if take is None:
+            found.add(n, tr.folder / step / f"take_{number:02d}" if isinstance(number, int)
+                      else tr.folder / store.TRIAL_FILE,
+                      f"the {label} take in use ({number!r}) is not a complete take; left out "
+                      "of the trial's sheet")
+            continue
+        if not take.file(fname).is_file():
+            found.add(n, take.file(fname), "missing; left out of the trial's sheet")
             continue
         try:
             traj = read_angles_csv(take.file(fname))
         except InputError as exc:
-            problems.append(f"trial {n} {label} take {take.number}: left out ({exc})")
+            found.error(n, exc, "left out of the trial's sheet")
             continue
         if step == "subject" and trial.get("hand") in traj.arms:
             traj = traj.arm(trial["hand"])

@@ -46,14 +46,38 @@ def now_iso() -> str:
 def read_json(path: Path) -> dict[str, Any]:
     """A JSON object from `path`, or `InputError` naming the file."""
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(path, "no such file") from None
-    except (OSError, ValueError) as exc:
-        raise InputError(path, f"unreadable JSON ({exc})") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
+    except ValueError:
+        raise InputError(path, "not text (not UTF-8), not JSON") from None
+    data = parse_json(path, text)
     if not isinstance(data, dict):
         raise InputError(path, "expected a JSON object")
     return data
+
+
+def parse_json(path: str | os.PathLike[str], text: str) -> Any:
+    """`json.loads(text)`, with `InputError` naming `path` for bad JSON and for JSON nested
+    too deeply for the parser (a RecursionError otherwise)."""
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise InputError(path, "JSON nested too deeply (more than about 900 levels); not a "
+                               "file this program wrote") from None
+    except ValueError as exc:
+        raise InputError(path, f"unreadable JSON ({exc})") from None
+
+
+def check_format(path: Path, info: dict[str, Any]) -> None:
+    """`InputError` when a session.json's `format_version` is newer than this build reads
+    (or not a number): the folder may hold what an older reader would get wrong."""
+    version = info.get("format_version", 1)
+    if not isinstance(version, int) or isinstance(version, bool) or version > FORMAT_VERSION:
+        raise InputError(path, f"session format {version!r} is newer than this app reads "
+                               f"({FORMAT_VERSION}); update zeno-session")
 
 
 @dataclass(frozen=True)
@@ -69,8 +93,13 @@ class TakeRecord:
         return self.folder / name
 
 
-def list_takes(trial_dir: Path, step: str) -> list[TakeRecord]:
-    """Complete takes of one step, oldest first (folders without take.json are skipped)."""
+def list_takes(trial_dir: Path, step: str,
+               damaged: list[InputError] | None = None) -> list[TakeRecord]:
+    """Complete takes of one step, oldest first (folders without take.json are skipped).
+
+    A take.json that cannot be read (not written by us: writes are atomic) is skipped too,
+    and its error appended to `damaged` when a list is given.
+    """
     out: list[TakeRecord] = []
     step_dir = trial_dir / step
     if not step_dir.is_dir():
@@ -81,8 +110,10 @@ def list_takes(trial_dir: Path, step: str) -> list[TakeRecord]:
             continue
         try:
             manifest = read_json(child / TAKE_FILE)
-        except InputError:
-            continue  # cannot happen with atomic writes; a foreign file is not a take
+        except InputError as exc:
+            if damaged is not None:
+                damaged.append(exc)
+            continue
         out.append(TakeRecord(step, int(m.group(1)), child, manifest))
     return sorted(out, key=lambda t: t.number)
 
@@ -113,12 +144,13 @@ def complete_take(folder: Path, manifest: dict[str, Any]) -> dict[str, Any]:
     return manifest
 
 
-def trial_dirs(session_dir: Path) -> list[tuple[int, Path]]:
-    """Trial folders that have a trial.json, in order."""
+def trial_dirs(session_dir: Path, *, all_numbered: bool = False) -> list[tuple[int, Path]]:
+    """Trial folders that have a trial.json (with `all_numbered`, every `trial_NNN`
+    folder, with or without one), in order."""
     out = []
     for child in session_dir.iterdir():
         m = _TRIAL_RE.fullmatch(child.name)
-        if m and child.is_dir() and (child / TRIAL_FILE).is_file():
+        if m and child.is_dir() and (all_numbered or (child / TRIAL_FILE).is_file()):
             out.append((int(m.group(1)), child))
     return sorted(out)
 
@@ -159,19 +191,37 @@ def append_event(session_dir: Path, action: str, **data: Any) -> dict[str, Any]:
     return event
 
 
-def read_events(session_dir: Path) -> list[dict[str, Any]]:
-    """All events; a torn last line (crash mid-append) or a corrupt line is skipped."""
+def read_events(session_dir: Path, problems: list[str] | None = None) -> list[dict[str, Any]]:
+    """All events; a torn last line (crash mid-append) or a corrupt line is skipped.
+
+    With a `problems` list, each skipped line and an unreadable file is described in it
+    (the line number and why), so a caller can say what it left out.
+    """
     path = session_dir / EVENTS_FILE
-    if not path.is_file():
+    if not path.exists():
+        return []
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        if problems is not None:
+            reason = "is a folder" if path.is_dir() else exc.strerror or str(exc)
+            problems.append(f"cannot read ({reason}); no events shown")
         return []
     out = []
-    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+    lines = text.split("\n")
+    for i, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
         try:
             ev = json.loads(line)
-        except ValueError:
-            continue
+        except (ValueError, RecursionError):
+            ev = None
         if isinstance(ev, dict):
             out.append(ev)
+        elif problems is not None:
+            why = ("an unfinished last line (cut off while it was written)"
+                   if i == len(lines) else "not a JSON object (a damaged line)")
+            problems.append(f"line {i}: {why}; left out")
     return out
 
 

@@ -13,7 +13,6 @@ session in it, stops the study (InputError).
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import re
@@ -125,22 +124,26 @@ def _session_folders(path: Path, out: Inputs) -> list[Path]:
 
 
 def _read_session(folder: Path, out: Inputs, known: set[float] | None) -> None:
+    from zeno_session.session import store
+
     meta = folder / "session.json"
     code: str | None = None
-    try:
-        with open(meta, encoding="utf-8") as fh:
-            doc = json.load(fh)
-        value = doc.get("subject_code") if isinstance(doc, dict) else None
-        if isinstance(value, str) and value.strip():
-            code = value.strip()
-        else:
-            out.problems.append(Problem(str(meta), "no \"subject_code\"; the scores' subject "
-                                                   "column is used"))
-    except FileNotFoundError:
+    if not meta.is_file():
         out.problems.append(Problem(str(meta), "missing; the scores' subject column is used"))
-    except (OSError, ValueError) as exc:
-        out.problems.append(Problem(str(meta), f"unreadable ({exc}); the scores' subject "
-                                               "column is used"))
+    else:
+        try:
+            doc = store.read_json(meta)
+        except InputError as exc:
+            out.problems.append(Problem(str(meta), f"unreadable ({exc.message}); the scores' "
+                                                   "subject column is used"))
+        else:
+            store.check_format(meta, doc)  # a newer folder is refused, as Session.open does
+            value = doc.get("subject_code")
+            if isinstance(value, str) and value.strip():
+                code = value.strip()
+            else:
+                out.problems.append(Problem(str(meta), "no \"subject_code\"; the scores' "
+                                                       "subject column is used"))
     _read_table_file(folder / "scores.csv", out, known, session_code=code)
 
 
