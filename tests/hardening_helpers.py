@@ -38,14 +38,16 @@ class _FullFile:
 
 def full_disk_after(monkeypatch: pytest.MonkeyPatch, files: int) -> dict[str, int]:
     """The disk fills up after `files` more files have been written through the write layer
-    (zeno_session.atomic opens every output with os.fdopen): later writes raise ENOSPC."""
+    (zeno_session.atomic opens every output with os.fdopen): later writes raise ENOSPC.
+    Setting the returned dict's "files" to None frees the disk again."""
     real = os.fdopen
-    count = {"opened": 0}
+    count: dict[str, Any] = {"opened": 0, "files": files}
 
     def fdopen(fd: int, *args: Any, **kwargs: Any) -> Any:
         fh = real(fd, *args, **kwargs)
         count["opened"] += 1
-        return _FullFile(fh) if count["opened"] > files else fh
+        full = count["files"] is not None and count["opened"] > count["files"]
+        return _FullFile(fh) if full else fh
 
     monkeypatch.setattr(os, "fdopen", fdopen)
     return count

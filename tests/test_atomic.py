@@ -238,9 +238,34 @@ def test_check_outputs_catches_two_outputs_that_are_one_file(tmp_path):
     (tmp_path / "Y.csv").symlink_to(x)
     with pytest.raises(InputError) as err:
         check_outputs([("--command-log", x), ("--feedback-log", tmp_path / "Y.csv")])
-    assert str(err.value) == (f"{tmp_path / 'Y.csv'}: --command-log and --feedback-log name "
-                              f"the same file ({x}); give each output its own name")
-    with pytest.raises(InputError, match="-o names the same file twice"):
-        check_outputs([("-o", x), ("-o", x)])
+    assert str(err.value) == (f"{tmp_path / 'Y.csv'}: --feedback-log would overwrite the "
+                              f"--command-log output {x}, the same file; give each output its "
+                              "own name")
+    with pytest.raises(InputError) as err:
+        check_outputs([("-o", x), ("--csv", x)])
+    assert str(err.value) == f"{x}: --csv would overwrite the -o output; give each output its " \
+                             "own name"
     check_outputs([("-o", x), ("--csv", None)])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["Y.csv"]
+
+
+def test_check_outputs_protects_the_files_of_an_input_folder(tmp_path):
+    from zeno_session.atomic import check_outputs
+    from zeno_session.errors import InputError
+
+    folder = tmp_path / "S"
+    (folder / "trial_001").mkdir(parents=True)
+    (folder / "trial_001" / "trial.json").write_text("{}")
+    (folder / "session.xlsx").write_text("old workbook")
+    (tmp_path / "link.pdf").symlink_to(folder / "trial_001" / "trial.json")
+    os.link(folder / "trial_001" / "trial.json", tmp_path / "hard.pdf")
+    for out in (tmp_path / "link.pdf", tmp_path / "hard.pdf"):
+        with pytest.raises(InputError) as err:
+            check_outputs([("-o", out)], folders=[folder])
+        assert str(err.value).startswith(f"{folder / 'trial_001' / 'trial.json'}: is a file of "
+                                         f"this command's input folder; -o {out} would")
+    with pytest.raises(InputError, match="input folder"):
+        check_outputs([("-o", folder / "session.xlsx")], folders=[folder])
+    check_outputs([("-o", folder / "session.xlsx")], folders=[folder],
+                  derived=[folder / "session.xlsx"])  # the file the command rebuilds there
+    check_outputs([("-o", folder / "new.xlsx")], folders=[folder])  # a new file is fine

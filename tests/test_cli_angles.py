@@ -117,7 +117,7 @@ def test_unwritable_outputs_exit_2_and_leave_nothing(tmp_path, shared_data, caps
         ([str(src), "-o", str(out), "--skeleton-out", str(blocked)], tmp_path / "a_file",
          "is a file, not a folder"),  # the error names the file standing in the way
         ([str(src), "-o", str(out), "--skeleton-out", str(out)], out, "overwrite"),
-        ([str(copy), "-o", str(copy)], copy, "overwrite this source"),
+        ([str(copy), "-o", str(copy)], copy, "is an input of this command; -o"),
     ]
     for argv, named, words in cases:
         code, err = run(argv, capsys)

@@ -176,7 +176,7 @@ def test_bad_inputs_exit_2_with_one_line_and_no_output(angles_csv: Path, tmp_pat
     _bad(["rollout", str(model), "-o", str(folder)], capsys, expect_source=str(folder),
          expect="is a folder")
     _bad(["fit", str(angles_csv), "-o", str(model / "x.json")], capsys,
-         expect_source=str(model / "x.json"), expect="is a file, not a folder")
+         expect_source=str(model), expect="is a file, not a folder")  # the file in the way
     assert not out.exists() and not out_model.exists()
     assert not list(tmp_path.glob(".*tmp")) and not list(folder.iterdir())
 

@@ -206,7 +206,16 @@ def test_export_refuses_an_output_that_is_one_of_its_inputs(session, tmp_path, c
     link.symlink_to(session / "session.json")
     before = state(session)
     assert main(["export", str(session), "-o", str(link)]) == 2
-    assert error_line(capsys) == (f"error: {session / 'session.json'}: is an input of this "
-                                  f"command; -o {link} would overwrite it (give the output "
-                                  "another name)")
+    assert error_line(capsys) == (f"error: {session / 'session.json'}: is a file of this "
+                                  f"command's input folder; -o {link} would overwrite it (give "
+                                  "the output another name)")
+    (tmp_path / "hard.xlsx").hardlink_to(session / "trial_001/trial.json")
+    assert main(["export", str(session), "-o", str(tmp_path / "hard.xlsx")]) == 2
+    assert error_line(capsys).startswith(f"error: {session / 'trial_001/trial.json'}: is a "
+                                         "file of this command's input folder")
+    (tmp_path / "sc.xlsx").symlink_to(session / "scores.csv")
+    assert main(["export", str(session), "-o", str(tmp_path / "sc.xlsx"), "--scores-csv"]) == 2
+    assert error_line(capsys) == (f"error: {session / 'scores.csv'}: --scores-csv would "
+                                  f"overwrite the -o output {tmp_path / 'sc.xlsx'}, the same "
+                                  "file; give each output its own name")
     assert state(session) == before

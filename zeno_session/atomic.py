@@ -254,17 +254,22 @@ def _same(a: tuple[str, tuple[int, int] | None], b: tuple[str, tuple[int, int] |
 
 
 def check_outputs(outputs: Iterable[tuple[str, PathLike | None]],
-                  inputs: Iterable[PathLike | None] = ()) -> None:
+                  inputs: Iterable[PathLike | None] = (), *,
+                  folders: Iterable[PathLike] = (), derived: Iterable[PathLike] = ()) -> None:
     """`InputError` (exit 2) before any work unless every output can be written, none is
     one of `inputs` and no two outputs are the same file.
 
     `outputs` are (option, path) pairs, e.g. ("-o", "m.json") — a sidecar file under the
     option that makes it; a None path is skipped. Files are the same when their resolved
     paths are equal or they share an inode (symbolic links, hard links, `a/../a.csv`).
+    `folders` are input folders (a session folder): an existing file inside one is an input
+    too, except the `derived` files the command rebuilds there (its own session.xlsx).
     """
     from zeno_session.errors import InputError
 
     seen_inputs = [(Path(p), _identity(p)) for p in inputs if p is not None]
+    folder_list = [Path(f) for f in folders]
+    spared = [_identity(p) for p in derived]
     seen: list[tuple[str, Path, tuple[str, tuple[int, int] | None]]] = []
     for option, raw in outputs:
         if raw is None:
@@ -275,13 +280,45 @@ def check_outputs(outputs: Iterable[tuple[str, PathLike | None]],
             if _same(ident, other):
                 raise InputError(given, f"is an input of this command; {option} {path} would "
                                         "overwrite it (give the output another name)")
+        if ident[1] is not None and not any(_same(ident, d) for d in spared):
+            inside = _file_in_folders(ident, folder_list)
+            if inside is not None:
+                raise InputError(inside, f"is a file of this command's input folder; {option} "
+                                         f"{path} would overwrite it (give the output another "
+                                         "name)")
         for other_option, other_path, other in seen:
             if _same(ident, other):
-                what = (f"{option} names the same file twice" if option == other_option
-                        else f"{other_option} and {option} name the same file")
-                raise InputError(path, f"{what} ({other_path}); give each output its own name")
+                what = ("" if other_path == path else f" {other_path}, the same file")
+                raise InputError(path, f"{option} would overwrite the {other_option} output"
+                                       f"{what}; give each output its own name")
         seen.append((option, path, ident))
         check_writable(path)
+
+
+def _file_in_folders(ident: tuple[str, tuple[int, int] | None],
+                     folders: list[Path]) -> Path | None:
+    """The file of one of `folders` that `ident` (an existing file) is: the same resolved
+    path under the folder, or, for a file with several hard links, the same inode."""
+    real = Path(ident[0])
+    for folder in folders:
+        root = Path(os.path.realpath(folder))
+        if root == real or root in real.parents:
+            return real
+    try:
+        links = os.stat(real).st_nlink
+    except OSError:
+        return None
+    if links < 2:
+        return None
+    for folder in folders:
+        for dirpath, _dirs, files in os.walk(folder):
+            for name in files:
+                p = Path(dirpath) / name
+                with contextlib.suppress(OSError):
+                    st = os.stat(p)
+                    if (st.st_dev, st.st_ino) == ident[1]:
+                        return p
+    return None
 
 
 # -- writing ----------------------------------------------------------------------------------

@@ -14,7 +14,6 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Iterator
-from pathlib import Path
 from typing import Any
 
 #: no skeleton source is sampled faster; more would only bloat the CSV (1e6 Hz = 5 M rows)
@@ -78,13 +77,15 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.trajectory import write_angles_csv
 
     source: str | int = args.source
-    outputs = _check_outputs(source, args.output, args.skeleton_out)  # before any long work
+    _check_outputs(source, args.output, args.skeleton_out)  # before any long work
     live = args.format == "camera" or camera_index(source) is not None
     with _recording_stop(live, args.duration) as (stop, started):
         sk, traj = angles_from_source(source, args.format, side=args.side, rate_hz=args.rate,
                                       smooth=args.smooth, max_gap_s=args.max_gap, stop=stop,
                                       progress=started)
-    with _all_or_nothing(outputs):
+    from zeno_session.atomic import output_set
+
+    with output_set():  # the angle CSV, the skeleton CSV and their sidecars: all or none
         _write(args.output, write_angles_csv, traj)
         if args.skeleton_out:
             _write(args.skeleton_out, write_skeleton_csv, sk)
@@ -95,24 +96,16 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_outputs(source: str, output: str, skeleton_out: str | None) -> list[Path]:
+def _check_outputs(source: str, output: str, skeleton_out: str | None) -> None:
     """Every file this run may write (CSVs and their .meta.json), refused early if unwritable
-    or if it would overwrite the source or one another."""
-    from zeno_session.atomic import check_writable
+    or if it would overwrite the source (or its sidecar) or one another."""
+    from zeno_session.atomic import check_outputs
+    from zeno_session.capture import camera_index
     from zeno_session.capture.readers import meta_path
-    from zeno_session.errors import InputError
 
-    named = [Path(output)] + ([Path(skeleton_out)] if skeleton_out else [])
-    files = [f for p in named for f in (p, meta_path(p))]
-    resolved = [f.resolve() for f in files]
-    if len(set(resolved)) != len(resolved):
-        raise InputError(skeleton_out or output, "the skeleton output would overwrite the "
-                                                 "angle output (give two different names)")
-    if Path(source).resolve() in resolved:
-        raise InputError(source, "an output file would overwrite this source")
-    for f in files:
-        check_writable(f)
-    return files
+    named = [("-o", output)] + ([("--skeleton-out", skeleton_out)] if skeleton_out else [])
+    inputs = [] if camera_index(source) is not None else [source, meta_path(source)]
+    check_outputs([(opt, f) for opt, p in named for f in (p, meta_path(p))], inputs)
 
 
 def _write(path: str, writer: Callable[[Any, str], None], data: Any) -> None:
@@ -123,20 +116,6 @@ def _write(path: str, writer: Callable[[Any, str], None], data: Any) -> None:
         writer(data, path)
     except OSError as exc:
         raise InputError(path, f"cannot write: {exc.strerror or exc}") from None
-
-
-@contextlib.contextmanager
-def _all_or_nothing(files: list[Path]) -> Iterator[None]:
-    """If the block fails, remove those of `files` that it created: no partial output."""
-    existed = {f for f in files if f.exists()}
-    try:
-        yield
-    except BaseException:
-        for f in files:
-            if f not in existed:
-                with contextlib.suppress(OSError):
-                    f.unlink()
-        raise
 
 
 @contextlib.contextmanager

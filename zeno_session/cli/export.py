@@ -39,9 +39,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(out, "is a folder; give a file name ending in .xlsx")
     if out.suffix.lower() != ".xlsx":
         raise InputError(out, "the workbook name must end in .xlsx")
-    check_outputs([("-o", out), ("--scores-csv", folder / "scores.csv" if args.scores_csv
-                                 else None)],
-                  [folder / store.SESSION_FILE, folder / store.EVENTS_FILE])
+    scores = folder / "scores.csv"
+    check_outputs([("-o", out), ("--scores-csv", scores if args.scores_csv else None)],
+                  folders=[folder],
+                  derived=[folder / "session.xlsx", *([scores] if args.scores_csv else [])])
     problems: list[str] = []
     with output_set():  # scores.csv and the workbook land together, or neither changes
         if args.scores_csv:

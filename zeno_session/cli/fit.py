@@ -49,6 +49,8 @@ _OPTIONS = {"n_basis": "--n-basis", "alpha": "--alpha", "K": "--K", "D": "--D",
 
 
 def run(args: argparse.Namespace) -> int:
+    from zeno_session.atomic import check_outputs
+    from zeno_session.capture.readers import meta_path
     from zeno_session.dmp import DMP, ParameterError
     from zeno_session.errors import InputError
     from zeno_session.trajectory import read_angles_csv
@@ -57,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
             "alpha": number("--alpha", args.alpha), "K": number("--K", args.K),
             "D": number("--D", args.D), "width": number("--width", args.width),
             "phase": args.phase, "method": args.method}
+    check_outputs([("-o", args.output)], [args.angles, meta_path(args.angles)])
     traj = read_angles_csv(args.angles)
     try:
         model = DMP.fit(traj, **opts)

@@ -67,7 +67,8 @@ def _log_paths(args: argparse.Namespace) -> tuple[Path, Path]:
 
 def run(args: argparse.Namespace) -> int:
     """Plan or play the trajectory and write the logs; 0 completed, 1 stopped, 2 errors."""
-    from zeno_session.atomic import check_writable
+    from zeno_session.atomic import check_outputs, output_set
+    from zeno_session.capture.readers import meta_path
     from zeno_session.errors import InputError, RobotError
     from zeno_session.robot.config import baud_problem, load_robot_config
     from zeno_session.robot.player import (
@@ -92,8 +93,10 @@ def run(args: argparse.Namespace) -> int:
     baud = args.baud or config.bus.baud
     cmd_path, fb_path = _log_paths(args)
     if not args.dry_run:  # before anything moves: a replay whose logs cannot be kept is refused
-        for path in (cmd_path, fb_path):
-            check_writable(path)
+        check_outputs([(opt, f) for opt, p in (("--command-log", cmd_path),
+                                               ("--feedback-log", fb_path))
+                       for f in (p, meta_path(p))],
+                      [args.trajectory, meta_path(args.trajectory), config.source])
 
     if args.dry_run:
         plan = plan_playback(traj, config, rate_hz=args.rate, stretch=args.stretch, baud=baud)
@@ -148,8 +151,9 @@ def run(args: argparse.Namespace) -> int:
     if result.status == "refused":
         raise InputError(args.trajectory, f"refused: {result.message}")
     extra = {"timing": result.timing.to_dict(), "warnings": list(result.warnings)}
-    write_angles_csv(result.command.with_meta(log="command", **extra), cmd_path)
-    write_angles_csv(result.feedback.with_meta(log="feedback", **extra), fb_path)
+    with output_set():  # both logs (and their sidecars) land, or neither does
+        write_angles_csv(result.command.with_meta(log="command", **extra), cmd_path)
+        write_angles_csv(result.feedback.with_meta(log="feedback", **extra), fb_path)
     if result.status == "fault":
         raise RobotError(f"{result.message} (logs so far: {cmd_path}, {fb_path})")
     t = result.timing

@@ -25,11 +25,15 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from zeno_session.atomic import check_outputs
     from zeno_session.report import write_report
 
     folder = Path(args.session_dir)
     if args.output and Path(args.output).is_dir():
         raise InputError(args.output, "is a folder; give a file name ending in .pdf")
+    if folder.is_dir():  # no output onto a file of the session (a link named .pdf, say)
+        default = folder / "report.pdf"
+        check_outputs([("-o", args.output or default)], folders=[folder], derived=[default])
     problems: list[str] = []
     out = write_report(folder, args.output, paper=args.paper, problems=problems)
     for text in problems:

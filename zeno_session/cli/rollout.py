@@ -65,6 +65,8 @@ def _assignments(option: str, items: list[str], columns: tuple[str, ...]) -> dic
 
 
 def run(args: argparse.Namespace) -> int:
+    from zeno_session.atomic import check_outputs
+    from zeno_session.capture.readers import meta_path
     from zeno_session.cli.fit import number
     from zeno_session.dmp import DMP
     from zeno_session.errors import InputError
@@ -81,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--settle-tol", f"must be >= 0, not {args.settle_tol!r}")
     if mtf < 1:
         raise InputError("--max-time-factor", f"must be at least 1, not {args.max_time_factor!r}")
+    check_outputs([("-o", args.output), ("-o", meta_path(args.output))], [args.model])
     model = DMP.load(args.model)
     cols = model.columns
     bad = [c for c in cols if c not in COLUMNS]

@@ -60,22 +60,24 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from zeno_session.atomic import check_outputs, output_set
     from zeno_session.study import run_study, summary_text, write_csv, write_plots, write_xlsx
 
     out = Path(args.output)
-    check_writable(out)
-    if out.suffix.lower() != ".xlsx":
+    if out.suffix.lower() != ".xlsx" and not out.is_dir():
         raise InputError(out, "the report name must end in .xlsx")
-    if args.csv:
-        check_writable(args.csv)
+    files = [Path(p) for p in args.inputs if not Path(p).is_dir()]
+    folders = [Path(p) for p in args.inputs if Path(p).is_dir()]
+    check_outputs([("-o", out), ("--csv", args.csv)], files, folders=folders)
     if args.plots:
         check_writable(args.plots, folder=True)
     result = run_study(args.inputs, alpha=args.alpha, select_by_variance=args.select_by_variance,
                        keep_joints=args.keep_joints, loads=args.loads)
-    write_xlsx(result, args.output)
-    if args.csv:
-        write_csv(result, args.csv)
-    plots = write_plots(result, args.plots) if args.plots else []
+    with output_set():  # the workbook, the CSV and the plots land together, or none of them
+        write_xlsx(result, args.output)
+        if args.csv:
+            write_csv(result, args.csv)
+        plots = write_plots(result, args.plots) if args.plots else []
     if args.json:
         from zeno_session.study.report import json_text
 
