@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# Mutation testing of one science or safety module with mutmut 3 (issue 18; docs/testing.md).
+# Slow on 2 cores, so it is not part of the default test run:
+#
+#   scripts/mutation.sh MODULE [mutmut run args]   e.g. scripts/mutation.sh study.stats
+#   scripts/mutation.sh --list                     the modules and the tests run against each
+#
+# The repo is copied into build/mutation/MODULE/ (git-ignored) with a [tool.mutmut] section
+# that mutates MODULE's file only and runs only the tests that exercise it; mutmut resumes
+# there where it stopped. The summary (killed / survived / no tests / timeout) is printed at
+# the end; `cd build/mutation/MODULE && mutmut show NAME` prints one mutant's diff.
+# Runs under `nice -n 10` (a shared machine). numba kernels run with NUMBA_DISABLE_JIT=1 so
+# the mutated Python is what runs.
+set -euo pipefail
+
+HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+PY="${PYTHON:-$HERE/../venv/bin/python}"
+[ -x "$PY" ] || PY="$(command -v python3)"
+MUTMUT="$(dirname "$PY")/mutmut"
+[ -x "$MUTMUT" ] || MUTMUT="$(command -v mutmut)"
+
+# MODULE -> "source file|test files (space separated)"
+declare -A MODULES=(
+  [kinematics]="zeno_session/kinematics.py|tests/test_kinematics.py"
+  [dmp]="zeno_session/dmp.py|tests/test_dmp.py tests/test_dmp_oracles.py"
+  [dtw]="zeno_session/dtw.py|tests/test_dtw.py"
+  [score]="zeno_session/score.py|tests/test_score.py"
+  [adapt]="zeno_session/adapt.py|tests/test_adapt.py"
+  [study.stats]="zeno_session/study/stats.py|tests/test_study.py tests/test_study_oracles.py"
+  [study.analysis]="zeno_session/study/analysis.py|tests/test_study.py tests/test_study_oracles.py"
+  [robot.protocol]="zeno_session/robot/protocol.py|tests/test_robot_protocol.py tests/test_robot_bus.py"
+  [robot.player]="zeno_session/robot/player.py|tests/test_robot_player.py tests/test_robot_estop.py"
+  [atomic]="zeno_session/atomic.py|tests/test_atomic.py tests/test_session_crash.py"
+  [session.store]="zeno_session/session/store.py|tests/test_session_store.py tests/test_session.py tests/test_session_crash.py"
+)
+
+if [ "${1:-}" = "--list" ]; then
+  for m in "${!MODULES[@]}"; do echo "$m: ${MODULES[$m]}"; done | sort
+  exit 0
+fi
+MODULE="${1:?usage: scripts/mutation.sh MODULE [mutmut run args]  (--list for the modules)}"
+shift
+ENTRY="${MODULES[$MODULE]:-}"
+[ -n "$ENTRY" ] || { echo "error: $MODULE: not a mutation-tested module (see --list)" >&2; exit 2; }
+SRC="${ENTRY%%|*}"
+TESTS="${ENTRY#*|}"
+existing=()
+for t in $TESTS; do [ -f "$HERE/$t" ] && existing+=("$t"); done
+
+WORK="$HERE/build/mutation/$MODULE"
+mkdir -p "$WORK"
+# a fresh copy of the code and tests each run (mutmut itself remembers the results in mutants/)
+rm -rf "$WORK/zeno_session" "$WORK/tests" "$WORK/assets"
+cp -r "$HERE/zeno_session" "$HERE/tests" "$WORK/"
+ln -sfn "$HERE/assets" "$WORK/assets"
+# tests find ../shared/data next to the repo; mutmut runs them from WORK/mutants
+[ -d "$HERE/../shared" ] && ln -sfn "$(cd "$HERE/../shared" && pwd)" "$WORK/shared"
+{
+  sed '/^\[tool\.mutmut\]/,/^\[/{/^\[tool\.mutmut\]/d;/^\[/!d}' "$HERE/pyproject.toml"
+  echo
+  echo "[tool.mutmut]"
+  sed -n '/^\[tool\.mutmut\]/,/^\[/{/^\[/!p}' "$HERE/pyproject.toml" | grep -v '^\s*$' || true
+  echo "only_mutate = [\"$SRC\"]"
+  printf 'pytest_add_cli_args_test_selection = ['
+  printf '"%s", ' "${existing[@]}"
+  echo ']'
+} > "$WORK/pyproject.toml"
+
+cd "$WORK"
+export NUMBA_DISABLE_JIT=1 PYTHONDONTWRITEBYTECODE=1
+echo "mutmut run on $SRC against ${existing[*]} (progress in $WORK/run.log)"
+nice -n 10 "$MUTMUT" run --max-children "${MUTATION_JOBS:-1}" "$@" > run.log 2>&1 || {
+  tail -n 20 run.log >&2; echo "error: $MODULE: mutmut run failed (see $WORK/run.log)" >&2; exit 1; }
+nice -n 10 "$MUTMUT" results --all true > results.txt || true
+"$PY" - "$SRC" <<'PY'
+import collections, re, sys
+counts = collections.Counter()
+for line in open("results.txt"):
+    m = re.match(r"\s*(\S+): (.+)$", line)
+    if m:
+        counts[m.group(2).strip()] += 1
+total = sum(counts.values())
+print(f"{sys.argv[1]}: {total} mutants: " + ", ".join(f"{v} {k}" for k, v in counts.most_common()))
+PY
