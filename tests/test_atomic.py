@@ -32,6 +32,17 @@ def test_json_nan_becomes_null_and_append_line(tmp_path):
         append_line(tmp_path / "e.jsonl", "two\nlines")
 
 
+def test_append_after_a_torn_line_ends_it_first(tmp_path):
+    """A crash mid-append leaves a line without its newline: the next line must start on
+    a line of its own (else both are one corrupt line and the new event is lost)."""
+    log = tmp_path / "e.jsonl"
+    log.write_bytes(b'{"a": 1}\n{"a": ')  # torn
+    append_line(log, '{"a": 3}')
+    assert log.read_bytes() == b'{"a": 1}\n{"a": \n{"a": 3}\n'  # nothing deleted
+    append_line(tmp_path / "new.jsonl", "x")  # an empty/new file gets no leading newline
+    assert (tmp_path / "new.jsonl").read_bytes() == b"x\n"
+
+
 def test_refuses_folders_devices_and_pipes_naming_the_target(tmp_path):
     """A rename over a FIFO or device would replace it (as root even /dev/null)."""
     folder = tmp_path / "dir"

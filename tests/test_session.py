@@ -272,7 +272,8 @@ def test_events_are_append_only_and_a_torn_line_is_skipped(tmp_path):
     data = (s.folder / "events.jsonl").read_bytes()
     assert data.startswith(before)
     actions = [e["action"] for e in s2.events()]
-    assert actions == ["session_created", "note", "note"]  # torn line + reopen line merged
+    # the torn line is ended (kept, skipped), so the reopen event is not glued onto it and lost
+    assert actions == ["session_created", "note", "session_reopened", "note"]
     assert all("time" in e for e in s2.events())
 
 

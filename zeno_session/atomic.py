@@ -390,15 +390,21 @@ def atomic_write_json(path: PathLike, obj: Any, *, fsync: bool = True) -> None:
 def append_line(path: PathLike, line: str, *, fsync: bool = True) -> None:
     """Append one line to an append-only log (events.jsonl); fsync'ed so it is durable.
 
-    A crash can at worst leave the last line incomplete; readers skip an unterminated
-    final line.
+    A crash can at worst leave the last line incomplete; readers skip it. The next append
+    ends that torn line first, so the new line is not glued onto it (and lost with it).
     """
     if "\n" in line:
         raise ValueError("a log line must not contain a newline")
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    with open(target, "a", encoding="utf-8") as fh:
-        fh.write(line + "\n")
+    data = (line + "\n").encode("utf-8")
+    with open(target, "ab+") as fh:
+        end = fh.seek(0, os.SEEK_END)
+        if end:
+            fh.seek(end - 1)
+            if fh.read(1) != b"\n":
+                data = b"\n" + data
+        fh.write(data)  # append mode: written at the end wherever the position is
         fh.flush()
         if fsync:
             os.fsync(fh.fileno())
