@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import tomllib
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -66,9 +67,26 @@ def _stretched(traj: AngleTrajectory, factor: float) -> AngleTrajectory:
 
 
 def _bigger_and_slower(model: DMP, factor: float = 1.4) -> object:
-    """Score of a subject with `factor` times the range at 1/`factor` of the robot's pace."""
+    """Score (all four joints) of a subject with `factor` times the range at 1/`factor` of
+    the robot's pace."""
     ideal = rollout_params(model, RolloutParams())
-    return score_trial(ideal, _stretched(_about_start(ideal, factor), factor), arm="right")
+    return score_trial(ideal, _stretched(_about_start(ideal, factor), factor), arm="right",
+                       joints="all")
+
+
+def _travel() -> DMP:
+    """Beta travels 10° → 40° (start != goal) with a bump on the way; theta is a 20→60→20
+    bump (start = goal); alpha and gamma barely move."""
+    t = np.arange(121) / 30.0
+    u = t / t[-1]
+    bump = np.sin(np.pi * u) ** 2
+    mj = 10 * u**3 - 15 * u**4 + 6 * u**5
+    vals = np.column_stack([5 * bump, 10 + 30 * mj + 10 * bump, 2 * bump, 20 + 40 * bump])
+    return DMP.fit(AngleTrajectory(t, COLS, vals))
+
+
+def _ptp(traj: AngleTrajectory, col: str) -> float:
+    return float(np.ptp(traj.column(col)))
 
 
 def test_slower_subject_yields_larger_tau(model, config):
@@ -98,20 +116,77 @@ def test_faster_subject_yields_smaller_tau(model, config):
     assert p.params.tau == pytest.approx(2.0 * sc.timing["duration_ratio"], rel=1e-9)
 
 
-def test_smaller_range_yields_documented_amplitude_change(model, config):
+def test_smaller_range_yields_documented_per_joint_range_change(model, config):
     robot = rollout_params(model, RolloutParams())
     small = _about_start(robot, 0.7)
-    sc = score_trial(robot, small, arm="right")
+    sc = score_trial(robot, small, arm="right")  # beta + theta, the default
     p = propose(sc, RolloutParams(), model, config, arm="right")
-    assert p.phase == "meet"
-    # amplitude' = amplitude * (1 + meet_fraction * (ratio - 1)) with the range-weighted ratio
-    assert p.metrics["amplitude_ratio"] == pytest.approx(0.7, abs=0.01)
-    assert p.params.amplitude == pytest.approx(p.metrics["amplitude_ratio"], rel=1e-9)
-    assert p.params.tau == 1.0  # pace matched: left alone
-    assert "smaller" in p.reason
-    # the preview really is smaller: its alpha excursion shrinks with the amplitude
-    ex = np.ptp(p.preview.column("right_alpha")) / np.ptp(robot.column("right_alpha"))
-    assert ex == pytest.approx(0.7, abs=0.05)
+    assert p.phase == "meet" and p.status == "ok"
+    # per scored joint: scale' = scale * (1 + meet_fraction * (ratio - 1))
+    for c in ("right_beta", "right_theta"):
+        ratio = sc.joints[c].amplitude_ratio
+        assert ratio == pytest.approx(0.7, abs=0.01)
+        assert p.params.range_scale[c] == pytest.approx(ratio, rel=1e-9)
+        # measured on the preview: the joint's range is what the rule aimed for
+        assert _ptp(p.preview, c) / _ptp(robot, c) == pytest.approx(ratio, rel=0.01)
+        assert p.metrics["range_check"][c]["ok"]
+    assert set(p.params.range_scale) == {"right_beta", "right_theta"}  # alpha not scored
+    assert p.params.amplitude == 1.0 and p.params.tau == 1.0  # pace matched: left alone
+    assert _ptp(p.preview, "right_alpha") == pytest.approx(_ptp(robot, "right_alpha"),
+                                                           rel=0.01)
+    assert "rule of this tool, not of the thesis" in p.reason.lower()
+    assert "beta: the subject's range was" in p.reason
+
+
+def test_a_joint_that_travels_from_start_to_goal_reaches_the_smaller_range(config):
+    # the issue's case: a global weight factor of 0.3 left such a joint at x0.92 of its range
+    travel = _travel()
+    robot = rollout_params(travel, RolloutParams())
+    assert abs(travel.goal["right_beta"] - travel.start["right_beta"]) > 25  # start != goal
+    sc = score_trial(robot, _about_start(robot, 0.7), arm="right")
+    ends = {c: float(robot.column(c)[-1]) for c in COLS}
+    sub_ends = {c: float(_about_start(robot, 0.7).column(c)[-1]) for c in COLS}
+    p = propose(sc, RolloutParams(), travel, config, arm="right", subject_end=sub_ends,
+                robot_end=ends)
+    assert p.status == "ok" and p.phase == "meet"
+    for c in ("right_beta", "right_theta"):  # start != goal and start = goal
+        assert p.params.range_scale[c] == pytest.approx(0.7, abs=0.01)
+        got = _ptp(p.preview, c) / _ptp(robot, c)
+        assert got == pytest.approx(p.params.range_scale[c], rel=0.01)
+        assert p.metrics["range_check"][c] == {"target_ratio": pytest.approx(
+            p.params.range_scale[c]), "preview_ratio": pytest.approx(got), "ok": True}
+    # beta's end moves with its range (10 + 0.7 x 30 = 31°), not by the goal rule as well
+    assert p.params.goal == {}
+    assert p.preview.column("right_beta")[-1] == pytest.approx(
+        travel.start["right_beta"] + 0.7 * (travel.goal["right_beta"]
+                                            - travel.start["right_beta"]), abs=0.5)
+    assert "its end moves with the range" in p.reason
+
+
+def test_the_per_step_cost_threshold_means_the_same_in_degrees(model, config):
+    # a matched but noisy subject: the hold/step-back decision must not depend on whether
+    # the score was made in robot units or in degrees (normalize none)
+    robot = rollout_params(model, RolloutParams(tau=1.5))
+    noise = np.random.default_rng(3).normal(0, 6, robot.values.shape)
+    noisy = AngleTrajectory(robot.time_s, robot.columns, robot.values + noise)
+    cfg = AdaptConfig(amplitude_tol=10, timing_tol=10)
+    outcome = {}
+    for good in (0.05, 1.0):
+        phases = set()
+        costs = []
+        for norm in ("robot", "none"):
+            sc = score_trial(robot, noisy, arm="right", normalize=norm)
+            p = propose(sc, RolloutParams(tau=1.5), model, config, arm="right",
+                        config=replace(cfg, good_cost=good))
+            phases.add(p.phase)
+            costs.append(p.metrics["cost_per_step"])
+        assert len(phases) == 1
+        assert costs[0] == pytest.approx(costs[1], rel=1e-9)  # degrees / robot std
+        outcome[good] = phases.pop()
+    assert outcome == {0.05: "hold", 1.0: "step_back"}
+    deg = score_trial(robot, noisy, arm="right", normalize="none")
+    # in plain degrees the per-step cost is far above 1: read as is, it would "hold"
+    assert deg.joints["right_theta"].dtw_per_step > 1.0 > costs[0]
 
 
 def test_meet_fraction_and_step_caps_are_honoured(model, config):
@@ -119,10 +194,13 @@ def test_meet_fraction_and_step_caps_are_honoured(model, config):
     sc = score_trial(robot, _about_start(robot, 0.2), arm="right")
     half = propose(sc, RolloutParams(), model, config, arm="right",
                    config=AdaptConfig(meet_fraction=0.5))
-    r = half.metrics["amplitude_ratio"]
-    assert half.params.amplitude == pytest.approx(max(1 + 0.5 * (r - 1), 1 / 1.5), abs=1e-9)
     capped = propose(sc, RolloutParams(), model, config, arm="right")
-    assert capped.params.amplitude == pytest.approx(1 / 1.5, abs=1e-9)  # max factor 1.5 a trial
+    for c in ("right_beta", "right_theta"):
+        r = sc.joints[c].amplitude_ratio
+        assert half.params.range_scale[c] == pytest.approx(max(1 + 0.5 * (r - 1), 1 / 1.5),
+                                                           abs=1e-9)
+        assert capped.params.range_scale[c] == pytest.approx(1 / 1.5, abs=1e-9)  # x1.5 a trial
+        assert capped.metrics["range_check"][c]["ok"]
 
 
 def test_limit_break_is_refused(model):
@@ -131,7 +209,7 @@ def test_limit_break_is_refused(model):
     ideal = rollout_params(model, RolloutParams())
     assert ideal.column("right_alpha").max() < 90.5
     big = _about_start(ideal, 1.4)
-    sc = score_trial(ideal, big, arm="right")
+    sc = score_trial(ideal, big, arm="right", joints="all")
     p = propose(sc, RolloutParams(), model, tight, arm="right")
     assert p.status == "refused"
     assert p.violations
@@ -144,10 +222,14 @@ def test_limit_break_is_refused(model):
 def test_limit_break_is_clamped_to_the_largest_safe_step(model):
     roomy = _config(right_alpha={"max_deg": 110.0})
     ideal = rollout_params(model, RolloutParams())
-    sc = score_trial(ideal, _about_start(ideal, 1.4), arm="right")
+    sc = score_trial(ideal, _about_start(ideal, 1.4), arm="right", joints="all")
     p = propose(sc, RolloutParams(), model, roomy, arm="right")
     assert p.status == "clamped"
-    assert 1.0 < p.params.amplitude < 1.4
+    assert 1.0 < p.params.range_scale["right_alpha"] < 1.4
+    # the range check measures against the clamped aim, on the preview
+    check = p.metrics["range_check"]["right_alpha"]
+    assert check["ok"] and check["target_ratio"] == pytest.approx(
+        p.params.range_scale["right_alpha"])
     assert check_params(model, p.params, roomy)[0] == []
     peak = p.preview.column("right_alpha").max()
     assert 105.0 < peak <= 110.5  # close to the limit (bisection), never past it + tolerance
@@ -297,7 +379,7 @@ def test_unsafe_range_change_keeps_the_pace_change(model):
     sc = _bigger_and_slower(model, 1.4)
     p = propose(sc, RolloutParams(), model, tight, arm="right")
     assert p.status == "clamped"
-    assert p.params.amplitude == 1.0 and p.params.goal == {}
+    assert p.params.range_scale == {} and p.params.goal == {}
     assert p.params.tau == pytest.approx(min(1.5, sc.timing["duration_ratio"]), rel=1e-9)
     assert "Only the pace change is kept" in p.reason
     assert check_params(model, p.params, tight)[0] == []
@@ -310,7 +392,7 @@ def test_clamping_cuts_the_range_change_and_keeps_the_whole_pace_change(model):
     assert p.status == "clamped" and p.phase == "meet"
     # the pace change (documented rule, capped x1.5) is kept whole: it moves no position
     assert p.params.tau == pytest.approx(min(1.5, sc.timing["duration_ratio"]), rel=1e-9)
-    assert 1.0 < p.params.amplitude < 1.4  # only the range change is cut
+    assert 1.0 < p.params.range_scale["right_alpha"] < 1.4  # only the range change is cut
     assert "the pace change is kept" in p.reason
     assert check_params(model, p.params, roomy)[0] == []
     assert 105.0 < p.preview.column("right_alpha").max() <= 110.5
@@ -327,9 +409,9 @@ def test_a_faster_subject_never_makes_the_robot_slower(model):
     assert check_params(model, RolloutParams(tau=2.0), tight)[0] == []
     big = _about_start(robot, 1.4)
     big_fast = _stretched(big, 0.7)
-    sc = score_trial(robot, big_fast, arm="right")
+    sc = score_trial(robot, big_fast, arm="right", joints="all")
     p = propose(sc, RolloutParams(tau=2.0), model, tight, arm="right")
-    assert p.status == "clamped" and p.params.amplitude == 1.0 and p.params.goal == {}
+    assert p.status == "clamped" and p.params.range_scale == {} and p.params.goal == {}
     assert p.params.tau == pytest.approx(1.9, rel=1e-3)  # the fastest safe pace, < 2
     assert "the fastest the robot's speed limits allow" in p.reason
     assert check_params(model, p.params, tight)[0] == []

@@ -1,8 +1,11 @@
 """Adaptation (SPEC §6): propose the next trial's DMP parameters from this trial's score.
 
+The rules and thresholds here are this tool's, not the thesis': it only says the DMP is
+adapted from the DTW error and that time, speed and amplitude can change (§6.1.1, §6.2).
 Teaching strategy (thesis §1.3, §6.2): first *meet the subject where they are* — when the
-subject's pace or range differs from the robot's by more than a tolerance, re-time (tau)
-and re-scale (amplitude, goal) the robot towards what the subject did; then, while the
+subject's pace or a joint's range differs from the robot's by more than a tolerance, re-time
+(tau) and re-scale that joint's range (`range_scale`, checked on the preview) or move a
+goal towards what the subject did; then, while the
 subject keeps up (timing and range matched and the per-step cost at most `good_cost`),
 *step back towards the trainer's ideal* (the demonstrated range and goal at the
 demonstration's pace, or at the fastest pace the robot's speed limits allow when that is
@@ -10,7 +13,8 @@ slower: `ideal_params`) by a fraction of the remaining distance per trial. Every
 is rolled out and checked against the robot's joint and speed limits: an unsafe change is
 slowed down, clamped (the largest safe fraction of the step, found by bisection; or only its
 pace part) or refused, with the reason in words.
-All thresholds and step sizes are fields of `AdaptConfig` (documented in docs/session.md).
+All thresholds and step sizes are fields of `AdaptConfig` (documented in docs/session.md);
+the parameters and the limit checks live in `zeno_session.rollout_params`.
 """
 
 from __future__ import annotations
@@ -21,7 +25,23 @@ from typing import Any
 
 import numpy as np
 
+from zeno_session.rollout_params import (  # re-exported: the adaptation's rollout checks
+    SPEED_MARGIN,
+    RolloutParams,
+    _control_rate,
+    check_params,
+    fastest_tau,
+    ideal_params,
+    ideal_rollout,
+    rollout_params,
+    safe_command,
+    stretch_for_speed,
+)
 from zeno_session.trajectory import AngleTrajectory, arm_columns
+
+__all__ = ["SPEED_MARGIN", "AdaptConfig", "DictFields", "Proposal", "RolloutParams",
+           "check_params", "fastest_tau", "ideal_params", "ideal_rollout", "propose",
+           "rollout_params", "safe_command", "score_metrics", "stretch_for_speed"]
 
 
 # -- parameters ---------------------------------------------------------------------------
@@ -41,41 +61,29 @@ class DictFields:
         return cls(**{k: v for k, v in (d or {}).items() if k in names})
 
 
-@dataclass(frozen=True)
-class RolloutParams:
-    """User-facing DMP rollout parameters (SPEC §4): tau factor, amplitude, goal overrides.
-
-    `goal` holds absolute goal angles (degrees) for the joints whose goal is moved; a joint
-    not named keeps the demonstrated goal. `RolloutParams()` is the demonstration as
-    recorded; `ideal_params` gives the trainer's ideal on a given robot.
-    """
-
-    tau: float = 1.0
-    amplitude: float = 1.0
-    goal: dict[str, float] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"tau": float(self.tau), "amplitude": float(self.amplitude),
-                "goal": {k: float(v) for k, v in self.goal.items()}}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> RolloutParams:
-        d = d or {}
-        return cls(tau=float(d.get("tau", 1.0)), amplitude=float(d.get("amplitude", 1.0)),
-                   goal={str(k): float(v) for k, v in (d.get("goal") or {}).items()})
+#: the rules and thresholds are this tool's; every proposal says so in its first reason
+OWN_RULES = ("Rule of this tool, not of the thesis (which only says the DMP is adapted from the "
+             "DTW error and that time, speed and amplitude can change); thresholds in "
+             "docs/session.md.")
 
 
 @dataclass(frozen=True)
 class AdaptConfig(DictFields):
-    """Thresholds and step sizes of the strategy (all documented in docs/session.md)."""
+    """Thresholds and step sizes of the strategy (each justified in docs/session.md).
+
+    Every threshold is unit-free (a ratio, or a per-step cost in robot standard deviations
+    whatever the score's normalisation) or in joint degrees (goals, end poses), so a score
+    made with ``normalize="none"`` gets the same proposals as one in robot units.
+    """
 
     timing_tol: float = 0.15        # |duration_ratio - 1| above this: re-time (meet)
-    amplitude_tol: float = 0.15     # |amplitude_ratio - 1| above this: re-scale (meet)
+    amplitude_tol: float = 0.15     # |a joint's range ratio - 1| above this: re-scale (meet)
+    amplitude_min_range_deg: float = 5.0  # a joint the robot moves less has no range to match
     goal_tol_deg: float = 10.0      # subject's end pose this far from the robot's: move goal
     adapt_goal: bool = True         # propose goal changes at all
     meet_fraction: float = 1.0      # how much of the mismatch to meet in one trial (0..1)
     step_back: float = 0.5          # fraction of the distance to the ideal per good trial
-    good_cost: float | None = 0.75  # range-weighted per-step DTW at most this = good (None: any)
+    good_cost: float | None = 0.75  # per-step DTW in robot stds at most this = good (None: any)
     max_tau_factor: float = 1.5     # one proposal changes tau by at most this factor
     max_amplitude_factor: float = 1.5
     max_goal_step_deg: float = 20.0
@@ -139,177 +147,25 @@ class Proposal:
                    id=str(d.get("id", "")))
 
 
-# -- rollout + limit check -----------------------------------------------------------------
-#: tau is enlarged to this factor times the exact speed-limit tau, so the stretched rollout
-#: clears the limit despite rounding (the same factor everywhere: rollout, proposals, ideal)
-SPEED_MARGIN = 1.01
-#: at most this many tau corrections when stretching a rollout to the speed limits
-STRETCH_ROUNDS = 4
-
-
-def rollout_params(model: Any, params: RolloutParams, *,
-                   rate_hz: float | None = None) -> AngleTrajectory:
-    """The DMP rolled out with `params` (goal overrides for joints the model has).
-
-    `rate_hz`: sample the rollout at this rate (the robot's control rate, so tau changes the
-    duration, never the command rate); None = the demonstration's rate stretched by tau.
-    """
-    goal = {k: v for k, v in params.goal.items() if k in model.columns}
-    r = model.rollout(tau=float(params.tau), amplitude=float(params.amplitude),
-                      goal=goal or None, dt=None if rate_hz is None else 1.0 / rate_hz)
-    return r.trajectory.with_meta(settled_s=r.settled_s)
-
-
-def _control_rate(robot_config: Any) -> float | None:
-    """The robot's control rate (`[bus] rate_hz`): robot commands are rolled out at it."""
-    bus = getattr(robot_config, "bus", None)
-    return float(bus.rate_hz) if bus is not None else None
-
-
-def _param_problems(params: RolloutParams) -> list[str]:
-    out = []
-    if not (math.isfinite(params.tau) and params.tau > 0):
-        out.append(f"tau {params.tau} is not a positive number")
-    if not math.isfinite(params.amplitude):
-        out.append(f"amplitude {params.amplitude} is not a number")
-    for k, v in params.goal.items():
-        if not math.isfinite(v):
-            out.append(f"goal {k} = {v} is not a number")
-    return out
-
-
-def _excess(traj: AngleTrajectory, robot_config: Any) -> dict[str, float]:
-    """Degrees by which each joint goes past its position limits (0 when within)."""
-    out = {}
-    for j, col in enumerate(traj.columns):
-        jc = robot_config.joints.get(col)
-        vals = traj.values[:, j]
-        vals = vals[np.isfinite(vals)]
-        if jc is None or not vals.size:
-            continue
-        out[col] = max(0.0, float(vals.max()) - jc.max_deg, jc.min_deg - float(vals.min()))
-    return out
-
-
-def check_params(model: Any, params: RolloutParams, robot_config: Any, *,
-                 arm: str | None = None, reference: AngleTrajectory | str | None = "ideal",
-                 tol_deg: float = 0.5) -> tuple[list[str], AngleTrajectory | None]:
-    """Roll out `params` and check it against the robot's joint and speed limits.
-
-    Returns (violations in words, the trajectory); an empty list means it may run. Speed
-    above a joint's max speed always counts. A position past a joint limit counts when it
-    goes further past it than `reference` does (default: the gesture at its ideal params,
-    whose own excursions the player clamps on every trial; None = any excursion counts), so
-    adaptation may never push a joint further out than the trainer's gesture already does.
-    """
-    from zeno_session.robot.player import trajectory_problems
-
-    problems = _param_problems(params)
-    if problems:
-        return problems, None
-    unknown = [k for k in params.goal if k not in model.columns]
-    if unknown:
-        return [f"goal for {', '.join(unknown)}: not a joint of this gesture"], None
-    traj = rollout_params(model, params, rate_hz=_control_rate(robot_config))
-    if isinstance(reference, str):
-        reference = ideal_rollout(model)
-    ref_excess = _excess(reference, robot_config) if reference is not None else {}
-    excess = _excess(traj, robot_config)
-    out = []
-    for p in trajectory_problems(traj, robot_config):
-        if p.kind == "limit":
-            ref = ref_excess.get(p.joint, 0.0)
-            if excess.get(p.joint, 0.0) <= ref + tol_deg:
-                continue
-            if ref > 0:
-                out.append(f"{p.text} (the demonstrated gesture goes {ref:.1f}° past it)")
-                continue
-        out.append(p.text)
-    return out, traj
-
-
-def ideal_rollout(model: Any) -> AngleTrajectory:
-    """The gesture at its ideal params (cached on the model)."""
-    cache = getattr(model, "_cache", None)
-    if isinstance(cache, dict) and "adapt_ideal" in cache:
-        return cache["adapt_ideal"]
-    traj = rollout_params(model, RolloutParams())
-    if isinstance(cache, dict):
-        cache["adapt_ideal"] = traj
-    return traj
-
-
-def _peak_speed_ratio(traj: AngleTrajectory, robot_config: Any) -> float:
-    """max over joints of (peak |dθ/dt| of the clamped trajectory) / (its max_speed_dps)."""
-    worst = 0.0
-    if len(traj) < 2:
-        return worst
-    dt = np.diff(traj.time_s)
-    for j, col in enumerate(traj.columns):
-        jc = robot_config.joints.get(col)
-        if jc is None:
-            continue
-        x = np.clip(traj.values[:, j], jc.min_deg, jc.max_deg)
-        v = np.abs(np.diff(x)) / dt
-        v = v[np.isfinite(v)]
-        if v.size:
-            worst = max(worst, float(v.max()) / float(jc.max_speed_dps))
-    return worst
-
-
-def fastest_tau(model: Any, params: RolloutParams, robot_config: Any, *,
-                margin: float = SPEED_MARGIN) -> float:
-    """The smallest tau at which `params`' amplitude and goal keep every joint within its
-    max speed (DMP time scaling is exact, SPEC §4: speeds scale by 1/tau)."""
-    traj = rollout_params(model, replace(params, tau=1.0), rate_hz=_control_rate(robot_config))
-    return _peak_speed_ratio(traj, robot_config) * margin
-
-
-def ideal_params(model: Any, robot_config: Any) -> RolloutParams:
-    """The trainer's ideal on this robot: the demonstrated range and goal (amplitude 1, no
-    goal override) at the demonstration's pace (tau 1), or at the fastest pace the robot's
-    speed limits allow when the demonstration is too fast for it (the tau every rollout of
-    the ideal is stretched to anyway, `safe_command`)."""
-    return RolloutParams(tau=max(1.0, fastest_tau(model, RolloutParams(), robot_config)))
-
-
-def stretch_for_speed(model: Any, params: RolloutParams, robot_config: Any, *,
-                      arm: str | None = None, margin: float = SPEED_MARGIN,
-                      ) -> RolloutParams | None:
-    """The same params with tau enlarged just enough for the speed limits, else None.
-
-    DMP time scaling is exact (SPEC §4): speeds scale by 1/tau, positions do not change, so
-    this fixes speed violations only; None when a position limit is broken too.
-    """
-    violations, traj = check_params(model, params, robot_config, arm=arm)
-    if not violations:
-        return params
-    if traj is None:
-        return None
-    stretched = params
-    for _ in range(STRETCH_ROUNDS):  # nearly exact at a fixed control rate: see safe_command
-        ratio = _peak_speed_ratio(traj, robot_config)
-        if ratio <= 1.0 and stretched is params:
-            return None
-        stretched = replace(stretched, tau=stretched.tau * max(ratio, 1.0) * margin)
-        v2, traj = check_params(model, stretched, robot_config, arm=arm)
-        if not v2:
-            return stretched
-        if traj is None:
-            return None
-    return None
-
-
 # -- the strategy ---------------------------------------------------------------------------
 def score_metrics(score: Any, arm: str) -> dict[str, Any]:
-    """Range-weighted amplitude ratio and per-step cost, timing, from a `Score` (SPEC §5)."""
+    """Per-joint range ratios, the range-weighted amplitude ratio and per-step cost, timing.
+
+    The per-step cost is put in standard deviations whatever the score's normalisation
+    (``none`` scores are in degrees: divided by each joint's robot std), so `good_cost`
+    means the same for every normalisation.
+    """
     cols = [c for c in score.selected_joints if c in score.joints] or \
         [c for c in arm_columns(arm) if c in score.joints]
+    normalize = str((getattr(score, "params", None) or {}).get("normalize", "robot"))
     w = np.array([max(_num(score.joints[c].range), 0.0) for c in cols])
     if not np.isfinite(w).all() or w.sum() <= 0:
         w = np.ones(len(cols))
     ratios = np.array([_num(score.joints[c].amplitude_ratio) for c in cols])
     costs = np.array([_num(score.joints[c].dtw_per_step) for c in cols])
+    if normalize == "none":
+        costs = costs / np.array([_num(getattr(score.joints[c], "robot_std", None))
+                                  for c in cols])
     ok = np.isfinite(ratios)
     amp = float(np.sum(w[ok] * ratios[ok]) / np.sum(w[ok])) if ok.any() and w[ok].sum() > 0 \
         else math.nan
@@ -318,6 +174,13 @@ def score_metrics(score: Any, arm: str) -> dict[str, Any]:
         else math.nan
     timing = dict(score.timing or {})
     return {"amplitude_ratio": amp, "cost_per_step": cost,
+            "cost_unit": "standard deviations per step" + (
+                " (degrees / robot std)" if normalize == "none" else ""),
+            "normalize": normalize,
+            "amplitude_ratios": {c: float(r) for c, r in zip(cols, ratios, strict=True)
+                                 if math.isfinite(r)},
+            "ranges_deg": {c: _num(score.joints[c].range) for c in cols},
+            "subject_ranges_deg": {c: _num(score.joints[c].subject_range) for c in cols},
             "duration_ratio": _num(timing.get("duration_ratio")),
             "lag_s": _num(timing.get("lag_s")), "weighted": _num(score.weighted),
             "joints": cols}
@@ -336,51 +199,78 @@ def _limit(value: float, current: float, factor: float, lo: float, hi: float) ->
     return min(max(value, lo), hi)
 
 
+def _short(col: str) -> str:
+    return col.split("_", 1)[-1]
+
+
+def _range_moves(m: dict[str, Any], current: RolloutParams, model: Any, cfg: AdaptConfig,
+                 ) -> tuple[dict[str, float], list[str]]:
+    """Meet each scored joint's range (per joint, `range_scale`); (new scales, reasons)."""
+    scales: dict[str, float] = {}
+    reasons: list[str] = []
+    for c, ar in m["amplitude_ratios"].items():
+        if abs(ar - 1.0) <= cfg.amplitude_tol or c not in model.columns:
+            continue
+        w = m["ranges_deg"].get(c, math.nan)
+        if not w >= cfg.amplitude_min_range_deg:
+            continue
+        cur = current.scale(c)
+        new = _limit(cur * (1.0 + cfg.meet_fraction * (ar - 1.0)), cur,
+                     cfg.max_amplitude_factor, cfg.amplitude_min, cfg.amplitude_max)
+        scales[c] = new
+        said = (f"{_short(c)}: the subject's range was {m['subject_ranges_deg'].get(c, 0):.0f}° "
+                f"against the robot's {w:.0f}° (ratio {ar:.2f}, tolerance "
+                f"±{cfg.amplitude_tol:.2f}): {_short(c)} range ×{new / cur:.2f} "
+                f"(range scale {cur:.2f} → {new:.2f})")
+        start = model.start[c]
+        goal = current.goal.get(c, model.goal[c])
+        if abs(goal - start) > cfg.snap_goal_deg:
+            said += (f"; it does not end where it starts, so its end moves with the range "
+                     f"({start + cur * (goal - start):.1f}° → {start + new * (goal - start):.1f}°)")
+        reasons.append(said + ".")
+    return scales, reasons
+
+
 def propose(score: Any, current: RolloutParams, model: Any, robot_config: Any, *,
             config: AdaptConfig | None = None, arm: str = "right",
             history: list[Any] | None = None, trial: int = 0,
             subject_end: dict[str, float] | None = None,
             robot_end: dict[str, float] | None = None) -> Proposal:
-    """SPEC §6: the next trial's (tau, amplitude, goal) from this trial's score, checked.
+    """SPEC §6: the next trial's (tau, range scales, goal) from this trial's score, checked.
 
     `current` are the params the robot ran with; `subject_end`/`robot_end` (degrees per
     joint, optional) are the final poses used for goal adaptation. `history` (earlier scores
     of the same gesture) is only reported in the metrics. The ideal stepped back to is
     `ideal_params` (tau 1, or the fastest tau the speed limits allow if that is larger).
+    Each range-adapted joint's range on the preview is measured against the range it aimed
+    for (`metrics["range_check"]`).
     """
     cfg = config or AdaptConfig()
     m = score_metrics(score, arm)
     m["history_weighted"] = [_num(s.weighted) for s in (history or [])]
     ideal = ideal_params(model, robot_config)
     m["ideal_tau"] = ideal.tau
-    dr, ar, cost = m["duration_ratio"], m["amplitude_ratio"], m["cost_per_step"]
+    dr, _ar, _cost = m["duration_ratio"], m["amplitude_ratio"], m["cost_per_step"]
     timing_off = math.isfinite(dr) and abs(dr - 1.0) > cfg.timing_tol
-    range_off = math.isfinite(ar) and abs(ar - 1.0) > cfg.amplitude_tol
+    scales, shape_reasons = _range_moves(m, current, model, cfg)
+    range_off = bool(scales)
     goal_moves: dict[str, float] = {}
     if cfg.adapt_goal and subject_end and robot_end:
         for c in m["joints"]:
             if c in subject_end and c in robot_end and math.isfinite(subject_end[c]):
                 d = subject_end[c] - robot_end[c]
-                if abs(d) > cfg.goal_tol_deg:
+                if abs(d) > cfg.goal_tol_deg and c not in scales:  # a range change moves it
                     goal_moves[c] = d
     tau, amp, goal = current.tau, current.amplitude, dict(current.goal)
+    range_scale = {**current.range_scale, **scales}
     pace_reasons: list[str] = []
-    shape_reasons: list[str] = []
-    if range_off:
-        want = current.amplitude * (1.0 + cfg.meet_fraction * (ar - 1.0))
-        amp = _limit(want, current.amplitude, cfg.max_amplitude_factor, cfg.amplitude_min,
-                     cfg.amplitude_max)
-        size = "smaller" if ar < 1 else "larger"
-        shape_reasons.append(f"The subject's range was {size} than the robot's (amplitude "
-                             f"ratio {ar:.2f}, tolerance ±{cfg.amplitude_tol:.2f}): amplitude "
-                             f"{current.amplitude:.2f} → {amp:.2f} to match their range.")
     for c, d in goal_moves.items():
         base = goal.get(c, model.goal[c])
         step = max(-cfg.max_goal_step_deg, min(cfg.max_goal_step_deg, cfg.meet_fraction * d))
         goal[c] = base + step
         shape_reasons.append(f"The subject ended {c} {abs(d):.0f}° "
-                             f"{'above' if d > 0 else 'below'} the robot: goal {base:.1f}° → "
-                             f"{goal[c]:.1f}°.")
+                             f"{'above' if d > 0 else 'below'} the robot (tolerance "
+                             f"{cfg.goal_tol_deg:g}°): goal {base:.1f}° → {goal[c]:.1f}°.")
     pace_pinned = False  # the subject is faster than the robot can safely go
     if timing_off:
         want = current.tau * (1.0 + cfg.meet_fraction * (dr - 1.0))
@@ -391,7 +281,7 @@ def propose(score: Any, current: RolloutParams, model: Any, robot_config: Any, *
         # the fastest safe pace: for the proposed range and goal when they need less speed
         # than the current ones, else for the current ones (a larger range that needs a
         # slower pace is dealt with, and said, by the limit check below)
-        floor = min(fastest_tau(model, RolloutParams(1.0, amp, goal), robot_config),
+        floor = min(fastest_tau(model, RolloutParams(1.0, amp, goal, range_scale), robot_config),
                     fastest_tau(model, replace(current, tau=1.0), robot_config))
         if dr < 1 and tau < floor:
             if floor >= current.tau - cfg.snap_tau:
@@ -408,74 +298,120 @@ def propose(score: Any, current: RolloutParams, model: Any, robot_config: Any, *
         else:
             pace_reasons.append(f"{said}: tau {current.tau:.2f} → {tau:.2f} to match their "
                                 "pace.")
-    reasons = pace_reasons + shape_reasons
+    reasons = [OWN_RULES, *pace_reasons, *shape_reasons]
     if (timing_off and not pace_pinned) or range_off or goal_moves:
         phase = "meet"
     else:
-        good = cfg.good_cost is None or (math.isfinite(cost) and cost <= cfg.good_cost)
-        if pace_pinned:
-            matched = ("The subject matched the robot's range"
-                       + (f" (amplitude ratio {ar:.2f})" if math.isfinite(ar) else ""))
-        else:
-            matched = ("The subject matched the robot's pace and range"
-                       + (f" (duration ratio {dr:.2f}, amplitude ratio {ar:.2f})"
-                          if math.isfinite(dr) and math.isfinite(ar) else ""))
-        ideal_words = (f"tau {ideal.tau:.2f}, amplitude 1.00, the demonstrated goal"
-                       + (" — tau above 1 because the demonstration is faster than the robot's "
-                          "speed limits allow" if ideal.tau > 1.0 else ""))
-        if not good:
-            phase = "hold"
-            reasons.append(f"{matched}, but the per-step cost {cost:.2f} is above the good "
-                           f"threshold {cfg.good_cost}: keep the same parameters.")
-        elif _near_ideal(current, ideal, model, cfg):
-            phase = "ideal"
-            tau, amp, goal = ideal.tau, 1.0, {}
-            reasons.append(f"{matched} at the trainer's ideal parameters ({ideal_words}): "
-                           "keep them.")
-        else:
-            phase = "step_back"
-            tau = current.tau + cfg.step_back * (ideal.tau - current.tau)
-            amp = current.amplitude + cfg.step_back * (1.0 - current.amplitude)
-            if abs(tau - ideal.tau) <= cfg.snap_tau:
-                tau = ideal.tau
-            if abs(amp - 1.0) <= cfg.snap_amplitude:
-                amp = 1.0
-            for c, v in list(goal.items()):
-                target = model.goal.get(c, v)
-                nv = v + cfg.step_back * (target - v)
-                if abs(nv - target) <= cfg.snap_goal_deg:
-                    goal.pop(c)
-                else:
-                    goal[c] = nv
-            why = (f", and the per-step cost {cost:.2f} is good (at most {cfg.good_cost})"
-                   if cfg.good_cost is not None and math.isfinite(cost) else "")
-            reasons.append(f"{matched}{why}: step back {cfg.step_back:.0%} of the way towards "
-                           f"the trainer's ideal ({ideal_words}): tau {current.tau:.2f} → "
-                           f"{tau:.2f}, amplitude {current.amplitude:.2f} → {amp:.2f}.")
-    candidate = RolloutParams(tau=tau, amplitude=amp, goal=goal)
+        phase, tau, amp, goal, range_scale = _settled(
+            m, current, ideal, model, cfg, pace_pinned, reasons)
+    candidate = RolloutParams(tau=tau, amplitude=amp, goal=goal, range_scale=range_scale)
     status, params, violations, preview = _checked(model, current, candidate, robot_config,
                                                    cfg, arm, reasons)
+    if scales and preview is not None:
+        m["range_check"] = _range_check(model, current, params, preview, scales, cfg,
+                                        robot_config, reasons)
     return Proposal(trial=trial, status=status, phase=phase, params=params, previous=current,
                     reasons=reasons, violations=violations, metrics=m, config=cfg.to_dict(),
                     preview=preview)
+
+
+def _settled(m: dict[str, Any], current: RolloutParams, ideal: RolloutParams, model: Any,
+             cfg: AdaptConfig, pace_pinned: bool, reasons: list[str],
+             ) -> tuple[str, float, float, dict[str, float], dict[str, float]]:
+    """Pace and range matched: hold, stay at the ideal, or step back towards it."""
+    dr, ar, cost = m["duration_ratio"], m["amplitude_ratio"], m["cost_per_step"]
+    good = cfg.good_cost is None or (math.isfinite(cost) and cost <= cfg.good_cost)
+    if pace_pinned:
+        matched = ("The subject matched the robot's range"
+                   + (f" (amplitude ratio {ar:.2f})" if math.isfinite(ar) else ""))
+    else:
+        matched = ("The subject matched the robot's pace and range"
+                   + (f" (duration ratio {dr:.2f}, amplitude ratio {ar:.2f})"
+                      if math.isfinite(dr) and math.isfinite(ar) else ""))
+    ideal_words = (f"tau {ideal.tau:.2f}, amplitude 1.00, the demonstrated range and goal"
+                   + (" — tau above 1 because the demonstration is faster than the robot's "
+                      "speed limits allow" if ideal.tau > 1.0 else ""))
+    tau, amp = current.tau, current.amplitude
+    goal, scale = dict(current.goal), dict(current.range_scale)
+    if not good:
+        reasons.append(f"{matched}, but the per-step cost {cost:.2f} ({m['cost_unit']}) is "
+                       f"above the good threshold {cfg.good_cost}: keep the same parameters.")
+        return "hold", tau, amp, goal, scale
+    if _near_ideal(current, ideal, model, cfg):
+        reasons.append(f"{matched} at the trainer's ideal parameters ({ideal_words}): "
+                       "keep them.")
+        return "ideal", ideal.tau, 1.0, {}, {}
+    tau = current.tau + cfg.step_back * (ideal.tau - current.tau)
+    amp = current.amplitude + cfg.step_back * (1.0 - current.amplitude)
+    if abs(tau - ideal.tau) <= cfg.snap_tau:
+        tau = ideal.tau
+    if abs(amp - 1.0) <= cfg.snap_amplitude:
+        amp = 1.0
+    for c, v in list(scale.items()):
+        nv = v + cfg.step_back * (1.0 - v)
+        if abs(nv - 1.0) <= cfg.snap_amplitude:
+            scale.pop(c)
+        else:
+            scale[c] = nv
+    for c, v in list(goal.items()):
+        target = model.goal.get(c, v)
+        nv = v + cfg.step_back * (target - v)
+        if abs(nv - target) <= cfg.snap_goal_deg:
+            goal.pop(c)
+        else:
+            goal[c] = nv
+    why = (f", and the per-step cost {cost:.2f} is good (at most {cfg.good_cost} "
+           f"{m['cost_unit']})" if cfg.good_cost is not None and math.isfinite(cost) else "")
+    ranges = "".join(f", {_short(c)} range scale {current.scale(c):.2f} → {scale.get(c, 1.0):.2f}"
+                     for c in current.range_scale)
+    reasons.append(f"{matched}{why}: step back {cfg.step_back:.0%} of the way towards "
+                   f"the trainer's ideal ({ideal_words}): tau {current.tau:.2f} → "
+                   f"{tau:.2f}, amplitude {current.amplitude:.2f} → {amp:.2f}{ranges}.")
+    return "step_back", tau, amp, goal, scale
+
+
+def _range_check(model: Any, current: RolloutParams, params: RolloutParams,
+                 preview: AngleTrajectory, aimed: dict[str, float], cfg: AdaptConfig,
+                 robot_config: Any, reasons: list[str]) -> dict[str, dict[str, float | bool]]:
+    """Each range-adapted joint's range on the preview / on the current rollout, against the
+    ratio it aimed for (after any clamping): within ±amplitude_tol of it, or said."""
+    now = rollout_params(model, current, rate_hz=_control_rate(robot_config))
+    out: dict[str, dict[str, float | bool]] = {}
+    missed = []
+    for c in aimed:
+        target = params.scale(c) / current.scale(c)
+        before = float(np.ptp(now.column(c)))
+        got = float(np.ptp(preview.column(c))) / before if before > 0 else math.nan
+        ok = math.isfinite(got) and abs(got / target - 1.0) <= cfg.amplitude_tol
+        out[c] = {"target_ratio": target, "preview_ratio": got, "ok": ok}
+        if not ok:
+            missed.append(f"{_short(c)} ×{got:.2f} instead of ×{target:.2f}")
+    if missed:
+        reasons.append("Range check on the preview missed its aim (tolerance "
+                       f"±{cfg.amplitude_tol:.2f}): {'; '.join(missed)}.")
+    return out
 
 
 def _near_ideal(p: RolloutParams, ideal: RolloutParams, model: Any, cfg: AdaptConfig) -> bool:
     """True when `p` is within the snap tolerances of `ideal` (goals: of the demonstrated)."""
     if abs(p.tau - ideal.tau) > cfg.snap_tau or abs(p.amplitude - 1.0) > cfg.snap_amplitude:
         return False
+    if any(abs(v - 1.0) > cfg.snap_amplitude for v in p.range_scale.values()):
+        return False
     return all(abs(v - model.goal.get(k, v)) <= cfg.snap_goal_deg for k, v in p.goal.items())
 
 
 def _blend(a: RolloutParams, b: RolloutParams, f: float, model: Any) -> RolloutParams:
-    keys = set(a.goal) | set(b.goal)
     goal = {}
-    for k in keys:
+    for k in set(a.goal) | set(b.goal):
         ga = a.goal.get(k, model.goal[k])
         gb = b.goal.get(k, model.goal[k])
         goal[k] = ga + f * (gb - ga)
+    scale = {k: a.scale(k) + f * (b.scale(k) - a.scale(k))
+             for k in set(a.range_scale) | set(b.range_scale)}
     return RolloutParams(tau=a.tau + f * (b.tau - a.tau),
-                         amplitude=a.amplitude + f * (b.amplitude - a.amplitude), goal=goal)
+                         amplitude=a.amplitude + f * (b.amplitude - a.amplitude), goal=goal,
+                         range_scale=scale)
 
 
 def _checked(model: Any, current: RolloutParams, candidate: RolloutParams, robot_config: Any,
@@ -523,57 +459,3 @@ def _checked(model: Any, current: RolloutParams, candidate: RolloutParams, robot
     reasons.append(f"Refused: the adapted trajectory breaks the robot limits "
                    f"({'; '.join(violations)}) and no safe part of the change was found.")
     return "refused", candidate, violations, preview
-
-
-# -- the limit policy of a commanded rollout ------------------------------------------------
-def safe_command(model: Any, params: RolloutParams, robot_config: Any, *,
-                 time_stretch: bool = True,
-                 ) -> tuple[AngleTrajectory, RolloutParams, list[str], list[str]]:
-    """The robot command for `params` under the player's policy (SPEC §7).
-
-    Positions past a joint limit are clamped to it (as the player would; listed in the
-    notes). A joint faster than its max speed is refused, or — with `time_stretch` — tau
-    is enlarged just enough (DMP time scaling is exact, so only the pace changes). Returns
-    (command, the params actually used, notes, refusals); refusals non-empty = do not run.
-    """
-    from zeno_session.robot.player import trajectory_problems
-
-    bad = _param_problems(params)
-    if bad:
-        return AngleTrajectory(np.zeros(0), (), np.zeros((0, 0))), params, [], bad
-    rate = _control_rate(robot_config)
-    traj = rollout_params(model, params, rate_hz=rate)
-    problems = trajectory_problems(traj, robot_config)
-    refusals = [p.text for p in problems if p.kind not in ("limit", "speed")]
-    notes: list[str] = []
-    if refusals:
-        return traj, params, notes, refusals
-    if any(p.kind == "speed" for p in problems):
-        if not time_stretch:
-            return traj, params, notes, [p.text for p in problems if p.kind == "speed"]
-        first = params.tau
-        why = "; ".join(p.text for p in problems if p.kind == "speed")
-        left: list[str] = []
-        # at a fixed control rate the samples fall at other phases of the motion once tau
-        # changes, so the sampled peak speed scales by 1/tau only nearly: repeat the (tiny)
-        # correction until the rollout fits
-        for _ in range(STRETCH_ROUNDS):
-            ratio = _peak_speed_ratio(traj, robot_config)
-            params = replace(params, tau=params.tau * max(ratio, 1.0) * SPEED_MARGIN)
-            traj = rollout_params(model, params, rate_hz=rate)
-            problems = trajectory_problems(traj, robot_config)
-            left = [p.text for p in problems if p.kind == "speed"]
-            if not left:
-                break
-        notes.append(f"tau {first:.3f} → {params.tau:.3f} (×{params.tau / first:.2f}) so every "
-                     f"joint stays within its max speed: {why}")
-        if left:
-            return traj, params, notes, left
-    lo = np.array([robot_config.joints[c].min_deg for c in traj.columns])
-    hi = np.array([robot_config.joints[c].max_deg for c in traj.columns])
-    for p in problems:
-        if p.kind == "limit":
-            notes.append(f"clamped to the joint limit: {p.text}")
-    command = AngleTrajectory(traj.time_s, traj.columns, np.clip(traj.values, lo, hi),
-                              {**traj.meta, "limit_notes": notes})
-    return command, params, notes, []

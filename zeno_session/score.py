@@ -88,13 +88,16 @@ class JointScore:
     missing: float
     filled: int
     selected: bool
+    #: the robot series' standard deviation (degrees, floored at min_std_deg): the unit of
+    #: the "robot" normalisation, so a per-step cost in degrees can be made unit-free
+    robot_std: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (None where a value is undefined)."""
         return {"dtw": self.dtw, "dtw_per_step": self.dtw_per_step, "range": self.range,
                 "amplitude_ratio": self.amplitude_ratio, "subject_range": self.subject_range,
                 "path_length": self.path_length, "missing": self.missing,
-                "filled": self.filled, "selected": self.selected}
+                "filled": self.filled, "selected": self.selected, "robot_std": self.robot_std}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> JointScore:
@@ -102,7 +105,8 @@ class JointScore:
         return cls(dtw=d.get("dtw"), dtw_per_step=d.get("dtw_per_step"), range=float(d["range"]),
                    amplitude_ratio=d.get("amplitude_ratio"), subject_range=d.get("subject_range"),
                    path_length=d.get("path_length"), missing=float(d.get("missing", 0.0)),
-                   filled=int(d.get("filled", 0)), selected=bool(d.get("selected", False)))
+                   filled=int(d.get("filled", 0)), selected=bool(d.get("selected", False)),
+                   robot_std=d.get("robot_std"))
 
 
 @dataclass(frozen=True)
@@ -399,7 +403,8 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
         d, path = dtw_path(rn, sn, window)
         results[c] = JointScore(float(d), float(d) / len(path), w_j, _opt_float(ratio),
                                 _opt_float(s_range), len(path), e["subject_missing"],
-                                e["subject_filled"], c in selected)
+                                e["subject_filled"], c in selected,
+                                max(float(np.std(r)), opt["min_std_deg"]))
 
     try:
         weighted = weighted_score({c: results[c].dtw for c in selected},  # type: ignore[misc]

@@ -242,6 +242,8 @@ def run(args: argparse.Namespace) -> int:
                     session.decide(proposal, "accept", note="auto (--adapt)")
                     goal = "".join(f", {c.split('_', 1)[1]} goal {v:.1f}°"
                                    for c, v in sorted(proposal.params.goal.items()))
+                    goal += "".join(f", {c.split('_', 1)[1]} range ×{v:.2f}"
+                                    for c, v in sorted(proposal.params.range_scale.items()))
                     _say(args, f"  next: tau {proposal.params.tau:.2f}, amplitude "
                                f"{proposal.params.amplitude:.2f}{goal} ({proposal.phase}, "
                                f"{proposal.status}): {proposal.reason}")

@@ -35,6 +35,8 @@ class DmpScreen(StepScreen):
         "- **tau**: time scale relative to the demonstration (2 = twice as slow).\n"
         "- **amplitude**: factor on the learned forcing term (movement size).\n"
         "- **goal**: end angle per joint, degrees (empty = as demonstrated).\n"
+        "- **range ×**: per-joint range scale about the start (empty = 1): the joint's whole "
+        "motion, end included, scaled (what adaptation proposes).\n"
         "- **width**: basis-function width h (a new value is learned again).\n\n"
         "Every edit re-plots at once; nothing is saved and nothing moves until **F5**. A "
         "rollout that would break a joint or speed limit is shown in red and cannot run.\n"
@@ -63,6 +65,11 @@ class DmpScreen(StepScreen):
                     yield Horizontal(Label(j, classes="field-label"),
                                      Input(id=f"goal-{j}", type="number", compact=True,
                                            placeholder="as demonstrated"), classes="field")
+                yield Label("range ×", classes="heading")
+                for j in JOINTS:
+                    yield Horizontal(Label(j, classes="field-label"),
+                                     Input(id=f"range-{j}", type="number", compact=True,
+                                           placeholder="1"), classes="field")
                 yield Static("", id="fit-error")
             yield JointPlots(self.zapp.trial.hand, id="plots")
 
@@ -128,6 +135,8 @@ class DmpScreen(StepScreen):
             self.query_one(f"#goal-{j}", Input).value = "" if g is None else f"{g:g}"
             self.query_one(f"#goal-{j}", Input).placeholder = (
                 f"{model.goal[col]:.1f} (demo)" if col in model.goal else "as demonstrated")
+            r = params.range_scale.get(col)
+            self.query_one(f"#range-{j}", Input).value = "" if r is None else f"{r:g}"
 
     # -- parameters ----------------------------------------------------------------------
     def params(self) -> tuple[Any, float]:
@@ -155,11 +164,15 @@ class DmpScreen(StepScreen):
                 self.query_one("#width", Input).value.strip() == f"{self._learned_width:g}":
             width = self._learned_width  # the field shows the learned width, rounded
         hand = self.zapp.trial.hand
-        goal = {}
+        goal, scale = {}, {}
         for j in JOINTS:
             if self.query_one(f"#goal-{j}", Input).value.strip():
                 goal[f"{hand}_{j}"] = num(f"goal-{j}", f"goal {j}")
-        return RolloutParams(tau=tau, amplitude=amplitude, goal=goal), width
+            if self.query_one(f"#range-{j}", Input).value.strip():
+                scale[f"{hand}_{j}"] = num(f"range-{j}", f"range {j}")
+                if scale[f"{hand}_{j}"] < 0:
+                    raise ValueError(f"range {j} must be >= 0")
+        return RolloutParams(tau=tau, amplitude=amplitude, goal=goal, range_scale=scale), width
 
     @on(Input.Changed)
     def _changed(self, event: Input.Changed) -> None:

@@ -213,6 +213,8 @@ class ScoreScreen(StepScreen):
             box.update("no proposal")
             return
         goal = ", ".join(f"{k.split('_', 1)[1]} {v:.1f}°" for k, v in p.params.goal.items())
+        ranges = ", ".join(f"{k.split('_', 1)[1]} ×{v:.2f}"
+                           for k, v in p.params.range_scale.items())
         refused = p.status == "refused"
         if self.decided:
             decided = f"[b]decision: {self.decided}[/]"
@@ -225,6 +227,7 @@ class ScoreScreen(StepScreen):
                 f"{decided}\n"
                 f"tau {p.previous.tau:.3g} → [b]{p.params.tau:.3g}[/] · amplitude "
                 f"{p.previous.amplitude:.3g} → [b]{p.params.amplitude:.3g}[/]"
+                + (f"\nrange: {escape(ranges)}" if ranges else "")
                 + (f"\ngoal: {escape(goal)}" if goal else ""))
         if p.violations:
             text += "\n[b red]limits:[/] " + escape("; ".join(p.violations))
