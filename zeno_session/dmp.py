@@ -18,7 +18,6 @@ tau_demo = its duration; a rollout's ``tau`` is a factor on that (2 = twice as s
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
@@ -30,8 +29,8 @@ import numpy as np
 
 from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
-from zeno_session.inputfile import decode_input_text, read_input_bytes
-from zeno_session.trajectory import AngleTrajectory, unwrap_degrees
+from zeno_session.inputfile import decode_input_text, parse_json, read_input_bytes
+from zeno_session.trajectory import MAX_ABS_DEG, AngleTrajectory, unwrap_degrees
 
 FORMAT = "zeno-session.dmp"
 FORMAT_VERSION = 1
@@ -54,6 +53,14 @@ MIN_SAMPLES = 5
 MAX_NAN_FRACTION = 0.5
 #: RK4 sub-steps are chosen so that omega * h stays below this (omega = sqrt(K) / tau)
 MAX_OMEGA_H = 0.1
+#: ... and D h / tau below this (the fast, real eigenvalue of a heavily damped system)
+MAX_DAMP_H = 1.0
+#: accepted stiffness K and damping D: outside, the fit overflows (K 1e12, D 1e308 gave null
+#: weights) or leaves all the work to the forcing term (K < 1: errors of 100s of degrees)
+K_RANGE: tuple[float, float] = (1.0, 1e6)
+MAX_D = 1e4
+#: a rollout has at least this many samples over tau x duration (`dt` at most that / 4)
+MIN_ROLLOUT_SAMPLES = 5
 #: more basis functions than this is a typing error, not a model (memory grows as N^2)
 MAX_N_BASIS = 500
 #: a rollout may take at most this many RK4 sub-steps (8 joints: about 0.4 GB peak);
@@ -298,6 +305,12 @@ def _check_params(n_basis: int, alpha: float, K: float, D: float, phase_kind: st
     for name, val in (("alpha", alpha), ("K", K), ("D", D), ("width", width)):
         if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
             raise ParameterError(name, f"{name} must be a positive finite number, not {val!r}")
+    if not K_RANGE[0] <= K <= K_RANGE[1]:
+        raise ParameterError("K", f"K (stiffness) must be from {K_RANGE[0]:g} to "
+                                  f"{K_RANGE[1]:g}, not {K:g}")
+    if D > MAX_D:
+        raise ParameterError("D", f"D (damping) must be above 0 and at most {MAX_D:g}, not "
+                                  f"{D:g}")
     if phase_kind not in PHASES:
         raise ParameterError("phase", f"phase must be one of {', '.join(PHASES)}, not "
                                       f"{phase_kind!r}")
@@ -436,6 +449,7 @@ class DMP:
                    self.demo_values.copy(), meta)
 
     # -- rollout -------------------------------------------------------------------------------
+    @np.errstate(over="ignore", invalid="ignore")  # a diverging run is refused below, in words
     def rollout(self, *, tau: float = 1.0, start: Mapping[str, float] | None = None,
                 goal: Mapping[str, float] | None = None,
                 amplitude: float | Mapping[str, float] = 1.0,
@@ -469,9 +483,15 @@ class DMP:
         if dt is None:
             dt = self.dt * tau
         if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive number of seconds, not {dt}")
-        x0 = self._per_joint(start, self.demo_values[0], "start")
-        g0 = self._per_joint(goal, self.demo_values[-1], "goal")
+            raise ParameterError("dt", f"dt must be a positive number of seconds, not {dt}")
+        longest = tau_s / (MIN_ROLLOUT_SAMPLES - 1)
+        if dt > longest:
+            raise ParameterError("dt", f"dt must be at most {longest:.4g} s (tau x duration / "
+                                       f"{MIN_ROLLOUT_SAMPLES - 1}: at least "
+                                       f"{MIN_ROLLOUT_SAMPLES} samples over the movement), not "
+                                       f"{dt:g}")
+        x0 = _angles(self._per_joint(start, self.demo_values[0], "start"), self.columns, "start")
+        g0 = _angles(self._per_joint(goal, self.demo_values[-1], "goal"), self.columns, "goal")
         if isinstance(amplitude, Mapping):
             amp = self._per_joint(amplitude, np.ones(len(self.columns)), "amplitude")
         else:
@@ -490,7 +510,8 @@ class DMP:
                 raise ValueError("goal_change must be (t_s, {joint: goal})") from None
             if not (math.isfinite(t_change) and t_change >= 0):
                 raise ValueError(f"goal change time must be >= 0 s, not {t_change}")
-            g1 = self._per_joint(new_goals, g0, "goal_change")
+            g1 = _angles(self._per_joint(new_goals, g0, "goal_change"), self.columns,
+                         "goal_change")
         # eq. (5) is linear in (x - x0, v, g - x0, w): scaling the goals' offsets and the
         # weights (below) by r scales the whole motion about the start by r, exactly
         g0, g1 = x0 + scale * (g0 - x0), x0 + scale * (g1 - x0)
@@ -501,7 +522,7 @@ class DMP:
             raise ValueError(f"goal change at {t_change:g} s is after the end of the run "
                              f"({cap:g} s = max_time_factor x tau x duration)")
         n_out = math.floor(cap / dt + 1e-9) + 1
-        m = _substeps(dt, tau_s, K, p["n_basis"], alpha)
+        m = _substeps(dt, tau_s, K, p["n_basis"], alpha, D)
         if (n_out - 1) * m > MAX_STEPS:
             raise ValueError(f"the rollout would take {(n_out - 1) * m:,} integration steps "
                              f"(limit {MAX_STEPS:,}): dt = {dt:g} s is too small or "
@@ -543,6 +564,7 @@ class DMP:
             i0, i1 = i1, min(n_out - 1, i1 + chunk)
         out = np.concatenate(xs)
         last = settled_i if settled_i is not None else n_out - 1
+        _check_bounded(out[: last + 1], dt, self.columns, self.weights, amp * scale)
         times = np.arange(last + 1) * dt
         settled_s = None if settled_i is None else float(times[settled_i])
         meta = {"dmp_rollout": {
@@ -644,11 +666,33 @@ class DMP:
         p = Path(path)
         what = "a DMP model file (JSON)"
         text = decode_input_text(p, read_input_bytes(p, what), what)
-        try:
-            d = json.loads(text)
-        except ValueError as exc:
-            raise InputError(p, f"not JSON ({exc}), not a DMP model") from None
-        return cls.from_dict(d, str(p))
+        return cls.from_dict(parse_json(p, text, "a DMP model"), str(p))
+
+
+def _angles(values: np.ndarray, columns: tuple[str, ...], what: str) -> np.ndarray:
+    """`values` (degrees per joint) if each is an angle the CSV format holds, else a
+    ParameterError naming `what` (start, goal, goal_change)."""
+    big = np.flatnonzero(np.abs(values) > MAX_ABS_DEG)
+    if big.size:
+        j = int(big[0])
+        raise ParameterError(what, f"{what} of {columns[j]} must be an angle from "
+                                   f"-{MAX_ABS_DEG:g} to {MAX_ABS_DEG:g} degrees, not "
+                                   f"{values[j]:g}")
+    return values
+
+
+def _check_bounded(x: np.ndarray, dt: float, columns: tuple[str, ...], weights: np.ndarray,
+                   factor: np.ndarray) -> None:
+    """ValueError when a rollout left the angles a SPEC §3 CSV holds (|angle| <= MAX_ABS_DEG,
+    finite): the file would be refused by our own reader, so it is refused here, in words."""
+    bad = ~np.isfinite(x) | (np.abs(np.nan_to_num(x, nan=np.inf)) > MAX_ABS_DEG)
+    if not bad.any():
+        return
+    i, j = (int(v) for v in np.argwhere(bad)[0])
+    w = float(np.max(np.abs(weights[:, j] * factor[j])))
+    raise ValueError(f"the rollout diverges: {columns[j]} leaves ±{MAX_ABS_DEG:g} degrees at "
+                     f"t = {i * dt:.3g} s (its largest weight x amplitude is {w:.3g}); the "
+                     "model's weights, or the amplitude, are too large for an angle")
 
 
 def _fit(t: np.ndarray, x: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
@@ -684,7 +728,7 @@ def _fit_trajectory(t: np.ndarray, x: np.ndarray, params: Mapping[str, Any]) -> 
     joints. Same model, same equations; it minimises the reproduction error directly."""
     K, D, alpha, kind = params["K"], params["D"], params["alpha"], params["phase"]
     tau, dt = float(t[-1]), float(t[1] - t[0])
-    m = _substeps(dt, tau, K, params["n_basis"], alpha)
+    m = _substeps(dt, tau, K, params["n_basis"], alpha, D)
     h = dt / m
     A, B = step_map(h, K, D, tau)
     tt = np.arange(2 * (t.size - 1) * m + 1) * (0.5 * h)
@@ -699,9 +743,14 @@ def _fit_trajectory(t: np.ndarray, x: np.ndarray, params: Mapping[str, Any]) -> 
     return w
 
 
-def _substeps(dt: float, tau_s: float, K: float, n_basis: int, alpha: float) -> int:
-    """RK4 sub-steps per output sample: omega h <= MAX_OMEGA_H (omega = sqrt K / tau) and at
-    least 4 steps per basis spacing. Depends on dt / tau only, so time scaling stays exact."""
+def _substeps(dt: float, tau_s: float, K: float, n_basis: int, alpha: float,
+              D: float = 0.0) -> int:
+    """RK4 sub-steps per output sample: omega h <= MAX_OMEGA_H (omega = sqrt K / tau), the
+    fast decay rate of a heavily damped system D h / tau <= MAX_DAMP_H (RK4 is unstable
+    beyond |lambda h| = 2.8; this bound only binds for D > 10 sqrt K) and at least 4 steps
+    per basis spacing. Depends on dt / tau only, so time scaling stays exact."""
     omega_h = math.sqrt(K) * dt / tau_s
+    damp_h = D * dt / tau_s
     basis_h = 4.0 * max(n_basis - 1, 1) * alpha * dt / tau_s
-    return max(1, math.ceil(omega_h / MAX_OMEGA_H), math.ceil(basis_h))
+    return max(1, math.ceil(omega_h / MAX_OMEGA_H), math.ceil(damp_h / MAX_DAMP_H),
+               math.ceil(basis_h))

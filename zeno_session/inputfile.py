@@ -6,7 +6,9 @@ skeleton file"), so each message says what the file should have been.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import Any
 
 from zeno_session.errors import InputError
 
@@ -46,6 +48,22 @@ def check_input_text(path: Path, raw: bytes, what: str) -> bytes:
         if exc.start < len(head) - 4 or len(raw) <= len(head):
             raise InputError(path, f"not text (not UTF-8), not {what}") from None
     return raw[3:] if raw.startswith(b"\xef\xbb\xbf") else raw
+
+
+def parse_json(path: str | os.PathLike[str], text: str, what: str = "") -> Any:
+    """`json.loads(text)`; `InputError` naming `path` for text that is not JSON and for JSON
+    nested too deeply for the parser (a RecursionError otherwise). `what` ("a DMP model")
+    is added to the message about bad JSON."""
+    import json
+
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise InputError(path, "JSON nested too deeply (more than about 900 levels); not a "
+                               "file this program wrote") from None
+    except ValueError as exc:
+        raise InputError(path, f"not JSON ({exc}), not {what}" if what
+                         else f"unreadable JSON ({exc})") from None
 
 
 def decode_input_text(path: Path, raw: bytes, what: str) -> str:

@@ -294,6 +294,6 @@ def read_angles_csv(path: str | os.PathLike[str]) -> AngleTrajectory:
             loaded = json.loads(mp.read_text(encoding="utf-8"))
             if isinstance(loaded, dict):
                 meta = loaded
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):  # a sidecar is optional: noted, not fatal
             meta = {"meta_error": f"unreadable {mp.name}"}
     return AngleTrajectory(t, cols, vals, meta)

@@ -409,7 +409,7 @@ def read_generic(path: str | os.PathLike[str]) -> Skeleton:
 
         try:
             loaded = json.loads(meta_file.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):  # an optional sidecar: ignored
             loaded = None
         if isinstance(loaded, dict):
             meta = {k: v for k, v in loaded.items() if k not in ("source", "format", "frames")}

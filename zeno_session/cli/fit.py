@@ -63,13 +63,13 @@ def run(args: argparse.Namespace) -> int:
     traj = read_angles_csv(args.angles)
     try:
         model = DMP.fit(traj, **opts)
+        rmse = model.fit_rmse_deg  # the reproduction rollout: may refuse the parameters too
     except InputError as exc:
         raise InputError(args.angles, exc.message) from None
     except ParameterError as exc:  # a parameter DMP.fit refuses: name its option
         raise InputError(_OPTIONS.get(exc.param, args.angles), str(exc)) from None
     except ValueError as exc:
         raise InputError(args.angles, str(exc)) from None
-    rmse = model.fit_rmse_deg
     model.save(args.output)
     p = model.params
     demo = model.meta.get("demo", {})

@@ -64,11 +64,17 @@ def _assignments(option: str, items: list[str], columns: tuple[str, ...]) -> dic
     return out
 
 
+#: DMP.rollout's parameter (`ParameterError.param`) -> the option that sets it
+_OPTIONS = {"tau": "--tau", "dt": "--dt", "start": "--start", "goal": "--goal",
+            "goal_change": "--goal-change", "amplitude": "--amplitude",
+            "settle_tol_deg": "--settle-tol", "max_time_factor": "--max-time-factor"}
+
+
 def run(args: argparse.Namespace) -> int:
     from zeno_session.atomic import check_outputs
     from zeno_session.capture.readers import meta_path
     from zeno_session.cli.fit import number
-    from zeno_session.dmp import DMP
+    from zeno_session.dmp import DMP, ParameterError
     from zeno_session.errors import InputError
     from zeno_session.trajectory import COLUMNS, write_angles_csv
 
@@ -119,6 +125,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         ro = model.rollout(tau=tau, start=start, goal=goal, amplitude=amplitude,
                            goal_change=change, dt=dt, settle_tol_deg=tol, max_time_factor=mtf)
+    except ParameterError as exc:  # an option out of range: name it
+        raise InputError(_OPTIONS.get(exc.param, args.model), str(exc)) from None
     except ValueError as exc:
         raise InputError(args.model, str(exc)) from None
     write_angles_csv(ro.trajectory, args.output)

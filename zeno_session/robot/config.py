@@ -277,4 +277,6 @@ def load_robot_config(path: str | os.PathLike[str] | None = None) -> RobotConfig
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(p, f"not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(p, "TOML nested too deeply; not a robot config") from None
     return parse_robot_config(data, p)

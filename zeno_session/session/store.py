@@ -25,6 +25,7 @@ from typing import Any
 
 from zeno_session.atomic import _nan_to_none, append_line, atomic_write_json
 from zeno_session.errors import InputError
+from zeno_session.inputfile import parse_json
 
 #: the steps of a trial, in SPEC §1 order; each has its own numbered takes
 STEPS: tuple[str, ...] = ("trainer", "dmp", "robot", "subject", "score")
@@ -53,22 +54,10 @@ def read_json(path: Path) -> dict[str, Any]:
         raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
     except ValueError:
         raise InputError(path, "not text (not UTF-8), not JSON") from None
-    data = parse_json(path, text)
+    data = parse_json(path, text)  # also JSON nested too deeply: one line
     if not isinstance(data, dict):
         raise InputError(path, "expected a JSON object")
     return data
-
-
-def parse_json(path: str | os.PathLike[str], text: str) -> Any:
-    """`json.loads(text)`, with `InputError` naming `path` for bad JSON and for JSON nested
-    too deeply for the parser (a RecursionError otherwise)."""
-    try:
-        return json.loads(text)
-    except RecursionError:
-        raise InputError(path, "JSON nested too deeply (more than about 900 levels); not a "
-                               "file this program wrote") from None
-    except ValueError as exc:
-        raise InputError(path, f"unreadable JSON ({exc})") from None
 
 
 def check_format(path: Path, info: dict[str, Any]) -> None:
