@@ -61,16 +61,27 @@ def test_study_writes_all_outputs_and_json(tmp_path, capsys):
         assert len(list(csv.DictReader(fh))) == 10
 
 
-def test_study_text_summary_and_select_by_variance(tmp_path, capsys):
+def test_study_text_summary(tmp_path, capsys):
     root = _sessions(tmp_path / "sessions")
     code = main(["study", str(root / "sess_1"), *(str(root / f"sess_{i}") for i in range(2, 7)),
-                 "-o", str(tmp_path / "r.xlsx"), "--select-by-variance"])
+                 "-o", str(tmp_path / "r.xlsx")])
     assert code == 0
     text = capsys.readouterr().out
     assert "tummy rub  right  weighted  Reject H0" in text
-    # arm joints: Beta = 2v varies most, Theta = v and Gamma = v + 1 tie (broken by the
-    # order alpha, beta, gamma, theta -> gamma), Alpha = v/2 least
-    assert "weighted score of tummy rub (right) from: beta, gamma" in text
+
+
+def test_select_by_variance_without_robot_trajectories_is_one_error_line(tmp_path):
+    # the selection is by the robot's joint variance: a long table (or sessions whose robot
+    # takes are gone) cannot give it, and nothing is written
+    path = _long(tmp_path / "t.csv", [["S1", "wave", "left", 0, "theta", 3.0]])
+    for target in (path, _sessions(tmp_path / "sessions") / "sess_1"):
+        res = subprocess.run([sys.executable, "-m", "zeno_session", "study", str(target), "-o",
+                              str(tmp_path / "r.xlsx"), "--select-by-variance"],
+                             capture_output=True, text=True)
+        assert res.returncode == 2
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: ") and "robot" in lines[0]
+        assert not (tmp_path / "r.xlsx").exists()
 
 
 def test_bad_cells_are_reported_and_the_rest_runs(tmp_path, capsys):

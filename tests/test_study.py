@@ -7,7 +7,6 @@ import csv
 import json
 import math
 import random
-import statistics
 from fractions import Fraction
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from zeno_session.study import (
     write_xlsx,
 )
 from zeno_session.study.report import json_text, summary_text
+from zeno_session.trajectory import AngleTrajectory
 
 SCORE_HEADER = ["session", "subject", "trial", "take", "used", "gesture", "hand",
                 "Type of Motion", "Human Weight", "Weight Lifted", "Speed", "Theta", "Gamma",
@@ -41,20 +41,31 @@ def write_session(folder: Path, code: str, takes: list[dict[str, object]]) -> Pa
     """A session folder per the engine's contract: session.json + scores.csv (one row a take).
 
     Each take dict gives gesture, hand, load, joints {Theta..Weighted: value|""}, and
-    optionally used (default 1).
+    optionally used (default 1) and robot (an AngleTrajectory: written as the trial's robot
+    command, with the score take's score.json pointing at it).
     """
+    from zeno_session.trajectory import write_angles_csv
+
     folder.mkdir(parents=True)
     (folder / "session.json").write_text(json.dumps({"subject_code": code, "operator": "t"}))
     with open(folder / "scores.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow([*SCORE_HEADER, "extra"])
+        w.writerow([*SCORE_HEADER, "extra", "robot_take", "score_take"])
         for i, take in enumerate(takes, start=1):
             j = take["joints"]
             w.writerow([folder.name, code, i, 1, take.get("used", 1), take["gesture"],
                         take["hand"], f"{take['hand'][0].upper()} {take['gesture']}", 150,
                         take["load"], 30, j.get("Theta", ""), j.get("Gamma", ""),
                         j.get("Beta", ""), j.get("Alpha", ""), j.get("Weighted", ""), 0.1,
-                        1.0, "x"])
+                        1.0, "x", 1, 1])
+            if take.get("robot") is not None:
+                trial = folder / f"trial_{i:03d}"
+                (trial / "robot" / "take_01").mkdir(parents=True)
+                (trial / "score" / "take_01").mkdir(parents=True)
+                write_angles_csv(take["robot"], trial / "robot" / "take_01" / "command.csv",
+                                 write_meta=False)
+                (trial / "score" / "take_01" / "score.json").write_text(json.dumps(
+                    {"robot_take": 1, "robot_series": "command", "subject_take": 1}))
     return folder
 
 
@@ -384,35 +395,61 @@ def test_outputs_workbook_csv_json_plots(tmp_path):
     assert pngs[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_select_by_variance_rebuilds_weighted_from_most_variable_joints(tmp_path):
+def _square_robot(amps: dict[str, float], hand: str = "right") -> AngleTrajectory:
+    """A robot series whose joints are square waves: population variance = amplitude² and
+    range = 2 x amplitude, exactly."""
+    n = 40
+    sq = np.where(np.arange(n) % 10 < 5, 1.0, -1.0)
+    cols = tuple(f"{hand}_{j}" for j in ("alpha", "beta", "gamma", "theta"))
+    vals = np.column_stack([30.0 + amps[c.split("_")[1]] * sq for c in cols])
+    return AngleTrajectory(np.arange(n) / 30.0, cols, vals)
+
+
+def test_select_by_variance_uses_the_robot_variance_and_eq10_weights(tmp_path):
+    # robot: beta ±20 or ±22 (variance 400 / 484), theta ±10 (100), alpha ±2 (4), gamma ±1 (1);
+    # the DTW values vary most in alpha and gamma: a selection on the outcome would pick those
     rng = random.Random(1)
-    rows = []
+    truth = {}
     for s in range(1, 9):
+        takes = []
         for w in LOADS:
-            vals = {"alpha": 50 + rng.gauss(0, 0.5), "gamma": 50 + rng.gauss(0, 0.5),
-                    "beta": 40 + 2 * w + rng.gauss(0, 5), "theta": 30 + w + rng.gauss(0, 8)}
-            rows += [(f"S{s}", "wave", "right", w, j, v) for j, v in vals.items()]
-            rows.append((f"S{s}", "wave", "right", w, "weighted", 1.0))
-    path = write_long(tmp_path / "t.csv", rows)
-    plain = run_study([path])
-    chosen = run_study([path], select_by_variance=True)
-    [sel] = chosen.selection
+            beta_amp = 20.0 if s % 2 else 22.0
+            dtw = {"Alpha": 50 + rng.gauss(0, 30), "Gamma": 50 + 6 * w + rng.gauss(0, 20),
+                   "Beta": 40 + w + rng.gauss(0, 2), "Theta": 30 + w + rng.gauss(0, 2),
+                   "Weighted": 1.0}
+            takes.append({"gesture": "wave", "hand": "right", "load": w, "joints": dtw,
+                          "robot": _square_robot({"alpha": 2, "beta": beta_amp, "gamma": 1,
+                                                  "theta": 10})})
+            # eq. (10) by hand: W_beta = 2 x beta_amp, W_theta = 20
+            truth[(f"P{s}", float(w))] = ((2 * beta_amp * dtw["Beta"] + 20 * dtw["Theta"])
+                                         / (2 * beta_amp + 20))
+        write_session(tmp_path / f"sess_{s}", f"P{s}", takes)
+    result = run_study([tmp_path], select_by_variance=True)
+    [sel] = result.selection
     assert sel.selected == ("beta", "theta")
-    assert sel.variances["beta"] > sel.variances["theta"] > sel.variances["alpha"]
-    for t in plain.tables:  # each arm joint's sample variance over every subject and load
-        if t.joint != "weighted":
-            every = [v for col in t.values.values() for v in col.values()]
-            assert len(every) == 8 * len(LOADS)
-            assert sel.variances[t.joint] == pytest.approx(statistics.variance(every), rel=1e-12)
-    w_plain = next(t for t in plain.tables if t.joint == "weighted")
-    w_sel = next(t for t in chosen.tables if t.joint == "weighted")
-    assert w_plain.values[5.0]["S3"] == 1.0
-    beta = next(t for t in chosen.tables if t.joint == "beta")
-    theta = next(t for t in chosen.tables if t.joint == "theta")
+    assert sel.variances == pytest.approx({"alpha": 4.0, "beta": (400 + 484) / 2,
+                                           "gamma": 1.0, "theta": 100.0})
+    weighted = next(t for t in result.tables if t.joint == "weighted")
     for w in LOADS:
-        for s, v in w_sel.values[float(w)].items():
-            assert v == pytest.approx((beta.values[w][s] + theta.values[w][s]) / 2)
-    assert any(t.joint == "weighted" and t.reject for t in chosen.tests)
+        for subj, v in weighted.values[float(w)].items():
+            assert v == pytest.approx(truth[(subj, float(w))], rel=1e-12)
+    assert len(weighted.subjects) == 8
+    # without the option the recorded Weighted column is used as it is
+    plain = run_study([tmp_path])
+    assert next(t for t in plain.tables if t.joint == "weighted").values[5.0]["P3"] == 1.0
+    # keep 3: the third is alpha (variance 4 > gamma's 1), whatever its DTW does
+    assert run_study([tmp_path], select_by_variance=True,
+                     keep_joints=3).selection[0].selected == ("alpha", "beta", "theta")
+
+
+def test_select_by_variance_needs_the_robot_trajectories(tmp_path):
+    path = write_long(tmp_path / "t.csv", [("S1", "wave", "right", 0, "beta", 3.0)])
+    with pytest.raises(InputError, match=r"robot's joint angles.*table holds no robot"):
+        run_study([path], select_by_variance=True)
+    write_session(tmp_path / "s1", "P1", [{"gesture": "wave", "hand": "right", "load": 0,
+                                           "joints": {"Beta": 3.0, "Theta": 2.0}}])
+    with pytest.raises(InputError, match="needs the robot trajectories"):
+        run_study([tmp_path / "s1"], select_by_variance=True)
 
 
 # --------------------------------------------------------------------------- bad input

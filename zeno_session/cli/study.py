@@ -49,8 +49,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--csv", metavar="PATH", help="also write the summary as CSV")
     p.add_argument("--plots", metavar="DIR", help="also write box plots (PNG) into DIR")
     p.add_argument("--select-by-variance", action="store_true",
-                   help="rebuild the weighted score from the arm joints with the largest "
-                        "DTW variance per gesture × hand (thesis §6.2; see docs/study.md)")
+                   help="rebuild each weighted score (eq. 10) from the arm joints with the "
+                        "largest variance of the ROBOT's joint angles per gesture × hand, read "
+                        "from the session folders (thesis §6.1.2/§6.2; never by the DTW "
+                        "values; a long table cannot give it; see docs/study.md)")
     p.add_argument("--keep-joints", type=int, default=2, choices=(1, 2, 3, 4),
                    help="joints kept by --select-by-variance (2, as the thesis' beta+theta)")
     p.add_argument("--loads", type=_loads, metavar="LB,LB,...",

@@ -47,14 +47,15 @@ def run_study(paths: Iterable[str | os.PathLike[str]], *, alpha: float = 0.05,
               loads: Sequence[float] | None = None) -> StudyResult:
     """Read `paths` and run the whole study; InputError when nothing in them is usable.
 
-    `select_by_variance` rebuilds each weighted score from the `keep_joints` arm joints
-    with the largest DTW variance (see `analysis.select_by_variance`); `loads` restricts
-    the accepted loads (others are skipped as unknown).
+    `select_by_variance` rebuilds each weighted score (eq. 10) from the `keep_joints` arm
+    joints with the largest variance of the robot's joint angles, read from the session
+    folders (see `analysis.select_by_variance`; a table input is refused); `loads`
+    restricts the accepted loads (others are skipped as unknown).
     """
     paths = list(paths)
     if not paths:
         raise InputError("study", "no input given")
-    inputs = read_inputs(paths, loads=loads)
+    inputs = read_inputs(paths, loads=loads, robot=select_by_variance)
     if not inputs.observations:
         if not inputs.problems:
             raise InputError(paths[0] if len(paths) == 1 else "study",

@@ -16,6 +16,7 @@ import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
+from zeno_session.errors import InputError
 from zeno_session.study.inputs import ARM_JOINTS, JOINTS, Inputs, Observation, Problem
 from zeno_session.study.stats import (
     Fences,
@@ -23,7 +24,6 @@ from zeno_session.study.stats import (
     WelchResult,
     holm,
     iqr_fences,
-    mean_var,
     welch_greater,
 )
 
@@ -157,7 +157,8 @@ class TestRow:
 
 @dataclass(frozen=True)
 class Selection:
-    """Joints chosen for a gesture × hand's weighted score by their DTW variance."""
+    """Joints chosen for a gesture × hand's weighted score by the robot's joint variance
+    (mean over the rows, deg²)."""
 
     gesture: str
     hand: str
@@ -166,7 +167,9 @@ class Selection:
 
     def to_json(self) -> dict[str, object]:
         return {"gesture": self.gesture, "hand": self.hand, "variances": self.variances,
-                "selected_joints": list(self.selected)}
+                "variance_of": "robot joint angles (deg²), mean over the scored takes",
+                "selected_joints": list(self.selected),
+                "weights": "eq. (10): W_j = max - min of each take's robot series"}
 
 
 @dataclass
@@ -239,44 +242,49 @@ def _cells(observations: Iterable[Observation], problems: list[Problem]
     return cells
 
 
-def select_by_variance(cells: dict[tuple[str, str, str], dict[float, dict[str, float]]],
-                       keep: int = 2) -> list[Selection]:
-    """Rebuild each gesture × hand's weighted score from its `keep` most variable joints.
+def select_by_variance(inputs: Inputs, keep: int = 2) -> tuple[list[Observation], list[Selection]]:
+    """Thesis §6.1.2/§6.2: each gesture × hand's weighted score over the robot's most-moved joints.
 
-    Rule (thesis §6.2): for each gesture × hand, the sample variance of each arm joint's
-    DTW over every subject and load; the `keep` joints with the largest variance (ties by
-    the order alpha, beta, gamma, theta) are kept, and the weighted score of a subject at a
-    load becomes the unweighted mean of the kept joints' DTW (the robot's joint ranges of
-    eq. 10 are not part of a study's input). A subject lacking one of the kept joints at a
-    load gets no weighted score there. Replaces `cells[(g, h, "weighted")]` in place.
+    For each gesture × hand, each arm joint's variance of the **robot's** joint angles over
+    the scored series (`inputs.robot`, read from the session folders), averaged over the
+    rows; the `keep` joints of largest mean variance are kept (`score.select_by_variance`,
+    ties to the earlier joint) — never by the DTW values, which would select on the outcome.
+    Each row's weighted score is then rebuilt with eq. (10), `A_w = Σ W_j D_j / Σ W_j` over
+    the kept joints, W_j the range of that row's robot series. Returns the observations with
+    those weighted values in place of the recorded ones, and the selections.
     """
-    chosen = []
-    pairs = sorted({(g, h) for g, h, _ in cells}, key=lambda p: (_HAND_ORDER[p[1]], p[0]))
-    for gesture, hand in pairs:
-        variances: dict[str, float] = {}
-        for joint in ARM_JOINTS:
-            by_load = cells.get((gesture, hand, joint))
-            if not by_load:
+    from zeno_session.score import select_by_variance as pick
+
+    by_row: dict[tuple[str, int], dict[str, Observation]] = {}
+    for o in inputs.observations:
+        by_row.setdefault((o.source, o.row), {})[o.joint] = o
+    groups: dict[tuple[str, str], list[tuple[str, int]]] = {}
+    for key, obs in by_row.items():
+        first = next(iter(obs.values()))
+        if key in inputs.robot:
+            groups.setdefault((first.gesture, first.hand), []).append(key)
+    chosen: list[Selection] = []
+    rebuilt: list[Observation] = []
+    for (gesture, hand), keys in sorted(groups.items(),
+                                        key=lambda kv: (_HAND_ORDER[kv[0][1]], kv[0][0])):
+        variances = {j: math.fsum(inputs.robot[k].variance[j] for k in keys) / len(keys)
+                     for j in ARM_JOINTS}
+        selected = tuple(pick(variances, keep=keep))
+        for k in keys:
+            obs, motion = by_row[k], inputs.robot[k]
+            if not all(j in obs for j in selected):
                 continue
-            vals = [v for col in by_load.values() for v in col.values()]
-            if len(vals) >= 2:
-                variances[joint] = mean_var(vals)[1]
-        if not variances:
-            continue
-        ranked = sorted(variances, key=lambda j: (-variances[j], ARM_JOINTS.index(j)))
-        selected = tuple(sorted(ranked[:keep], key=ARM_JOINTS.index))
-        loads = set().union(*(cells[(gesture, hand, j)].keys() for j in selected))
-        weighted: dict[float, dict[str, float]] = {}
-        for load in loads:
-            cols = [cells[(gesture, hand, j)].get(load, {}) for j in selected]
-            subjects = set().union(*(c.keys() for c in cols))
-            col = {s: math.fsum(c[s] for c in cols) / len(cols) for s in subjects
-                   if all(s in c for c in cols)}
-            if col:
-                weighted[load] = col
-        cells[(gesture, hand, "weighted")] = weighted
+            total = math.fsum(motion.range[j] for j in selected)
+            if not total > 0:
+                continue
+            any_obs = obs[selected[0]]
+            value = math.fsum(motion.range[j] * obs[j].dtw for j in selected) / total
+            rebuilt.append(replace(any_obs, joint="weighted", dtw=value))
         chosen.append(Selection(gesture, hand, variances, selected))
-    return chosen
+    done = {(s.gesture, s.hand) for s in chosen}
+    kept = [o for o in inputs.observations
+            if not (o.joint == "weighted" and (o.gesture, o.hand) in done)]
+    return kept + rebuilt, chosen
 
 
 def sort_tables(cells: dict[tuple[str, str, str], dict[float, dict[str, float]]]
@@ -378,18 +386,25 @@ def analyse(inputs: Inputs, alpha: float = 0.05, *, select_variance: bool = Fals
     if not 0.0 < alpha < 1.0:
         raise ValueError(f"alpha must lie in (0, 1), not {alpha}")
     problems = list(inputs.problems)
-    cells = _cells(inputs.observations, problems)
-    selection = select_by_variance(cells, keep=keep_joints) if select_variance else []
+    observations: Sequence[Observation] = inputs.observations
+    selection: list[Selection] = []
+    if select_variance:
+        if not inputs.robot:
+            raise InputError(inputs.files[0] if inputs.files else "study",
+                             "--select-by-variance needs the robot trajectories of the scored "
+                             "takes, and none was found in the session folders")
+        observations, selection = select_by_variance(inputs, keep=keep_joints)
+    cells = _cells(observations, problems)
     tables = sort_tables(cells)
     refused: list[Refusal] = []
     removed: list[Removed] = []
     raw = []
-    _missing_cells(tables, inputs.observations, problems)
+    _missing_cells(tables, observations, problems)
     for table in tables:
         removed.extend(clean_table(table, refused, k=iqr_k))
         raw.extend(welch_table(table, refused))
     if removed:  # trace each removed value back to its file and row
-        sources = _sources(inputs.observations,
+        sources = _sources(observations,
                            {(r.gesture, r.hand, r.joint, r.weight_lb, r.subject) for r in removed})
         removed = [replace(r, sources=sources.get(
                        (r.gesture, r.hand, r.joint, r.weight_lb, r.subject), ()))

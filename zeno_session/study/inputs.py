@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from zeno_session.errors import InputError
+from zeno_session.study.robot import RobotMotion, robot_motion
 
 #: joint labels of the study (the weighted score counts as a joint)
 JOINTS: tuple[str, ...] = ("alpha", "beta", "gamma", "theta", "weighted")
@@ -79,27 +80,39 @@ class Problem:
 
 @dataclass
 class Inputs:
-    """What the readers found: observations, the problems met, and the files read."""
+    """What the readers found: observations, the problems met, and the files read.
+
+    `robot` (only when asked for): per scores row `(source, row)`, the robot series that
+    row was scored against (`RobotMotion`: per-joint variance and range).
+    """
 
     observations: list[Observation] = field(default_factory=list)
     problems: list[Problem] = field(default_factory=list)
     files: list[str] = field(default_factory=list)
+    robot: dict[tuple[str, int], RobotMotion] = field(default_factory=dict)
+    robot_wanted: bool = False
 
 
 def read_inputs(paths: Iterable[str | os.PathLike[str]],
-                loads: Sequence[float] | None = None) -> Inputs:
+                loads: Sequence[float] | None = None, *, robot: bool = False) -> Inputs:
     """Read every input path (session folder, sessions root, long table) into observations.
 
     `loads`, when given, is the set of known loads in lb; rows at any other load are
-    skipped as unknown. Raises InputError for a missing path or a folder with no sessions.
+    skipped as unknown. `robot`: also read each scored take's robot series from the session
+    folders (for selection by the robot's variance); a table given directly has none, which
+    is then an InputError. Raises InputError for a missing path or a folder with no sessions.
     """
-    out = Inputs()
+    out = Inputs(robot_wanted=robot)
     known = None if loads is None else {float(v) for v in loads}
     for raw in paths:
         path = Path(raw)
         if path.is_dir():
             for folder in _session_folders(path, out):
                 _read_session(folder, out, known)
+        elif path.is_file() and robot:
+            raise InputError(path, "--select-by-variance chooses the joints by the variance of "
+                                   "the robot's joint angles, and a table holds no robot "
+                                   "trajectories; give the session folders instead")
         elif path.is_file():
             _read_table_file(path, out, known, session_code=None)
         else:
@@ -144,11 +157,11 @@ def _read_session(folder: Path, out: Inputs, known: set[float] | None) -> None:
             else:
                 out.problems.append(Problem(str(meta), "no \"subject_code\"; the scores' "
                                                        "subject column is used"))
-    _read_table_file(folder / "scores.csv", out, known, session_code=code)
+    _read_table_file(folder / "scores.csv", out, known, session_code=code, folder=folder)
 
 
 def _read_table_file(path: Path, out: Inputs, known: set[float] | None,
-                     session_code: str | None) -> None:
+                     session_code: str | None, folder: Path | None = None) -> None:
     source = str(path)
     try:
         rows = _xlsx_rows(path) if path.suffix.lower() in _TABLE_SUFFIXES else _csv_rows(path)
@@ -168,7 +181,7 @@ def _read_table_file(path: Path, out: Inputs, known: set[float] | None,
         if "type of motion" in names and "gesture" not in names and "used" not in names:
             _thesis_rows(source, names, rows, out, known, session_code)
         elif "weight lifted" in names or "used" in names:
-            _session_rows(source, names, rows, out, known, session_code)
+            _session_rows(source, names, rows, out, known, session_code, folder)
         else:
             _long_rows(source, names, rows, out, known)
     except (OSError, ValueError, csv.Error) as exc:
@@ -318,7 +331,8 @@ def _thesis_rows(source: str, names: list[str], rows: Iterator[Sequence[object]]
 
 
 def _session_rows(source: str, names: list[str], rows: Iterator[Sequence[object]], out: Inputs,
-                  known: set[float] | None, session_code: str | None) -> None:
+                  known: set[float] | None, session_code: str | None,
+                  folder: Path | None = None) -> None:
     shown = ("used", "gesture", "hand", "Weight Lifted")
     if _missing_columns(source, names, SESSION_COLUMNS, shown, out):
         return
@@ -381,7 +395,29 @@ def _session_rows(source: str, names: list[str], rows: Iterator[Sequence[object]
                 bad.add(rowno, header, "empty cell (no score); value skipped")
                 continue
             obs.append(Observation(subject, gesture, hand, load, joint, value, source, rowno))
+        if out.robot_wanted and folder is not None:
+            _robot_row(folder, names, row, hand, source, rowno, out, bad)
     bad.flush()
+
+
+def _robot_row(folder: Path, names: list[str], row: Sequence[object], hand: str, source: str,
+               rowno: int, out: Inputs, bad: _Collector) -> None:
+    """The robot series of one scores row (trial, score_take, robot_take columns)."""
+    def take(name: str) -> int | None:
+        if name not in names:
+            return None
+        x = _number(row[names.index(name)])
+        return None if x is None else int(x)
+
+    try:
+        trial = take("trial")
+        if trial is None:
+            raise _CellError("no trial number")
+        out.robot[(source, rowno)] = robot_motion(folder, trial, take("score_take"),
+                                                  take("robot_take"), hand)
+    except (_CellError, InputError) as exc:
+        bad.add(rowno, "robot", f"robot trajectory: {exc}; not used for the selection and no "
+                                "weighted score rebuilt for this row")
 
 
 def _long_rows(source: str, names: list[str], rows: Iterator[Sequence[object]], out: Inputs,

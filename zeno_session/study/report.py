@@ -256,5 +256,6 @@ def summary_text(result: StudyResult) -> str:
             lines.append(f"  … {len(result.refused) - 10} more (see the 'skipped' sheet)")
     for s in result.selection:
         lines.append(f"weighted score of {s.gesture} ({s.hand}) from: "
-                     f"{', '.join(s.selected)} (largest DTW variance)")
+                     f"{', '.join(s.selected)} (largest variance of the robot's joint "
+                     "angles; eq. 10 weights)")
     return "\n".join(lines)

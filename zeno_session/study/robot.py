@@ -1,0 +1,63 @@
+"""The robot trajectories behind a session's scores, for `study --select-by-variance`.
+
+Thesis §6.1.2/§6.2: the joints of the weighted DTW are chosen "by calculating the variance
+of the joint angles through motion" — the *robot's* joint angles (the gesture shown), not
+the DTW outcome, which would select on the result and bias the load tests. A session folder
+holds, per scored take, the robot series that was scored (`score.json`'s `robot_series`:
+the robot take's `command.csv` or `feedback.csv`); this module reads it and returns each
+arm joint's variance (deg²) and range W_j (deg, thesis eq. 9) over that series.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from zeno_session.errors import InputError
+
+#: score.json's robot_series -> the robot take's file
+SERIES_FILES = {"command": "command.csv", "feedback": "feedback.csv"}
+
+
+@dataclass(frozen=True)
+class RobotMotion:
+    """One scored take's robot series: per arm joint (alpha..theta) variance and range."""
+
+    variance: dict[str, float]
+    range: dict[str, float]
+    file: str
+
+
+def robot_motion(session: Path, trial: int, score_take: int | None, robot_take: int | None,
+                 hand: str) -> RobotMotion:
+    """The robot series a score take was computed against; InputError naming what is missing."""
+    from zeno_session.score import joint_range, robot_variances
+    from zeno_session.trajectory import JOINTS, read_angles_csv
+
+    trial_dir = session / f"trial_{trial:03d}"
+    series = "command"
+    if score_take is not None:
+        doc_path = trial_dir / "score" / f"take_{score_take:02d}" / "score.json"
+        try:
+            doc = json.loads(doc_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise InputError(doc_path, f"unreadable ({exc})") from None
+        series = str(doc.get("robot_series") or "command")
+        robot_take = int(doc.get("robot_take", robot_take or 0)) or robot_take
+    if robot_take is None:
+        raise InputError(trial_dir, "no robot take recorded for this score")
+    name = SERIES_FILES.get(series)
+    if name is None:
+        raise InputError(trial_dir, f"unknown robot_series {series!r}")
+    path = trial_dir / "robot" / f"take_{robot_take:02d}" / name
+    if not path.is_file():
+        raise InputError(path, "missing (the robot series this score was computed against)")
+    traj = read_angles_csv(path)
+    cols = [f"{hand}_{j}" for j in JOINTS]
+    missing = [c for c in cols if c not in traj.columns]
+    if missing:
+        raise InputError(path, f"has no {', '.join(missing)}")
+    values = {c.split("_", 1)[1]: traj.column(c) for c in cols}
+    return RobotMotion(robot_variances(values),
+                       {j: joint_range(v) for j, v in values.items()}, str(path))
