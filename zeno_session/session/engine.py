@@ -447,6 +447,15 @@ class Session:
         self.log("exported", path=out.name, inside_folder=inside)  # a name only, no path
         return out
 
+    def write_report(self, path: str | os.PathLike[str] | None = None) -> Path:
+        """Write the PDF report (SPEC §13; default `report.pdf` inside the folder)."""
+        from zeno_session.report import write_report
+
+        out = write_report(self.folder, path)
+        self.log("report_written", path=out.name,
+                 inside_folder=out.resolve().parent == self.folder.resolve())
+        return out
+
 
 # -- trial --------------------------------------------------------------------------------
 class Trial:

@@ -8,11 +8,13 @@ from typing import ClassVar
 from rich.markup import escape
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
+from textual.containers import Horizontal
 from textual.widgets import ProgressBar
 
 from zeno_session.tui.dialogs import FilePicker
 from zeno_session.tui.driver import VIDEO_SUFFIXES
 from zeno_session.tui.messages import JobFinished, JobProgress
+from zeno_session.tui.pose import PoseView, take_pose
 from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
 
@@ -31,7 +33,9 @@ class DemoScreen(StepScreen):
         "- **r** records it again from the same source (a retake: the old take is kept).\n"
         "- **f3** picks another file and captures from it.\n"
         "- **escape** cancels a capture that is running (video extraction stops).\n"
-        "- **f8** ends a live camera recording and keeps the frames recorded so far."
+        "- **f8** ends a live camera recording and keeps the frames recorded so far.\n"
+        "- **space** plays or pauses the stick figure (front and side), **←/→** step it a "
+        "frame (while it has the focus; tab moves it there)."
     )
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("a", "accept", "Accept", tooltip="Use this demonstration and learn the DMP"),
@@ -45,10 +49,13 @@ class DemoScreen(StepScreen):
 
     def body(self) -> ComposeResult:
         yield ProgressBar(total=100, show_eta=False, id="progress")
-        yield JointPlots(self.zapp.trial.hand if self.zapp.trial else "right", id="plots")
+        with Horizontal(classes="plots-row"):
+            yield JointPlots(self.zapp.trial.hand if self.zapp.trial else "right", id="plots")
+            yield PoseView("trainer pose", id="pose")
 
     @guarded
     def on_mount(self) -> None:
+        self.query_one(PoseView).focus()
         trial = self.zapp.trial
         if trial is not None and trial.used_take("trainer") is not None:
             self.show_take()
@@ -109,6 +116,10 @@ class DemoScreen(StepScreen):
         if arm not in angles.arms and angles.arms:
             arm = angles.arms[0]
         self.query_one(JointPlots).show([(angles, "trainer", "cyan")], arm=arm)
+        found = take_pose(trial, "trainer")
+        if found is not None:
+            self.query_one(PoseView).show_take([(found[0], "trainer", "cyan")],
+                                               note=f"from the {found[1]}")
         src = take.manifest.get("source_name") or (take.manifest.get("library") or {}).get("name")
         nan = take.manifest.get("nan_fraction")
         extra = f", {100 * nan:.0f}% untracked" if isinstance(nan, float) else ""

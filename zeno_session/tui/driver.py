@@ -185,9 +185,15 @@ class Driver:
         return job
 
     def export_job(self, session: Any) -> Job:
+        """session.xlsx (with its charts) and report.pdf, both inside the session folder."""
         def job(progress: Progress, cancel: threading.Event) -> Any:
-            return session.export_xlsx(progress=self._progress(progress, "export"), cancel=cancel)
+            xlsx = session.export_xlsx(progress=self._progress(progress, "export"), cancel=cancel)
+            return xlsx, session.write_report()
         return job
+
+    def report_job(self, session: Any) -> Job:
+        """The session's PDF report (report.pdf inside the session folder)."""
+        return lambda progress, cancel: session.write_report()
 
 
 def _model_for(trial: Any, width: float | None, model: Any = None) -> Any:

@@ -19,6 +19,7 @@ from textual.widgets import Input, Label, ProgressBar
 from zeno_session.tui.dialogs import FilePicker
 from zeno_session.tui.driver import VIDEO_SUFFIXES
 from zeno_session.tui.messages import JobFinished, JobProgress
+from zeno_session.tui.pose import PoseView, take_pose
 from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
 
@@ -37,7 +38,9 @@ class ImitationScreen(StepScreen):
         "- **escape** cancels a running capture (video extraction stops at once).\n"
         "- **F8** ends a live camera recording and keeps the frames recorded so far.\n"
         "- **F4** goes back to the robot replay.\n"
-        "- **F6** goes back to the score of the take in use (after a cancelled retake).\n\n"
+        "- **F6** goes back to the score of the take in use (after a cancelled retake).\n"
+        "- **F7** plays or pauses the subject's stick figure; with the figure focused (tab), "
+        "**space** does too and **←/→** step it a frame.\n\n"
         "When the capture ends, the score is computed and shown."
     )
     BINDINGS: ClassVar[list[BindingType]] = [
@@ -47,6 +50,7 @@ class ImitationScreen(StepScreen):
         Binding("f8", "finish", "Finish rec.", tooltip="End a live camera recording and keep it"),
         Binding("f4", "back", "Robot", tooltip="Back to the robot replay"),
         Binding("f6", "score", "Score", tooltip="Back to the score of the subject take in use"),
+        Binding("f7", "pose", "Play pose", tooltip="Play or pause the subject's stick figure"),
     ]
     JOB = "subject"
 
@@ -56,7 +60,9 @@ class ImitationScreen(StepScreen):
             yield Label("Subject source ")
             yield Input(source, placeholder="recording, video file or camera:0", id="source")
         yield ProgressBar(total=100, show_eta=True, id="progress")
-        yield JointPlots(self.zapp.trial.hand, id="plots")
+        with Horizontal(classes="plots-row"):
+            yield JointPlots(self.zapp.trial.hand, id="plots")
+            yield PoseView("subject pose", id="pose")
 
     @guarded
     def on_mount(self) -> None:
@@ -67,6 +73,7 @@ class ImitationScreen(StepScreen):
         if trial.used_take("subject") is not None:
             layers.append((trial.subject_angles(), "subject", "green"))
         self.query_one(JointPlots).show(layers)
+        self.show_pose()
         self.query_one("#source", Input).focus()
         self.status("F5 captures the subject from the source above (F3 picks a file)")
 
@@ -120,6 +127,17 @@ class ImitationScreen(StepScreen):
         self.query_one(ProgressBar).update(total=100, progress=100)
         self.status(f"subject take {event.result.number} saved; scoring …")
         self.advance("score")
+
+    @guarded
+    def show_pose(self) -> None:
+        """The subject take in use as a stick figure (nothing before the first take)."""
+        found = take_pose(self.zapp.trial, "subject")
+        if found is not None:
+            self.query_one(PoseView).show_take([(found[0], "subject", "green")],
+                                               note=f"from the {found[1]}")
+
+    def action_pose(self) -> None:
+        self.query_one(PoseView).action_toggle()
 
     def action_pick_file(self) -> None:
         app = self.zapp

@@ -105,7 +105,8 @@ class ScoreScreen(StepScreen):
         "- **a** accept · **e** edit (opens the DMP screen with the proposal) · **r** reject.\n\n"
         "Then: **s** retake the subject · **p** replay the robot · **n** next trial (same "
         "gesture and load, with the accepted parameters) · **g** another gesture or load · "
-        "**o** export the session workbook · **F2** the session's history."
+        "**o** export the session workbook and its PDF report · **d** the PDF report only · "
+        "**F2** the session's history."
     )
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("a", "accept", "Accept", tooltip="Accept the proposal for the next trial"),
@@ -115,7 +116,8 @@ class ScoreScreen(StepScreen):
         Binding("p", "replay", "Replay", tooltip="Play the robot again"),
         Binding("n", "next", "Next trial", tooltip="Next trial, same gesture and load"),
         Binding("g", "other", "Gesture/load", tooltip="Next trial with another gesture or load"),
-        Binding("o", "export", "Export", tooltip="Write session.xlsx (and scores.csv)"),
+        Binding("o", "export", "Export", tooltip="Write session.xlsx and report.pdf"),
+        Binding("d", "report", "PDF report", tooltip="Write the session's report.pdf"),
     ]
     JOB = "score"
 
@@ -165,8 +167,12 @@ class ScoreScreen(StepScreen):
             self.decided = None
             self.show()
         elif event.job == "export":
-            self.status(f"exported [b]{escape(str(event.result))}[/] (scores.csv is in the "
-                        "session folder too)")
+            xlsx, pdf = event.result
+            self.status(f"exported [b]{escape(xlsx.name)}[/] and [b]{escape(pdf.name)}[/] into "
+                        "the session folder (scores.csv is there too)")
+        elif event.job == "report":
+            self.status(f"wrote the PDF report [b]{escape(event.result.name)}[/] into the "
+                        "session folder")
 
     @guarded
     def show(self) -> None:
@@ -299,5 +305,9 @@ class ScoreScreen(StepScreen):
                                              self.zapp.driver.bundled_gestures()), chosen)
 
     def action_export(self) -> None:
-        self.status("exporting the session workbook …")
+        self.status("exporting the session workbook and the PDF report …")
         self.zapp.run_job("export", self.zapp.driver.export_job(self.zapp.session), self)
+
+    def action_report(self) -> None:
+        self.status("writing the PDF report …")
+        self.zapp.run_job("report", self.zapp.driver.report_job(self.zapp.session), self)
