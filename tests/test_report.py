@@ -157,3 +157,72 @@ def test_bad_input_is_one_line_and_exit_2(session_dir: Path, tmp_path: Path, arg
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and message in err
     assert not list(tmp_path.glob("*.pdf"))
+
+
+# -- session.xlsx: native charts, read back from the file -----------------------------------
+def _title(chart: object) -> str:
+    return "".join(r.t for p in chart.title.tx.rich.p for r in (p.r or []))  # type: ignore
+
+
+def _cells(wb: object, ref: str) -> list[object]:
+    """The values of the cells a chart reference ('Sheet'!$A$3:$A$9) points at."""
+    from openpyxl.utils import range_boundaries
+
+    sheet, rng = ref.rsplit("!", 1)
+    ws = wb[sheet.strip("'")]  # type: ignore[index]
+    c0, r0, c1, r1 = range_boundaries(rng.replace("$", ""))
+    return [ws.cell(r, c).value for r in range(r0, r1 + 1) for c in range(c0, c1 + 1)]
+
+
+def test_the_workbook_has_a_chart_per_joint_and_the_score_chart(session_dir: Path,
+                                                                tmp_path: Path) -> None:
+    from openpyxl import load_workbook
+
+    out = tmp_path / "s.xlsx"
+    assert main(["export", str(session_dir), "-o", str(out)]) == 0
+    wb = load_workbook(out)
+    s = Session.open(session_dir)
+    trials = {t.number: t for t in s.trials}
+    for n in (1, 2, 3):
+        t = trials[n]
+        charts = wb[f"Trial {n:03d}"]._charts
+        assert [_title(c) for c in charts] == ["shoulder flexion (alpha)",
+                                               "shoulder abduction (beta)",
+                                               "upper-arm rotation (gamma)",
+                                               "elbow flexion (theta)"]
+        command, subject = t.command(), t.subject_angles().arm(t.hand)
+        for chart, j in zip(charts, ("alpha", "beta", "gamma", "theta"), strict=True):
+            assert type(chart).__name__ == "ScatterChart"
+            robot_s, subject_s = chart.series
+            assert robot_s.tx.v == "robot (commanded)" and subject_s.tx.v == "subject"
+            # the references point at exactly the take's times and this joint's angles
+            col = f"{t.hand}_{j}"
+            for ser, traj in ((robot_s, command), (subject_s, subject)):
+                xs = _cells(wb, ser.xVal.numRef.f)
+                ys = _cells(wb, ser.yVal.numRef.f)
+                assert xs == pytest.approx(traj.time_s.tolist(), abs=1e-9)
+                assert ys == pytest.approx(traj.column(col).tolist(), rel=1e-5, abs=1e-6)
+            assert robot_s.graphicalProperties.line.solidFill.srgbClr == "0072B2"
+            assert subject_s.graphicalProperties.line.solidFill.srgbClr == "D55E00"
+    assert wb["Trial 004"]._charts == []  # nothing recorded, nothing drawn
+    assert wb["Trials"]._charts == []  # the table stays a plain table
+    (bar,) = wb["Summary"]._charts
+    assert type(bar).__name__ == "BarChart"
+    groups = [_cells(wb, ser.tx.strRef.f)[0] for ser in bar.series]
+    assert groups == ["wave (R), 0 lb", "wave (R), 5 lb", "come_here (L), 5 lb"]
+    weighted = {n: t.score_result().weighted for n, t in trials.items() if t.used_take("score")}
+    for k, ser in enumerate(bar.series):
+        assert _cells(wb, ser.cat.numRef.f) == [1, 2, 3]  # one category per trial
+        values = _cells(wb, ser.val.numRef.f)
+        assert values[k] == pytest.approx(weighted[k + 1], rel=1e-5)
+        assert [v for i, v in enumerate(values) if i != k] == [None, None]
+    assert wb.sheetnames[:2] == ["Trials", "Summary"]  # the study reads the first sheet
+
+
+def test_the_sessions_own_export_writes_the_charts(session_dir: Path, tmp_path: Path) -> None:
+    from openpyxl import load_workbook
+
+    folder = shutil.copytree(session_dir, tmp_path / "s")
+    out = Session.open(folder).export_xlsx()
+    wb = load_workbook(out)
+    assert sum(len(ws._charts) for ws in wb.worksheets) == 1 + 3 * 4

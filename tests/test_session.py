@@ -373,7 +373,7 @@ def test_export_xlsx_matches_scores_csv(tmp_path, recs):
     t2.score()
     out = s.export_xlsx(tmp_path / "out.xlsx")
     wb = load_workbook(out, read_only=True)
-    assert wb.sheetnames == ["Trials", "Session", "Events", "Trial 001", "Trial 002"]
+    assert wb.sheetnames == ["Trials", "Summary", "Session", "Events", "Trial 001", "Trial 002"]
     trials = list(wb["Trials"].iter_rows(values_only=True))
     assert trials[0] == COLUMNS
     with open(s.folder / "scores.csv", newline="") as fh:

@@ -11,8 +11,10 @@ from zeno_session.errors import InputError
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="rebuild session.xlsx from a session folder (SPEC §8)",
-                       description="Rebuild the workbook (Trials, Session, Events and one sheet "
-                                   "per trial) from what is on disk in a session folder.")
+                       description="Rebuild the workbook (Trials, Summary with the weighted "
+                                   "score chart, Session, Events and one sheet per trial with "
+                                   "a robot-vs-subject chart per joint) from what is on disk "
+                                   "in a session folder.")
     p.add_argument("session_dir", metavar="SESSION_DIR", help="a session folder")
     p.add_argument("-o", "--output", metavar="FILE.xlsx",
                    help="workbook to write (default SESSION_DIR/session.xlsx)")

@@ -4,8 +4,10 @@ scores.csv has one row per scored subject take; its leading columns are fixed (t
 reads them): `SCORE_COLUMNS`, i.e. the thesis Table 5.1 set (Type of Motion, Human Weight,
 Weight Lifted, Speed, Theta, Gamma, Beta, Alpha) framed by session/subject/trial/take/used
 and followed by the weighted score and timing; more columns follow. session.xlsx holds a
-"Trials" sheet (the same rows), a "Session" sheet (session.json), an "Events" sheet and one
-sheet per trial with the robot command and the subject's angles (takes in use).
+"Trials" sheet (the same rows), a "Summary" sheet (the weighted score per trial, as a
+table and a chart), a "Session" sheet (session.json), an "Events" sheet and one sheet per
+trial with the robot command and the subject's angles (takes in use) and a robot-vs-subject
+chart per joint (`charts`).
 """
 
 from __future__ import annotations
@@ -298,11 +300,19 @@ def export_xlsx(session_dir: str | os.PathLike[str], path: str | os.PathLike[str
     events = store.read_events(folder, event_problems)
     for text in event_problems:
         found.add(None, folder / store.EVENTS_FILE, text)
+    from zeno_session.session.charts import add_score_chart, score_block
+
     wb = Workbook(write_only=True)
     ws = wb.create_sheet("Trials")
     ws.append(list(COLUMNS))
     for r in rows:
         ws.append([_fmt(r.get(c)) for c in COLUMNS])
+    # second, so a reader of the first sheet (the study) still finds the Trials table
+    ws = wb.create_sheet("Summary")
+    block = score_block(rows)
+    for r in block:
+        ws.append(r)
+    add_score_chart(ws, block, 1, (info.get("score") or {}).get("normalize"))
     ws = wb.create_sheet("Session")
     ws.append(["key", "value"])
     for k, v in _flatten(info):
@@ -390,3 +400,6 @@ def _trial_sheet(wb: Any, n: int, trial: dict[str, Any], blocks: list) -> None:
             else:
                 row += [None] * (len(traj.columns) + 2)
         ws.append(row)
+    from zeno_session.session.charts import add_trial_charts
+
+    add_trial_charts(ws, str(trial.get("hand", "right")), blocks)
