@@ -54,7 +54,11 @@ def _params_text(p: Any) -> str:
     if p is None:
         return "—"
     goal = ", ".join(f"{k.split('_', 1)[-1]} {v:.1f}°" for k, v in sorted(p.goal.items()))
-    return f"tau {p.tau:.3g}, amplitude {p.amplitude:.3g}" + (f", goal {goal}" if goal else "")
+    ranges = ", ".join(f"{k.split('_', 1)[-1]} ×{v:.2f}"
+                       for k, v in sorted(getattr(p, "range_scale", {}).items())
+                       if abs(v - 1.0) > 1e-9)
+    return (f"tau {p.tau:.3g}, amplitude {p.amplitude:.3g}" + (f", goal {goal}" if goal else "")
+            + (f", range {ranges}" if ranges else ""))
 
 
 def _change(old: float, new: float) -> str:

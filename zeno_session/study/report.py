@@ -14,6 +14,7 @@ import json
 import math
 import os
 import re
+import textwrap
 from pathlib import Path
 
 from zeno_session.atomic import atomic_open, atomic_write_bytes, atomic_write_text
@@ -133,6 +134,32 @@ def _group_sheet_rows(tables: list[JointTable]) -> list[list[object]]:
     return rows
 
 
+def _add_mean_chart(ws: object, tables: list[JointTable], n_rows: int) -> None:
+    """A native chart under a gesture × hand sheet's blocks: the cleaned mean DTW of each
+    joint by load (x = the load cells of the cleaned blocks' header row, y = their "mean
+    (cleaned)" row), so whether DTW grows with the load shows at a glance."""
+    from openpyxl.chart import Reference, ScatterChart, Series
+
+    chart = ScatterChart(scatterStyle="lineMarker")
+    chart.title = f"{tables[0].gesture} ({tables[0].hand} hand): cleaned mean DTW by load"
+    chart.x_axis.title = "load held (lb)"
+    chart.y_axis.title = DTW_AXIS
+    chart.x_axis.delete = chart.y_axis.delete = False  # openpyxl 3.1 hides axes otherwise
+    chart.x_axis.axPos = "b"
+    chart.legend.position = "b"
+    chart.width, chart.height = 16.0, 8.0
+    col = 2 + sum(len(t.loads) + 1 for t in tables)  # the first cleaned block's first column
+    for t in tables:
+        last = col + len(t.loads) - 1
+        x = Reference(ws, min_col=col, max_col=last, min_row=3, max_row=3)
+        y = Reference(ws, min_col=col, max_col=last, min_row=n_rows, max_row=n_rows)
+        s = Series(y, x, title=t.joint)
+        s.marker.symbol = "circle"
+        chart.series.append(s)
+        col = last + 2
+    ws.add_chart(chart, f"B{n_rows + 2}")  # type: ignore[attr-defined]
+
+
 def workbook_bytes(result: StudyResult) -> bytes:
     """The study workbook as XLSX bytes (openpyxl, write-only for large studies)."""
     from openpyxl import Workbook
@@ -152,8 +179,10 @@ def workbook_bytes(result: StudyResult) -> bytes:
     for (g, h), tables in result.by_group().items():
         ws = wb.create_sheet(_sheet_title(f"{g} {h}", taken))
         ws.freeze_panes = "B4"  # subject column and the three header rows stay in view
-        for row in _group_sheet_rows(tables):
+        rows = _group_sheet_rows(tables)
+        for row in rows:
             ws.append([_cell(v) for v in row])
+        _add_mean_chart(ws, tables, len(rows))
     ws = wb.create_sheet(_sheet_title("removed", taken))
     ws.append(["gesture", "hand", "joint", "weight_lb", "subject", "dtw", "q1", "q3", "iqr",
                "low fence", "high fence", "n", "sources"])
@@ -185,44 +214,85 @@ def _file_stem(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "gesture"
 
 
-def write_plots(result: StudyResult, folder: str | os.PathLike[str]) -> list[Path]:
-    """One PNG per gesture × hand: box plots of cleaned DTW by load, one panel per joint.
+#: what a study's DTW values measure (the scores it reads are not labelled with their units)
+DTW_AXIS = "DTW distance (score units)"
+DTW_NOTE = ("Score units: DTW sums |robot − subject| along the warping path — in robot standard "
+            "deviations with zeno-session's default scoring (normalize robot), in degrees with "
+            "normalize none and in the thesis' own sheets.")
 
-    Removed values are drawn as red crosses so nothing disappears from view.
+
+def load_tick(weight_lb: float) -> str:
+    """A load as the thesis' tables name it: 0 lb is "no weight"."""
+    return "no weight" if weight_lb == 0 else f"{load_label(weight_lb)} lb"
+
+
+def group_figure(result: StudyResult, tables: list[JointTable]) -> object:
+    """One gesture × hand's box plots (a matplotlib Figure): one panel per joint, cleaned DTW
+    by load in the thesis' order (no weight, then the loads upwards), removed values as red
+    crosses, and each load's one-tailed Welch test against no weight (t, df, p) over its box.
     """
+    from matplotlib.figure import Figure
+
+    g, h = tables[0].gesture, tables[0].hand
+    tests = {(t.joint, t.weight_lb): t for t in result.tests if t.gesture == g and t.hand == h}
+    fig = Figure(figsize=(3.4 * len(tables), 4.6))
+    # fixed margins: a layout engine would draw every figure twice (slow for big studies)
+    fig.subplots_adjust(left=0.9 / (3.4 * len(tables)), right=0.98, bottom=0.22,
+                        top=0.7, wspace=0.32)
+    axes = fig.subplots(1, len(tables), squeeze=False)[0]
+    for ax, t in zip(axes, tables, strict=True):
+        loads = sorted(t.loads)  # the thesis' order: 0 lb (the reference), 5, 10, 15
+        data = [t.cleaned(w) or [] for w in loads]
+        positions = list(range(1, len(loads) + 1))
+        ax.boxplot(data, positions=positions, widths=0.6, showfliers=False)
+        for pos, w in zip(positions, loads, strict=True):
+            gone = [t.values[w][s] for s in t.removed.get(w, ())]
+            if gone:
+                ax.plot([pos] * len(gone), gone, "x", color="tab:red")
+            test = tests.get((t.joint, w))
+            if w == 0:
+                label = "reference"
+            elif test is None:
+                label = "not tested"
+            else:
+                p = "p < 0.001" if test.p < 0.001 else f"p = {test.p:.3f}"
+                label = (f"t = {test.t:.2f}\ndf = {test.df:.1f}\n{p}"
+                         + (" *" if test.reject else ""))
+            # over the box, above the panel (x in data, y in axes units): never on the data
+            ax.text(pos, 1.02, label, ha="center", va="bottom", fontsize=6.5,
+                    transform=ax.get_xaxis_transform(),
+                    color="black" if test is not None and test.reject else "#666666")
+        ax.set_xticks(positions, [load_tick(w) for w in loads], fontsize=8)
+        ax.set_xlabel("load held (lb)")
+        ax.set_title(t.joint, fontsize=10, pad=34)
+    axes[0].set_ylabel(DTW_AXIS)
+    width = int(3.4 * len(tables) * 15)  # characters of 9 pt text across the figure
+    fig.suptitle(textwrap.fill(f"{g} ({h} hand): DTW by load. Over each box: the one-tailed "
+                               f"Welch t-test of that load vs no weight (* p < "
+                               f"{result.alpha:g}); × = removed by the IQR rule", width),
+                 fontsize=9)
+    fig.text(0.01, 0.012, textwrap.fill(DTW_NOTE, int(width * 1.35)), fontsize=6.5,
+             color="#555555")
+    return fig
+
+
+def write_plots(result: StudyResult, folder: str | os.PathLike[str]) -> list[Path]:
+    """One PNG per gesture × hand (`group_figure`): box plots of cleaned DTW by load."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
 
     out_dir = Path(folder)
     written: list[Path] = []
     names: set[str] = set()
     for (g, h), tables in result.by_group().items():
-        fig = Figure(figsize=(3.2 * len(tables), 3.6))
-        # fixed margins: a layout engine would draw every figure twice (slow for big studies)
-        fig.subplots_adjust(left=0.8 / (3.2 * len(tables)), right=0.98, bottom=0.16,
-                            top=0.82, wspace=0.3)
-        axes = fig.subplots(1, len(tables), squeeze=False)[0]
-        for ax, t in zip(axes, tables, strict=True):
-            data = [t.cleaned(w) or [] for w in t.loads]
-            positions = list(range(1, len(t.loads) + 1))
-            ax.boxplot(data, positions=positions, widths=0.6, showfliers=False)
-            for pos, w in zip(positions, t.loads, strict=True):
-                gone = [t.values[w][s] for s in t.removed.get(w, ())]
-                if gone:
-                    ax.plot([pos] * len(gone), gone, "x", color="tab:red")
-            ax.set_xticks(positions, [load_label(w) for w in t.loads])
-            ax.set_xlabel("load (lb)")
-            ax.set_title(t.joint)
-        axes[0].set_ylabel("DTW distance")
-        fig.suptitle(f"{g} ({h} hand): DTW by load (× = removed by IQR rule)")
+        fig = group_figure(result, tables)
         stem = _file_stem(f"{g}_{h}")
         while stem in names:
             stem += "_"
         names.add(stem)
         buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=100)
+        fig.savefig(buf, format="png", dpi=100)  # type: ignore[attr-defined]
         path = out_dir / f"{stem}.png"
         atomic_write_bytes(path, buf.getvalue())
         written.append(path)
