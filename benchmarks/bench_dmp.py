@@ -4,14 +4,17 @@ rollout >= 1000x faster than real time).
 Run: /work/venv/bin/python benchmarks/bench_dmp.py  -> writes benchmarks/results/dmp.md
 
 Side by side in the same run: our rollout (the RK4 step of eq. 5 tabulated as an affine map and
-run as a numpy prefix scan) against a literal Python loop of `transformation_step` (the
-reference the tests compare to), and `movement_primitives` (DMP.imitate / open_loop) when it
-is installed (it is not a project dependency; the row says so when absent). Real-time factor =
-seconds of trajectory produced per second of wall time.
+run as a numpy prefix scan) against a literal Python loop of `transformation_step` (speed
+only), its accuracy against scipy's solve_ivp on eq. (5) written out independently
+(tests/dmp_oracle.py; the run fails when the error exceeds RK4's bound), and
+`movement_primitives` (DMP.imitate / open_loop) when it is installed (it is not a project
+dependency; the row says so when absent). Real-time factor = seconds of trajectory produced
+per second of wall time.
 """
 
 from __future__ import annotations
 
+import math
 import platform
 import subprocess
 import sys
@@ -23,6 +26,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "dmp.md"
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE.parent / "tests"))  # the independent solve_ivp reference
+
+from dmp_oracle import rk4_error_bound, solve_ivp_rollout  # noqa: E402
 
 from zeno_session import dmp as D  # noqa: E402
 from zeno_session.atomic import atomic_write_text  # noqa: E402
@@ -55,7 +61,8 @@ def timed(fn, repeats: int) -> tuple[float, float, object]:
 
 
 def reference_loop(model: DMP, tau: float = 1.0) -> tuple[np.ndarray, float]:
-    """A literal RK4 loop of eq. (5) with the same grid as `DMP.rollout` (to the same length)."""
+    """A literal RK4 loop of eq. (5) with the same grid as `DMP.rollout` (to the same length):
+    a speed comparison, not an accuracy reference (it runs the same step function)."""
     ro = model.rollout(tau=tau)
     p, m = model.params, ro.meta["substeps"]
     tau_s = ro.meta["tau_s"]
@@ -199,11 +206,22 @@ def main() -> int:
             rows.append((f"{label}, 8 joints, demo {n} @ {rate:g} Hz -> {produced:.1f} s",
                          rb, rm, produced / rm))
         if n == 300:
-            err, wall = reference_loop(model)
+            _diff, wall = reference_loop(model)
             ro = model.rollout()
-            rows.append((f"reference: literal Python RK4 loop of eq. (5) (max diff {err:.1e} deg)",
+            rows.append(("speed comparison: literal Python RK4 loop of eq. (5)",
                          wall, wall, ro.trajectory.duration / wall))
-            checks.append(err)
+            t0 = time.perf_counter()
+            ref = solve_ivp_rollout(model, ro.trajectory.time_s)
+            wall = time.perf_counter() - t0
+            err = float(np.max(np.abs(ro.trajectory.values - ref)))
+            omega = max(math.sqrt(model.params["K"]), math.sqrt(2 * np.max(model.widths))) \
+                / model.duration  # the oscillator's or the narrowest basis' rate
+            bound = rk4_error_bound(float(np.max(np.ptp(ref, axis=0))),
+                                    omega * ro.meta["dt"] / ro.meta["substeps"])
+            rows.append((f"accuracy reference: scipy solve_ivp DOP853 rtol 1e-12 (max diff "
+                         f"{err:.1e} deg, RK4 bound {bound:.1e})", wall, wall,
+                         ro.trajectory.duration / wall))
+            checks.append(err <= bound)
             peer = peer_movement_primitives(traj)
             if peer is None:
                 rows.append(("peer movement_primitives: not installed (not a dependency)",
@@ -235,7 +253,7 @@ def main() -> int:
               *reproduction_table(), ""]
     atomic_write_text(OUT, "\n".join(lines))  # creates benchmarks/results/ when missing
     print("\n".join(lines))
-    return 0 if all(c < 1e-9 for c in checks) else 1
+    return 0 if all(checks) else 1
 
 
 if __name__ == "__main__":

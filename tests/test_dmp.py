@@ -106,30 +106,8 @@ def test_forcing_target_eq6_and_transformation_eq5_are_consistent():
     assert a == 0 and b == 0
 
 
-def test_fast_rollout_equals_a_literal_rk4_loop_of_eq5():
-    model = DMP.fit(smooth_demo(61, 2.0))
-    ro = model.rollout(settle_tol_deg=0.0, max_time_factor=1.3)
-    p = model.params
-    tau = model.duration
-    h = ro.meta["dt"] / ro.meta["substeps"]
-    x = np.array(list(model.start.values()))
-    x0, g = x.copy(), np.array(list(model.goal.values()))
-    v = np.zeros_like(x)
-    out = [x.copy()]
-    c, w = model.centers, model.widths
-
-    def sf(t):
-        s = D.phase(np.array([t]), tau, p["alpha"], p["phase"])
-        return s[0], D.forcing_term(s, model.weights, c, w)[0]
-
-    for k in range(len(ro.trajectory) - 1):
-        for j in range(ro.meta["substeps"]):
-            t = (k * ro.meta["substeps"] + j) * h
-            (s1, f1), (s2, f2), (s3, f3) = sf(t), sf(t + h / 2), sf(t + h)
-            x, v = D.transformation_step(x, v, h, (s1, s2, s3), (f1, f2, f3), (g, g, g), x0,
-                                         p["K"], p["D"], tau)
-        out.append(x.copy())
-    assert np.max(np.abs(np.array(out) - ro.trajectory.values)) < 1e-9
+# The rollout's accuracy is checked against references that share none of its code (the
+# closed form with f = 0 and scipy's solve_ivp) in tests/test_dmp_oracles.py.
 
 
 def test_integrate_affine_is_the_recurrence_and_causal():
