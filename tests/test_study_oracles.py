@@ -1,0 +1,161 @@
+"""Every figure of the study against an independent source (issue 18): scipy for the Welch
+test, numpy's Weibull-position percentiles for the quartiles, Python's `statistics` for the
+means, variances and Hedges' g, and Holm's step-down worked by hand — the source is named
+beside each expected number. Also the Holm column as it reaches the CSV, JSON and workbook.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import statistics
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+from test_study import LOADS, TABLE_5_2, TABLE_5_3, _thesis_long_table
+
+from zeno_session.study import holm, run_study, write_csv, write_xlsx
+from zeno_session.study.report import json_text
+
+# -- Holm, worked by hand --------------------------------------------------------------------
+# Holm (1979): sort the m p-values, p(1) <= ... <= p(m); the adjusted value of p(i) is
+# max over j <= i of min(1, (m - j + 1) p(j)) (R's p.adjust(method = "holm")).
+HOLM_TABLES = [
+    # m = 6 (the NaN is not a test): sorted 0.001, 0.012, 0.030, 0.030, 0.040, 0.200
+    #   x 6, 5, 4, 3, 2, 1 = 0.006, 0.060, 0.120, 0.090, 0.080, 0.200
+    #   running max        = 0.006, 0.060, 0.120, 0.120, 0.120, 0.200 (ties share 0.120)
+    ([0.040, 0.001, 0.030, 0.030, 0.200, math.nan, 0.012],
+     [0.120, 0.006, 0.120, 0.120, 0.200, math.nan, 0.060]),
+    # m = 3: 0.02 x 3 = 0.06; 0.3 x 2 = 0.6; 0.6 x 1 = 0.6
+    ([0.3, 0.6, 0.02], [0.6, 0.6, 0.06]),
+    # m = 2, capped: 0.6 x 2 = 1.2 -> 1; then max(1, 0.7) = 1
+    ([0.7, 0.6], [1.0, 1.0]),
+    # m = 2, monotone: 0.4 x 2 = 0.8; max(0.8, 0.45 x 1) = 0.8
+    ([0.45, 0.4], [0.8, 0.8]),
+    # one test: unchanged; none: empty
+    ([0.03], [0.03]),
+    ([], []),
+    ([math.nan, math.nan], [math.nan, math.nan]),
+]
+
+
+@pytest.mark.parametrize(("p", "want"), HOLM_TABLES)
+def test_holm_against_hand_worked_tables(p, want):
+    got = holm(p)
+    assert len(got) == len(want)
+    for g, w in zip(got, want, strict=True):
+        assert (math.isnan(g) and math.isnan(w)) or g == pytest.approx(w, rel=1e-12)
+
+
+def holm_reference(p: list[float]) -> list[float]:
+    """Holm's definition, term by term (O(m^2), no running state): for the test ranked i,
+    max over the tests ranked j <= i of min(1, (m - j + 1) p(j))."""
+    ranked = sorted((v, i) for i, v in enumerate(p) if not math.isnan(v))
+    m = len(ranked)
+    out = [math.nan] * len(p)
+    for i, (_v, idx) in enumerate(ranked):
+        out[idx] = max(min(1.0, (m - j) * ranked[j][0]) for j in range(i + 1))
+    return out
+
+
+def test_the_reference_agrees_with_the_hand_tables():
+    for p, want in HOLM_TABLES:
+        assert [round(v, 12) for v in holm_reference(p)] == pytest.approx(want, nan_ok=True)
+
+
+# -- the thesis excerpt: every figure of every test ------------------------------------------
+def _weibull_fences(values: list[float], k: float = 1.5) -> tuple[float, float]:
+    """Q1, Q3 at the (n+1)/4, 3(n+1)/4 positions = numpy's 'weibull' percentiles."""
+    q1, q3 = np.percentile(values, [25, 75], method="weibull")
+    return q1 - k * (q3 - q1), q3 + k * (q3 - q1)
+
+
+def _clean(values: list[float]) -> list[float]:
+    lo, hi = _weibull_fences(values)
+    return [v for v in values if lo <= v <= hi]
+
+
+def _hedges_g(x: list[float], x0: list[float]) -> float:
+    """Hedges (1981): (mean − mean0) / pooled SD × J, J = 1 − 3 / (4 (n + n0) − 9)."""
+    n, n0 = len(x), len(x0)
+    pooled = math.sqrt(((n - 1) * statistics.variance(x) + (n0 - 1) * statistics.variance(x0))
+                       / (n + n0 - 2))
+    return (statistics.fmean(x) - statistics.fmean(x0)) / pooled * (1 - 3 / (4 * (n + n0) - 9))
+
+
+@pytest.fixture(scope="module")
+def thesis_result(tmp_path_factory):
+    return run_study([_thesis_long_table(tmp_path_factory.mktemp("thesis") / "thesis.csv")])
+
+
+def _column(table, load) -> list[float]:
+    return [row[LOADS.index(load)] for row in table]
+
+
+@pytest.mark.parametrize("joint", ["weighted", "theta"])
+@pytest.mark.parametrize("load", [5, 10, 15])
+def test_every_thesis_test_figure_against_scipy_and_statistics(thesis_result, joint, load):
+    table = TABLE_5_3 if joint == "weighted" else TABLE_5_2
+    x, x0 = _clean(_column(table, load)), _clean(_column(table, 0))
+    ref = sps.ttest_ind(x, x0, equal_var=False, alternative="greater")  # eq. 17, one-tailed
+    row = next(t for t in thesis_result.tests if (t.joint, t.weight_lb) == (joint, load))
+    assert (row.n, row.n_0) == (len(x), len(x0))
+    assert row.mean == pytest.approx(statistics.fmean(x), rel=1e-14)
+    assert row.mean_0 == pytest.approx(statistics.fmean(x0), rel=1e-14)
+    assert row.mean_diff == pytest.approx(statistics.fmean(x) - statistics.fmean(x0),
+                                          rel=1e-12)
+    assert row.t == pytest.approx(ref.statistic, rel=1e-12)
+    assert row.df == pytest.approx(ref.df, rel=1e-12)
+    assert row.p == pytest.approx(ref.pvalue, rel=1e-10)
+    assert row.effect_size == pytest.approx(_hedges_g(x, x0), rel=1e-12)
+    assert row.verdict == ("Reject H0" if ref.pvalue < 0.05 else "Not significant")
+    # Holm over the study's family of six tests (the reference's definition)
+    family = [t.p for t in thesis_result.tests]
+    k = thesis_result.tests.index(row)
+    assert row.p_holm == pytest.approx(holm_reference(family)[k], rel=1e-12)
+    assert row.verdict_holm == ("Reject H0" if row.p_holm < 0.05 else "Not significant")
+
+
+def test_thesis_fences_against_numpy_percentiles(thesis_result):
+    for table in thesis_result.tables:
+        data = TABLE_5_3 if table.joint == "weighted" else TABLE_5_2
+        for load in LOADS:
+            lo, hi = _weibull_fences(_column(data, load))
+            f = table.fences[float(load)]
+            assert (f.low, f.high) == (pytest.approx(lo, rel=1e-12), pytest.approx(hi, rel=1e-12))
+            gone = {table.subjects.index(s) for s in table.removed.get(float(load), set())}
+            assert gone == {i for i, v in enumerate(_column(data, load)) if not lo <= v <= hi}
+
+
+# -- the Holm column as it reaches the outputs -----------------------------------------------
+def test_holm_column_in_the_csv_json_and_workbook(tmp_path):
+    """At alpha = 0.02 the correction changes a verdict of the thesis excerpt (weighted,
+    5 lb: p = 0.0198, Holm 0.0396), so a missing column or a copy of p would show."""
+    alpha = 0.02
+    thesis_result = run_study([_thesis_long_table(tmp_path / "thesis.csv")], alpha=alpha)
+    write_csv(thesis_result, tmp_path / "r.csv")
+    with open(tmp_path / "r.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    p = [float(r["p"]) for r in rows]
+    want = holm_reference(p)
+    assert [float(r["p_holm"]) for r in rows] == pytest.approx(want, rel=1e-12)
+    assert [r["verdict_holm"] for r in rows] == [
+        "Reject H0" if w < alpha else "Not significant" for w in want]
+    assert [r["verdict"] for r in rows] == [
+        "Reject H0" if v < alpha else "Not significant" for v in p]
+    assert any(r["verdict"] != r["verdict_holm"] for r in rows)
+    doc = json.loads(json_text(thesis_result))
+    assert [t["p_holm"] for t in doc["tests"]] == pytest.approx(want, rel=1e-12)
+    assert [t["reject_holm"] for t in doc["tests"]] == [w < alpha for w in want]
+    write_xlsx(thesis_result, tmp_path / "r.xlsx")
+    from openpyxl import load_workbook
+
+    wb = load_workbook(tmp_path / "r.xlsx", read_only=True)
+    cells = list(wb["summary"].iter_rows(values_only=True))
+    wb.close()
+    head = next(i for i, r in enumerate(cells) if r and r[0] == "gesture")
+    names = list(cells[head])
+    got = [r[names.index("p_holm")] for r in cells[head + 1: head + 1 + len(want)]]
+    assert got == pytest.approx(want, rel=1e-12)
