@@ -55,6 +55,21 @@ def test_run_on_kinect_recordings(shared_data, tmp_path, capsys, trainer, subjec
     assert "trial 1:" in text and "weighted" in text
 
 
+def test_run_thesis_preset_prints_and_logs_what_the_thesis_leaves_open(shared_data, tmp_path,
+                                                                       capsys):
+    out = tmp_path / "session"
+    assert main(["run", "--trainer", str(shared_data / "msr-action3d/a01_s01_e01_skeleton3D.txt"),
+                 "--subject", str(shared_data / "msr-action3d/a01_s02_e01_skeleton3D.txt"),
+                 "--fast", "--out", str(out), "--preset", "thesis"]) == 0
+    text = capsys.readouterr().out
+    assert "preset thesis: as the thesis states" in text and "left open by the thesis" in text
+    [ev] = [e for e in Session.open(out).events() if e["action"] == "preset"]
+    assert ev["stated"]["dmp"]["source"].startswith("Table 3.1")
+    assert ev["stated"]["joints"]["value"] == ["beta", "theta"]
+    assert set(ev["open"]) >= {"normalize", "rate_hz", "basis width"}
+    assert _rows(out)[0]["selected_joints"] == "right_beta right_theta"
+
+
 def test_run_with_adaptation_between_trials(shared_data, tmp_path, capsys):
     msr = shared_data / "msr-action3d"
     subjects = [msr / f"a01_s0{k}_e01_skeleton3D.txt" for k in (1, 2, 3)]
@@ -216,6 +231,8 @@ def test_bad_option_values_and_an_unusable_trainer_make_no_folder(tmp_path, shar
         (["--trainer", trainer, "--body-weight-lb", "inf"], "--body-weight-lb"),
         (["--trainer", trainer, "--joints", "beta,elbow"], "--joints: unknown joint 'elbow'"),
         (["--trainer", trainer, "--gesture", "a/b"], "--gesture"),
+        (["--trainer", trainer, "--preset", "thesis", "--joints", "all"],
+         "--joints: --preset thesis sets"),
         (["--trainer", str(truncated)], str(truncated)),  # found unusable while loading
     ]
     for extra, what in cases:

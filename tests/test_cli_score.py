@@ -80,6 +80,27 @@ def test_help_says_the_thesis_never_states_its_normalisation(capsys):
     assert "never says how" in text and "none: degrees" in text and "beta,theta (default" in text
 
 
+def test_thesis_preset_records_what_is_stated_and_what_is_left_open(pair, capsys):
+    r, s = pair
+    assert main(["score", str(r), str(s), "--json", "--preset", "thesis"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["selected_joints"] == ["right_beta", "right_theta"]
+    preset = doc["params"]["preset"]
+    assert preset["name"] == "thesis"
+    assert preset["stated"]["joints"]["value"] == ["beta", "theta"]
+    assert "§4.2.2" in preset["stated"]["joints"]["source"]
+    assert preset["stated"]["window"]["value"] is None and doc["params"]["window"] is None
+    assert preset["open"]["normalize"]["value"] == "robot"
+    assert "never how" in preset["open"]["normalize"]["note"]
+    assert main(["score", str(r), str(s), "--preset", "thesis", "--normalize", "none"]) == 0
+    text = capsys.readouterr().out
+    assert "left open by the thesis" in text and "normalize = none" in text
+    for bad in (["--joints", "all"], ["--window", "5"]):
+        assert main(["score", str(r), str(s), "--preset", "thesis", *bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"error: {bad[0]}: --preset thesis sets")
+
+
 def test_table_left_arm_and_options(pair, capsys):
     r, s = pair
     assert main(["score", str(r), str(s), "--arm", "left", "--normalize", "zscore",

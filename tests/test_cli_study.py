@@ -70,6 +70,22 @@ def test_study_text_summary(tmp_path, capsys):
     assert "tummy rub  right  weighted  Reject H0" in text
 
 
+def test_study_thesis_preset_is_printed_and_in_the_json(tmp_path, capsys):
+    root = _sessions(tmp_path / "sessions")
+    args = ["study", str(root), "-o", str(tmp_path / "r.xlsx"), "--preset", "thesis"]
+    assert main([*args, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["preset"]["stated"]["decision"]["value"] == "Reject H0 when t > 1.645"
+    assert "degrees of freedom" in doc["preset"]["open"]
+    assert all(t["decision"] == "t > 1.645" for t in doc["tests"])
+    assert main(args) == 0
+    assert "left open by the thesis" in capsys.readouterr().out
+    for bad in (["--alpha", "0.01"], ["--select-by-variance"]):
+        assert main([*args, *bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--preset thesis sets" in err[0]
+
+
 def test_select_by_variance_without_robot_trajectories_is_one_error_line(tmp_path):
     # the selection is by the robot's joint variance: a long table (or sessions whose robot
     # takes are gone) cannot give it, and nothing is written

@@ -255,6 +255,36 @@ def test_thesis_table_5_4_excerpt(tmp_path):
     assert (r.n, round(r.t, 3), round(r.df, 2), round(r.p, 4)) == (14, 1.864, 26.73, 0.0367)
 
 
+def test_thesis_preset_decides_by_the_thesis_rejection_region(tmp_path):
+    """--preset thesis: Reject H0 when t > 1.645 (§5.1.4), not when p < 0.05 with Welch's df.
+
+    On the Table 5.4 excerpt the t values (scipy, independently) are 2.159, 1.359, 2.348:
+    the same verdicts either way; a constructed pair with t between 1.645 and the small-df
+    critical value shows where the two rules part.
+    """
+    path = _thesis_long_table(tmp_path / "thesis.csv")
+    res = run_study([path], critical_t=1.645)
+    col0 = [v[0] for v in TABLE_5_3]
+    for k, w in ((1, 5.0), (2, 10.0), (3, 15.0)):
+        ref = sps.ttest_ind([v[k] for v in TABLE_5_3], col0, equal_var=False,
+                            alternative="greater")
+        t = next(x for x in res.tests if x.joint == "weighted" and x.weight_lb == w)
+        assert t.t == pytest.approx(ref.statistic, rel=1e-12)
+        assert t.reject == (ref.statistic > 1.645)
+        assert t.to_json()["decision"] == "t > 1.645"
+    # n = 4 vs 4: t = 1.8 > 1.645 but p(df = 6) > 0.05 -> the thesis rejects, p does not
+    base = [10.0, 11.0, 12.0, 13.0]
+    load = [v + 1.8 * math.sqrt(2 * (5 / 3) / 4) for v in base]  # t = 1.8 (variances 5/3)
+    rows = [(f"S{i}", "g", "left", 0, "theta", a) for i, a in enumerate(base)]
+    rows += [(f"S{i}", "g", "left", 5, "theta", b) for i, b in enumerate(load)]
+    small = write_long(tmp_path / "small.csv", rows)
+    ref = sps.ttest_ind(load, base, equal_var=False, alternative="greater")
+    assert ref.statistic == pytest.approx(1.8) and ref.pvalue > 0.05
+    by_p = run_study([small]).tests
+    by_t = run_study([small], critical_t=1.645).tests
+    assert [t.reject for t in by_p] == [False] and [t.reject for t in by_t] == [True]
+
+
 def test_thesis_table_5_2_theta_outliers(tmp_path):
     """Table 5.2's theta excerpt (10 subjects): the IQR rule catches subject 7's 455.93.
 

@@ -73,6 +73,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR",
                    help="the session folder to write (must not exist or be empty)")
     p.add_argument("--quiet", action="store_true", help="print only the session folder")
+    p.add_argument("--preset", choices=("thesis",),
+                   help="thesis: the DMP of Table 3.1 and the thesis' scoring (beta+theta, its "
+                        "DTW, no window); what it leaves open is printed and logged")
     p.set_defaults(func=run)
     return p
 
@@ -116,9 +119,14 @@ def _check_options(args: argparse.Namespace) -> None:
     if args.body_weight_lb is not None:
         validate_weight_lb("--body-weight-lb", args.body_weight_lb)
     try:
-        parse_joints(args.hand, args.joints)
+        joints = parse_joints(args.hand, args.joints)
     except ValueError as exc:
         raise InputError("--joints", str(exc)) from None
+    if args.preset == "thesis":
+        from zeno_session.preset import check_stated, thesis_score
+
+        check_stated("--joints", joints, [f"{args.hand}_beta", f"{args.hand}_theta"],
+                     thesis_score().stated["joints"][1])
 
 
 def _discard_if_empty(session: Any, created: bool) -> bool:
@@ -198,6 +206,13 @@ def run(args: argparse.Namespace) -> int:
                              robot=args.robot, port=args.port, baud=args.baud,
                              robot_config=args.robot_config, capture=capture, score=score,
                              folder=out)
+    if args.preset == "thesis":
+        from zeno_session.preset import thesis_run
+        from zeno_session.score import DEFAULTS
+
+        preset = thesis_run(args.normalize or "robot", DEFAULTS["rate_hz"], args.adapt)
+        session.log("preset", **preset.to_dict())
+        _say(args, preset.text())
     session.log("headless_run", options=_options_without_paths(args), adapt=args.adapt,
                 fast=args.fast)
     _say(args, f"session {session.folder}")

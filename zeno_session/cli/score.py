@@ -39,6 +39,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="common resampling rate (default 30)")
     p.add_argument("--json", action="store_true", help="print the SPEC §10 JSON document")
+    p.add_argument("--preset", choices=("thesis",),
+                   help="thesis: every choice the thesis states (beta+theta, its DTW, no "
+                        "window), and the ones it leaves open named in the output and in "
+                        "params.preset")
     p.set_defaults(func=run)
     return p
 
@@ -67,9 +71,16 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.trajectory import read_angles_csv
 
     try:
-        parse_joints(args.arm, args.joints)
+        joints = parse_joints(args.arm, args.joints)
     except ValueError as exc:
         raise InputError("--joints", str(exc)) from None
+    if args.preset == "thesis":
+        from zeno_session.preset import check_stated, thesis_score
+
+        stated = thesis_score().stated
+        check_stated("--joints", joints, [f"{args.arm}_beta", f"{args.arm}_theta"],
+                     stated["joints"][1])
+        check_stated("--window", args.window, None, stated["window"][1])
     if args.window is not None and args.window < 0:
         raise InputError("--window", f"must be >= 0 samples, not {args.window}")
     options = {}
@@ -83,8 +94,15 @@ def run(args: argparse.Namespace) -> int:
     score = score_trial(robot, subject, arm=args.arm, joints=args.joints, normalize=args.normalize,
                         window=args.window, robot_name=args.robot, subject_name=args.subject,
                         **options)
+    preset = None
+    if args.preset == "thesis":
+        from zeno_session.preset import thesis_score
+
+        preset = thesis_score(args.normalize, score.params["rate_hz"])
+        score.params["preset"] = preset.to_dict()
     if args.json:
         sys.stdout.write(json.dumps(score.to_dict(), allow_nan=False) + "\n")
     else:
-        sys.stdout.write(format_table(score) + "\n")
+        sys.stdout.write(format_table(score) + "\n"
+                         + (preset.text() + "\n" if preset is not None else ""))
     return 0

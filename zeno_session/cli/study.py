@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="the study workbook to write")
     p.add_argument("--json", action="store_true",
                    help="print the summary as one JSON document (SPEC §10) on stdout")
-    p.add_argument("--alpha", type=_alpha, default=0.05, help="significance level (0.05)")
+    p.add_argument("--alpha", type=_alpha, default=None, help="significance level (0.05)")
     p.add_argument("--csv", metavar="PATH", help="also write the summary as CSV")
     p.add_argument("--plots", metavar="DIR", help="also write box plots (PNG) into DIR")
     p.add_argument("--select-by-variance", action="store_true",
@@ -57,6 +57,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="joints kept by --select-by-variance (2, as the thesis' beta+theta)")
     p.add_argument("--loads", type=_loads, metavar="LB,LB,...",
                    help="the known loads, e.g. 0,5,10,15; rows at other loads are skipped")
+    p.add_argument("--preset", choices=("thesis",),
+                   help="thesis: its IQR rule, one-tailed test of eq. (17) at alpha 0.05 "
+                        "decided by t > 1.645, beta+theta weighted scores; what it leaves "
+                        "open is named in the output")
     p.set_defaults(func=run)
     return p
 
@@ -73,8 +77,21 @@ def run(args: argparse.Namespace) -> int:
     check_outputs([("-o", out), ("--csv", args.csv)], files, folders=folders)
     if args.plots:
         check_writable(args.plots, folder=True)
-    result = run_study(args.inputs, alpha=args.alpha, select_by_variance=args.select_by_variance,
-                       keep_joints=args.keep_joints, loads=args.loads)
+    preset = None
+    critical_t = None
+    if args.preset == "thesis":
+        from zeno_session.preset import THESIS_CRITICAL_T, check_stated, thesis_study
+
+        preset = thesis_study(0.05)
+        check_stated("--alpha", 0.05 if args.alpha is None else args.alpha, 0.05,
+                     preset.stated["alpha"][1])
+        check_stated("--select-by-variance", args.select_by_variance, False,
+                     "§4.2.2: the weighted score is over beta and theta; the variance "
+                     "selection is its future work, §6.2")
+        critical_t = THESIS_CRITICAL_T
+    alpha = 0.05 if args.alpha is None else args.alpha
+    result = run_study(args.inputs, alpha=alpha, select_by_variance=args.select_by_variance,
+                       keep_joints=args.keep_joints, loads=args.loads, critical_t=critical_t)
     with output_set():  # the workbook, the CSV and the plots land together, or none of them
         write_xlsx(result, args.output)
         if args.csv:
@@ -84,9 +101,12 @@ def run(args: argparse.Namespace) -> int:
         from zeno_session.study.report import json_text
 
         outputs = {"xlsx": args.output, "csv": args.csv, "plots": [str(p) for p in plots]}
-        sys.stdout.write(json_text(result, outputs=outputs) + "\n")
+        extra = {"preset": preset.to_dict()} if preset is not None else {}
+        sys.stdout.write(json_text(result, outputs=outputs, **extra) + "\n")
     else:
         print(summary_text(result))
+        if preset is not None:
+            print(preset.text())
         print(f"wrote {args.output}" + (f", {args.csv}" if args.csv else "")
               + (f", {len(plots)} plot(s) in {args.plots}" if args.plots else ""))
     return 0

@@ -44,13 +44,15 @@ __all__ = [
 
 def run_study(paths: Iterable[str | os.PathLike[str]], *, alpha: float = 0.05,
               select_by_variance: bool = False, keep_joints: int = 2,
-              loads: Sequence[float] | None = None) -> StudyResult:
+              loads: Sequence[float] | None = None,
+              critical_t: float | None = None) -> StudyResult:
     """Read `paths` and run the whole study; InputError when nothing in them is usable.
 
     `select_by_variance` rebuilds each weighted score (eq. 10) from the `keep_joints` arm
     joints with the largest variance of the robot's joint angles, read from the session
     folders (see `analysis.select_by_variance`; a table input is refused); `loads`
-    restricts the accepted loads (others are skipped as unknown).
+    restricts the accepted loads (others are skipped as unknown); `critical_t` decides by
+    t > critical_t (the thesis' 1.645) instead of p < alpha.
     """
     paths = list(paths)
     if not paths:
@@ -65,4 +67,5 @@ def run_study(paths: Iterable[str | os.PathLike[str]], *, alpha: float = 0.05,
         more = (f"; {len(inputs.problems) - 1} more problem(s)" if len(inputs.problems) > 1
                 else "")
         raise InputError(first.source, f"{where} (no usable DTW value in the input{more})")
-    return analyse(inputs, alpha, select_variance=select_by_variance, keep_joints=keep_joints)
+    return analyse(inputs, alpha, select_variance=select_by_variance, keep_joints=keep_joints,
+                   critical_t=critical_t)

@@ -117,6 +117,8 @@ class TestRow:
     welch: WelchResult
     p_holm: float
     alpha: float
+    #: the thesis' decision (`--preset thesis`): reject when t > this; None: when p < alpha
+    critical_t: float | None = None
 
     # the test's figures, read from the Welch result rather than copied
     n = property(lambda self: self.welch.n)
@@ -131,6 +133,8 @@ class TestRow:
 
     @property
     def reject(self) -> bool:
+        if self.critical_t is not None:
+            return self.t > self.critical_t
         return self.p < self.alpha
 
     @property
@@ -151,6 +155,8 @@ class TestRow:
                 "mean": self.mean, "mean_0": self.mean_0, "mean_diff": self.mean_diff,
                 "t": self.t, "df": self.df, "p": self.p, "effect_size": self.effect_size,
                 "effect_size_kind": "hedges_g", "reject": self.reject,
+                "decision": (f"t > {self.critical_t:g}" if self.critical_t is not None
+                             else f"p < {self.alpha:g}"),
                 "verdict": self.verdict, "p_holm": self.p_holm,
                 "reject_holm": self.reject_holm, "verdict_holm": self.verdict_holm}
 
@@ -381,8 +387,13 @@ def welch_table(table: JointTable, refused: list[Refusal]
 
 
 def analyse(inputs: Inputs, alpha: float = 0.05, *, select_variance: bool = False,
-            keep_joints: int = 2, iqr_k: float = 1.5) -> StudyResult:
-    """Run the study on what `read_inputs` found: sort, clean, test, correct (Holm)."""
+            keep_joints: int = 2, iqr_k: float = 1.5,
+            critical_t: float | None = None) -> StudyResult:
+    """Run the study on what `read_inputs` found: sort, clean, test, correct (Holm).
+
+    `critical_t`: decide "Reject H0" by t > critical_t (the thesis' 1.645) instead of by
+    p < alpha; the p-values and the Holm column are reported either way.
+    """
     if not 0.0 < alpha < 1.0:
         raise ValueError(f"alpha must lie in (0, 1), not {alpha}")
     problems = list(inputs.problems)
@@ -410,7 +421,7 @@ def analyse(inputs: Inputs, alpha: float = 0.05, *, select_variance: bool = Fals
                        (r.gesture, r.hand, r.joint, r.weight_lb, r.subject), ()))
                    for r in removed]
     adjusted = holm([res.p for *_, res in raw])
-    tests = [TestRow(g, h, j, w, res, p_adj, alpha)
+    tests = [TestRow(g, h, j, w, res, p_adj, alpha, critical_t)
              for (g, h, j, w, res), p_adj in zip(raw, adjusted, strict=True)]
     return StudyResult(alpha, tables, tests, removed, refused, problems, selection,
                        list(inputs.files))

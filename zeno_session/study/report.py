@@ -167,8 +167,10 @@ def workbook_bytes(result: StudyResult) -> bytes:
     wb = Workbook(write_only=True)
     taken: set[str] = set()
     ws = wb.create_sheet(_sheet_title("summary", taken))
+    crit = next((t.critical_t for t in result.tests if t.critical_t is not None), None)
+    rule = "uncorrected p" if crit is None else f"t > {crit:g}, the thesis' rejection region"
     ws.append([f"One-tailed Welch t-tests, H1: mean(load) > mean(0 lb), alpha = "
-               f"{result.alpha:g}; verdicts as in thesis Table 5.5 (uncorrected p; "
+               f"{result.alpha:g}; verdicts as in thesis Table 5.5 ({rule}; "
                "Holm-corrected verdicts in the table below)"])
     for row in _verdict_grid(result):
         ws.append(row)
