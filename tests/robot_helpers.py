@@ -11,6 +11,15 @@ from zeno_session.robot.config import RobotConfig
 from zeno_session.robot.serial_robot import SerialRobot
 
 
+def emulator_at_pose(cfg: RobotConfig, pose: dict[str, float]) -> ServoEmulator:
+    """An emulator (use it with `with`) whose servos stand at `pose` (joint degrees; joints
+    not named at centre, tick 512), so a replay starting there has a short approach."""
+    from zeno_session.robot.control_table import deg_to_ticks
+
+    return ServoEmulator([EmulatedServo(j.id, position=deg_to_ticks(j.to_servo_deg(j.clamp(
+        pose[n]))) if n in pose else 512) for n, j in cfg.joints.items()])
+
+
 def centred_emulator(cfg: RobotConfig) -> ServoEmulator:
     """An emulator (use it with `with`) with one RX-28 per configured joint at tick 512."""
     return ServoEmulator([EmulatedServo(j.id, position=512) for j in cfg.joints.values()])

@@ -306,22 +306,13 @@ def test_no_path_reaches_the_folder_so_a_name_in_a_path_stays_out(tmp_path, shar
 
 
 # -- a robot fault ends the run (SPEC §7, issue 10) ---------------------------------------
-def _servos_at_start(cfg, trainer: Path):
-    """An emulated RX-28 per configured joint, the right arm already at the gesture's first
-    pose (so the approach is short and the test fast), every other servo at centre."""
-    from servo_emulator import EmulatedServo
-
+def _first_pose(trainer: Path) -> dict[str, float]:
+    """The right arm's first pose in a recording (the rollout starts there)."""
     from zeno_session.capture import angles_from_source
-    from zeno_session.robot.control_table import deg_to_ticks
 
     _, angles = angles_from_source(trainer)
-    first = dict(zip(angles.columns, angles.values[0], strict=True))
-    servos = []
-    for name, j in cfg.joints.items():
-        ticks = deg_to_ticks(j.to_servo_deg(j.clamp(first[name]))) if name.startswith(
-            "right_") else 512
-        servos.append(EmulatedServo(j.id, position=ticks))
-    return servos
+    return {c: float(v) for c, v in zip(angles.columns, angles.values[0], strict=True)
+            if c.startswith("right_")}
 
 
 def test_a_servo_overload_in_trial_1_ends_the_run_with_exit_2(tmp_path, capsys):
@@ -332,7 +323,7 @@ def test_a_servo_overload_in_trial_1_ends_the_run_with_exit_2(tmp_path, capsys):
     import threading
     import time
 
-    from servo_emulator import ServoEmulator
+    from robot_helpers import emulator_at_pose
     from test_session import synthetic_recording
 
     from zeno_session.errors import InputError
@@ -344,7 +335,8 @@ def test_a_servo_overload_in_trial_1_ends_the_run_with_exit_2(tmp_path, capsys):
                 for k in (1, 2)]
     out = tmp_path / "s"
     beta = cfg.joints["right_beta"].id
-    with ServoEmulator(_servos_at_start(cfg, trainer)) as emu:
+    # the right arm already at the gesture's first pose: a short approach, a fast test
+    with emulator_at_pose(cfg, _first_pose(trainer)) as emu:
         done = threading.Event()
         alarm_at: list[int] = []
 

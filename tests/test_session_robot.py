@@ -119,3 +119,132 @@ def test_an_alarm_outside_the_gesture_is_a_warning_kept_with_the_take(tmp_path, 
     robot = _AlarmAt(s2.robot_config, "right_alpha", 8, ("overload",))
     robot.connect()
     assert t2.replay(robot, realtime=False).manifest["status"] == "fault"
+
+
+# -- the robot series scored is what the robot did (SPEC §5) -------------------------------
+def _independent_aw(robot_t, robot_v, subject_t, subject_v, joints, rate=30.0) -> float:
+    """A_w (normalize none) from plain arrays: resample each series to `rate` from its first
+    sample, thesis DTW per joint, weights W_j = max - min of the robot series. (The scorer's
+    resampling snaps a grid point within 1e-5 of a sample onto it; the CSV's rounded times
+    make that a ~1e-7 relative difference, hence rel=1e-6 below.)"""
+    import math
+
+    import numpy as np
+
+    from zeno_session.dtw import dtw_distance
+
+    def grid(t):
+        return t[0] + np.arange(math.floor((t[-1] - t[0]) * rate + 1e-9) + 1) / rate
+
+    num = den = 0.0
+    for j in joints:
+        r = np.interp(grid(robot_t), robot_t, robot_v[:, j])
+        s = np.interp(grid(subject_t), subject_t, subject_v[:, j])
+        w = float(robot_v[:, j].max() - robot_v[:, j].min())
+        num += w * dtw_distance(r, s)
+        den += w
+    return num / den
+
+
+def test_the_feedback_over_the_motion_is_the_series_scored(tmp_path, recs):
+    import numpy as np
+
+    from zeno_session.session import ScoreParams
+    from zeno_session.trajectory import read_angles_csv, write_angles_csv
+
+    s, t = _trial(tmp_path, recs)
+    take = t.replay(realtime=False)
+    command = t.command()
+    phase_end = command.meta["dmp_rollout"]["phase_end_s"]
+    assert command.duration > phase_end + 0.2  # the rollout has a settling tail to leave out
+    # a hand-made feedback log unlike the command: a weak, late arm (80 % of the range,
+    # 0.15 s behind), so a score of the command would be a different number
+    sent = read_angles_csv(take.file("sent.csv"))
+    late = np.column_stack([np.interp(sent.time_s - 0.15, command.time_s, command.values[:, j])
+                            for j in range(4)])
+    fb = late.mean(axis=0) + 0.8 * (late - late.mean(axis=0))
+    write_angles_csv(type(sent)(sent.time_s, sent.columns, fb), take.file("feedback.csv"))
+    t.capture_subject(recs["subject"])
+    params = ScoreParams(joints=("beta", "theta"), normalize="none")
+    score = t.score(params)
+    doc = json.loads(score.file("score.json").read_text())
+    assert doc["robot_series"] == "feedback" and doc["score"]["params"]["robot_series"] == \
+        "feedback" and score.manifest["robot_series"] == "feedback"
+    assert doc["robot"]["window_s"] == [0.0, pytest.approx(phase_end, abs=0.02)]
+    # independently: the feedback rows of the motion, sliced by hand, against the subject
+    keep = sent.time_s <= phase_end + 1e-9
+    subject = read_angles_csv(t.used_take("subject").file("angles.csv")).arm("right")
+    cols = [1, 3]  # beta, theta
+    want = _independent_aw(sent.time_s[keep], fb[keep], subject.time_s - subject.time_s[0],
+                           subject.values, cols)
+    assert doc["score"]["weighted"] == pytest.approx(want, rel=1e-6)
+    on_command = _independent_aw(command.time_s, command.values,
+                                 subject.time_s - subject.time_s[0], subject.values, cols)
+    assert abs(on_command - want) > 0.05 * want  # the command would have scored otherwise
+    rows = (s.folder / "scores.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    assert rows[1].split(",")[header.index("robot_series")] == "feedback"
+
+
+def test_a_take_never_played_scores_the_command_over_the_motion_and_says_so(tmp_path, recs):
+    from zeno_session.session import ScoreParams
+    from zeno_session.trajectory import read_angles_csv
+
+    _s, t = _trial(tmp_path, recs)  # rolled out, not replayed: a dry run
+    t.capture_subject(recs["subject"])
+    score = t.score(ScoreParams(joints=("beta", "theta"), normalize="none"))
+    doc = json.loads(score.file("score.json").read_text())
+    assert doc["robot_series"] == "command" and doc["score"]["params"]["robot_series"] == \
+        "command"
+    command = t.command()
+    keep = command.time_s <= command.meta["dmp_rollout"]["phase_end_s"] + 1e-9
+    subject = read_angles_csv(t.used_take("subject").file("angles.csv")).arm("right")
+    want = _independent_aw(command.time_s[keep], command.values[keep],
+                           subject.time_s - subject.time_s[0], subject.values, [1, 3])
+    assert doc["score"]["weighted"] == pytest.approx(want, rel=1e-6)
+    assert t.robot_series().kind == "command"
+
+
+def test_a_serial_replay_on_the_pty_emulator_is_scored_on_its_feedback(tmp_path, recs):
+    """Real time on emulated RX-28s: dropped status replies leave holes in feedback.csv; the
+    series scored holds every read as logged and fills exactly the holes of the motion."""
+    import numpy as np
+    from robot_helpers import emulator_at_pose
+
+    from zeno_session.capture import angles_from_source
+    from zeno_session.robot.serial_robot import SerialRobot
+    from zeno_session.trajectory import read_angles_csv
+
+    s, t = _trial(tmp_path, recs)
+    _, angles = angles_from_source(recs["trainer"])
+    first = {c: float(v) for c, v in zip(angles.columns, angles.values[0], strict=True)
+             if c.startswith("right_")}
+    beta = s.robot_config.joints["right_beta"].id
+    with emulator_at_pose(s.robot_config, first) as emu:
+        robot = SerialRobot(s.robot_config, emu.port, 1_000_000, timeout_s=0.05)
+        robot.connect()
+        try:
+            def drop(k: int, *_: Any) -> None:
+                if k == 20:
+                    emu.drop_replies[beta] = 3  # three reads of right_beta go unanswered
+
+            take = t.replay(robot, progress=drop)
+        finally:
+            robot.close()
+    assert take.manifest["status"] == "played", take.manifest
+    fb = read_angles_csv(take.file("feedback.csv"))
+    sent = read_angles_csv(take.file("sent.csv"))
+    series = t.robot_series()
+    assert series.kind == "feedback"
+    end = t.command().meta["dmp_rollout"]["phase_end_s"]
+    inside = sent.time_s <= end + 1e-9
+    np.testing.assert_array_equal(series.trajectory.time_s, sent.time_s[inside])
+    window = fb.values[inside]
+    read = np.isfinite(window)
+    assert (~read[:, 1]).sum() >= 3  # the dropped replies are holes in the log
+    np.testing.assert_array_equal(series.trajectory.values[read], window[read])
+    assert np.isfinite(series.trajectory.values).all()
+    assert series.filled == {c: int((~read[:, j]).sum()) for j, c in enumerate(fb.columns)}
+    t.capture_subject(recs["subject"])
+    doc = json.loads(t.score().file("score.json").read_text())
+    assert doc["robot_series"] == "feedback" and doc["robot"]["filled"] == series.filled

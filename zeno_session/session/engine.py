@@ -614,6 +614,11 @@ class Trial:
         p = self._need("robot").file("feedback.csv")
         return read_angles_csv(p) if p.is_file() else None
 
+    def robot_series(self) -> Any:
+        """The robot series a score of the robot take in use compares with the subject
+        (`zeno_session.robot.series.RobotSeries`: feedback over the motion, or the command)."""
+        return rt.scored_series_of(self._need("robot"))
+
     def subject_angles(self) -> AngleTrajectory:
         return read_angles_csv(self._need("subject").file("angles.csv"))
 
@@ -846,9 +851,10 @@ class Trial:
         return take
 
     def score(self, params: ScoreParams | None = None) -> TakeRecord:
-        """Score the subject take in use against the robot command in use (a new score take).
+        """Score the subject take in use against what the robot did (a new score take).
 
-        Rebuilds scores.csv afterwards.
+        The robot series is the robot take's feedback over the motion, or its command when
+        it has none (`robot_series()`, SPEC §5); score.json says which. Rebuilds scores.csv.
         """
         from zeno_session.score import score_trial
 
@@ -856,7 +862,8 @@ class Trial:
         robot_take = self._need("robot")
         rt.refuse_faulted(self.number, robot_take, "score")
         subject_take = self._need("subject")
-        robot = read_angles_csv(robot_take.file("command.csv"))
+        series = rt.scored_series_of(robot_take)
+        robot = series.trajectory
         subject = read_angles_csv(subject_take.file("angles.csv"))
         if self.hand not in subject.arms:
             raise InputError(subject_take.file("angles.csv"), f"has no {self.hand} arm")
@@ -865,15 +872,20 @@ class Trial:
             kw["normalize"] = params.normalize
         if params.window is not None:
             kw["window"] = params.window
-        result = score_trial(robot, subject, **kw)
+        result = score_trial(robot, subject, robot_name=str(robot_take.file(
+            f"{series.kind}.csv")), subject_name=str(subject_take.file("angles.csv")), **kw)
+        result = dataclasses.replace(result, params={**result.params,
+                                                     "robot_series": series.kind})
         n, folder = store.new_take_dir(self.folder, "score")
         atomic_write_json(folder / "score.json", {"score": result.to_dict(),
                                                   "subject_take": subject_take.number,
                                                   "robot_take": robot_take.number,
-                                                  "robot_series": "command"})
+                                                  "robot_series": series.kind,
+                                                  "robot": series.to_dict()})
         take = self._finish("score", folder, n, {"step": "score", "take": n,
                                                 "subject_take": subject_take.number,
                                                 "robot_take": robot_take.number,
+                                                "robot_series": series.kind,
                                                 "params": params.to_dict(),
                                                 "weighted": result.weighted})
         self.session.write_scores_csv()

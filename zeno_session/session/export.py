@@ -37,8 +37,8 @@ SCORE_COLUMNS: tuple[str, ...] = (
 EXTRA_COLUMNS: tuple[str, ...] = (
     "amplitude", "goal", "robot_take", "trainer_take", "dmp_take", "score_take",
     "library_gesture", "library_version", "trainer_source", "subject_source", "normalize",
-    "selected_joints", "alpha_per_step", "beta_per_step", "gamma_per_step", "theta_per_step",
-    "scored", "app_version",
+    "robot_series", "selected_joints", "alpha_per_step", "beta_per_step", "gamma_per_step",
+    "theta_per_step", "scored", "app_version",
 )
 COLUMNS: tuple[str, ...] = SCORE_COLUMNS + EXTRA_COLUMNS
 Progress = Callable[[float, float], None]
@@ -225,6 +225,7 @@ def _trial_rows(folder: Path, info: dict[str, Any], td: _Trial,
                 or ((tr.manifest.get("library") or {}).get("name") if tr else None),
                 "subject_source": sub.manifest.get("source_name") if sub else None,
                 "normalize": (score.get("params") or {}).get("normalize"),
+                "robot_series": doc.get("robot_series"),
                 "selected_joints": " ".join(score.get("selected_joints") or []),
                 **{f"{j}_per_step": jv(j, "dtw_per_step") for j in JOINTS},
                 "scored": sc.manifest.get("completed"),

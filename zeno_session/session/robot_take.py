@@ -96,3 +96,28 @@ def outside_alarms(robot: Any, joints: Iterable[str]) -> list[str]:
                        f"{', '.join(bad)} (not part of this gesture; check it before the next "
                        "replay)")
     return out
+
+
+def scored_series_of(take: Any) -> Any:
+    """The `robot.series.RobotSeries` a score of this robot take compares with the subject:
+    its feedback over the motion, or the command when it has no feedback (never played)."""
+    import json
+
+    from zeno_session.robot.series import scored_series
+    from zeno_session.trajectory import read_angles_csv
+
+    command = read_angles_csv(take.file("command.csv"))
+    sent = feedback = None
+    if take.file("sent.csv").is_file() and take.file("feedback.csv").is_file():
+        sent = read_angles_csv(take.file("sent.csv"))
+        feedback = read_angles_csv(take.file("feedback.csv"))
+    phase_end = (command.meta.get("dmp_rollout") or {}).get("phase_end_s")
+    stretch = 1.0
+    if take.file("playback.json").is_file():
+        try:  # the player's own time stretch (none in a session replay) scales the window
+            stretch = float(json.loads(take.file("playback.json").read_text())
+                            .get("stretch_factor") or 1.0)
+        except (OSError, ValueError, TypeError):
+            stretch = 1.0
+    end = None if phase_end is None else float(phase_end) * stretch
+    return scored_series(command, sent=sent, feedback=feedback, motion_end_s=end)

@@ -174,7 +174,7 @@ class Driver:
         return job
 
     def score_job(self, trial: Any) -> Job:
-        """Score the subject against the robot command, then propose the next parameters."""
+        """Score the subject against what the robot did (`Trial.score`), then propose."""
         def job(progress: Progress, cancel: threading.Event) -> Any:
             progress(0, 2, "scoring")
             take = trial.score()

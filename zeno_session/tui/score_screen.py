@@ -96,8 +96,10 @@ class ScoreScreen(StepScreen):
     STEP = "Score"
     HELP_TITLE = "Score and adaptation"
     HELP = (
-        "The table gives, per joint of the active arm, the thesis DTW distance between the "
-        "robot's commanded trajectory and the subject's, the cost per warping step, the "
+        "The table gives, per joint of the active arm, the thesis DTW distance between what "
+        "the robot did (its feedback, present positions, over the motion: first goal to the "
+        "end of the gesture; the command when the take has no feedback) and the subject's "
+        "angles, the cost per warping step, the "
         "robot's range (the joint's weight) and the subject's amplitude ratio; the weighted "
         "score A_w combines the selected joints (lower is better). Timing: onset lag and "
         "duration ratio from the warping path.\n\n"
@@ -200,13 +202,17 @@ class ScoreScreen(StepScreen):
                           _fmt(j.get("amplitude_ratio")),
                           "✔" if col in doc.get("selected_joints", []) else "", key=col)
         timing = doc.get("timing") or {}
+        kind = str((doc.get("params") or {}).get("robot_series") or "command")
         self.query_one("#score-summary", Static).update(
             f"weighted score A_w = [b]{_fmt(doc.get('weighted'), '.2f')}[/] over "
             f"{', '.join(c.split('_', 1)[1] for c in doc.get('selected_joints', []))}\n"
             f"onset lag {_fmt(timing.get('lag_s'))} s · duration ratio "
-            f"{_fmt(timing.get('duration_ratio'))} (subject / robot)")
+            f"{_fmt(timing.get('duration_ratio'))} (subject / robot) · robot series: "
+            f"[b]{escape(kind)}[/]")
         self.show_proposal()
-        layers = [(trial.command(), "robot", "cyan"), (trial.subject_angles(), "subject", "green")]
+        series = trial.robot_series()
+        layers = [(series.trajectory, f"robot ({series.kind})", "cyan"),
+                  (trial.subject_angles(), "subject", "green")]
         self.query_one(JointPlots).show(layers)
         self.status(f"trial {trial.number}: subject take {take.manifest.get('subject_take')} "
                     f"vs robot take {take.manifest.get('robot_take')} — decide on the proposal "
