@@ -260,7 +260,7 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
             await pilot.pause()
             from textual.command import CommandPalette
 
-            assert isinstance(app.screen, CommandPalette)
+            assert isinstance(app.screen, CommandPalette), app.errors_shown
             await pilot.press("x")
             await settle(pilot, app)
             assert app.robot.estopped and not app.robot_moving
