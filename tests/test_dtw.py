@@ -160,6 +160,88 @@ def test_dtaidistance_relations(seed):
             rel=1e-12)
 
 
+# -- the anti-diagonal distance kernel at its edges ------------------------------------------
+def _band_allowed(n, m, w):
+    """Cell predicate of `band` (n rows against m columns), or everything without a window."""
+    b = band(n, m, w)
+    if b is None:
+        return lambda i, j: True
+    lo, hi = b
+    return lambda i, j: bool(lo[i] <= j <= hi[i])
+
+
+def _dtw_python_banded(a, b, allowed):
+    def win(iw, jw, query_size, reference_size):
+        return np.vectorize(allowed)(iw, jw)
+
+    return dtwpy.dtw(a, b, step_pattern=dtwpy.symmetric1, window_type=win).distance
+
+
+# lengths 1 and 2, unequal lengths both ways (the kernel keeps diagonals of the shorter one),
+# and windows narrow enough that the band is extended to stay connected (w = 0, unequal)
+EDGE_SHAPES = [(1, 1), (1, 2), (2, 1), (2, 2), (1, 7), (7, 1), (2, 7), (7, 2), (3, 3), (4, 6),
+               (6, 4)]
+
+
+@distance_fns
+@pytest.mark.parametrize(("n", "m"), EDGE_SHAPES)
+@pytest.mark.parametrize("w", [None, 0, 1, 2])
+def test_small_shapes_and_windows_equal_brute_force(dist, n, m, w):
+    rng = np.random.default_rng(1000 * n + 10 * m + (w or 0))
+    a, b = rng.normal(size=n), rng.normal(size=m)
+    assert dist(a, b, w) == pytest.approx(brute_force(a, b, _band_allowed(n, m, w)), rel=1e-12)
+
+
+@distance_fns
+@pytest.mark.parametrize(("n", "m"), [(2, 90), (90, 2), (5, 200), (61, 60), (150, 149)])
+@pytest.mark.parametrize("w", [None, 0, 3, 25])
+def test_long_unequal_shapes_and_windows_equal_dtw_python(dist, n, m, w):
+    rng = np.random.default_rng(n * m + (w or 0))
+    a, b = np.cumsum(rng.normal(size=n)), np.cumsum(rng.normal(size=m))
+    ref = _dtw_python_banded(a, b, _band_allowed(n, m, w))
+    assert dist(a, b, w) == pytest.approx(ref, rel=1e-12)
+    if w is None:
+        assert dist(a, b) == pytest.approx(dtai.distance_fast(a, b, inner_dist="euclidean"),
+                                           rel=1e-12)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 64, 301])
+def test_equal_lengths_equal_dtaidistance_with_and_without_window(n):
+    rng = np.random.default_rng(n)
+    a, b = rng.normal(size=n), rng.normal(size=n)
+    assert dtw_distance(a, b) == pytest.approx(
+        dtai.distance_fast(a, b, inner_dist="euclidean", use_pruning=False), rel=1e-12)
+    for w in (0, 1, 5):
+        assert dtw_distance(a, b, w) == pytest.approx(
+            dtai.distance_fast(a, b, window=w + 1, inner_dist="euclidean", use_pruning=False),
+            rel=1e-12)
+
+
+@pytest.mark.parametrize("convert", [
+    lambda x: x[::2],                        # not contiguous
+    lambda x: x.astype(np.float32),          # another dtype (exact in float32 here)
+    lambda x: x.tolist(),                    # a list
+    lambda x: x[:, None],                    # an (n, 1) column
+    lambda x: x.astype(">f8"),               # float64 of the other byte order
+    lambda x: np.frombuffer(x.tobytes()),    # read-only (as pandas' to_numpy() gives)
+], ids=["strided", "float32", "list", "column", "big-endian", "read-only"])
+def test_inputs_off_the_fast_path_give_the_fast_path_value(convert):
+    rng = np.random.default_rng(51)
+    a, b = (rng.normal(size=k).astype(np.float32).astype(np.float64) for k in (40, 33))
+    ca, cb = convert(a), convert(b)
+
+    def fast(x):  # the same numbers as two 1-D C-contiguous float64 arrays
+        return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1))
+
+    assert dtw_distance(ca, cb) == dtw_distance(fast(ca), fast(cb))
+
+
+def test_overflowing_finite_input_gives_inf_not_an_error():
+    """Only NaN means 'refused': a finite sum that overflows is returned as inf."""
+    assert dtw_distance(np.array([1e308, 1e308]), np.array([-1e308])) == np.inf
+    assert dtw_path([1e308], [-1e308])[0] == np.inf
+
+
 # -- the warping path -----------------------------------------------------------------------
 @pytest.mark.parametrize("window", [None, 0, 2, 7])
 def test_path_is_valid_and_sums_to_the_distance(window):
@@ -265,6 +347,21 @@ def test_batch_equals_the_serial_loop_multivariate(window):
     A, B = rng.normal(size=(9, 30, 3)), rng.normal(size=(9, 25, 3))
     want = [dtw_distance(x, y, window) for x, y in zip(A, B, strict=True)]
     np.testing.assert_allclose(dtw_batch(A, B, window), want, rtol=1e-12)
+
+
+@pytest.mark.parametrize("which", ["A", "B"])
+def test_batch_names_the_row_with_non_finite_values(which):
+    A, B = np.zeros((6, 12)), np.ones((6, 9))
+    (A if which == "A" else B)[4, 3] = np.nan
+    with pytest.raises(ValueError, match=f"row 4: {which} has 1 non-finite"):
+        dtw_batch(A, B)
+
+
+def test_batch_of_column_vectors_equals_univariate():
+    rng = np.random.default_rng(33)
+    A, B = rng.normal(size=(5, 30)), rng.normal(size=(5, 41))
+    np.testing.assert_allclose(dtw_batch(A[:, :, None], B[:, :, None]), dtw_batch(A, B),
+                               rtol=1e-12)
 
 
 def test_batch_shapes():
