@@ -65,7 +65,8 @@ def score_open(normalize: str, rate_hz: float) -> dict[str, tuple[Any, str]]:
                              "sum grows with the sample count)"),
         "missing samples": ("gaps <= 0.3 s filled, > 20 % missing refused",
                             "tracking loss is not discussed"),
-        "robot series": ("what the session engine scores (docs/scoring.md)",
+        "robot series": ("in a session: the feedback over the motion, first goal to the DMP "
+                         "phase end (robot/series.py; the command for a dry run)",
                          "Fig. B.2 reads the motor feedback; the span compared is not stated"),
     }
 
