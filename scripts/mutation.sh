@@ -9,6 +9,8 @@
 # that mutates MODULE's file only and runs only the tests that exercise it; mutmut resumes
 # there where it stopped. The summary (killed / survived / no tests / timeout) is printed at
 # the end; `cd build/mutation/MODULE && mutmut show NAME` prints one mutant's diff.
+# Tests that run the package in a child process (the crash test's fork server, CLI runs
+# through subprocess) import the unmutated package, so only in-process tests are listed.
 # Runs under `nice -n 10` (a shared machine). numba kernels run with NUMBA_DISABLE_JIT=1 so
 # the mutated Python is what runs.
 set -euo pipefail
@@ -30,8 +32,8 @@ declare -A MODULES=(
   [study.analysis]="zeno_session/study/analysis.py|tests/test_study.py tests/test_study_oracles.py"
   [robot.protocol]="zeno_session/robot/protocol.py|tests/test_robot_protocol.py tests/test_robot_bus.py"
   [robot.player]="zeno_session/robot/player.py|tests/test_robot_player.py tests/test_robot_estop.py"
-  [atomic]="zeno_session/atomic.py|tests/test_atomic.py tests/test_session_crash.py"
-  [session.store]="zeno_session/session/store.py|tests/test_session_store.py tests/test_session.py tests/test_session_crash.py"
+  [atomic]="zeno_session/atomic.py|tests/test_atomic.py tests/test_session.py"
+  [session.store]="zeno_session/session/store.py|tests/test_session_store.py tests/test_session.py"
 )
 
 if [ "${1:-}" = "--list" ]; then

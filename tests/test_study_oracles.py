@@ -159,3 +159,53 @@ def test_holm_column_in_the_csv_json_and_workbook(tmp_path):
     names = list(cells[head])
     got = [r[names.index("p_holm")] for r in cells[head + 1: head + 1 + len(want)]]
     assert got == pytest.approx(want, rel=1e-12)
+
+
+# -- edges of the pure functions (found by mutation testing, docs/testing.md) ---------------
+def test_quantile_at_the_first_and_last_positions():
+    """Positions 1 and n are the smallest and largest value (no interpolation past the end);
+    outside 1..n is refused naming the position."""
+    from zeno_session.study.stats import TooFewValues, quantile_exc
+
+    assert quantile_exc([1.0, 2.0, 3.0], 1.0) == 1.0
+    assert quantile_exc([1.0, 2.0, 3.0], 3.0) == 3.0
+    assert quantile_exc([1.0, 2.0, 3.0], 2.5) == 2.5
+    for bad in (0.999, 3.001):
+        with pytest.raises(TooFewValues, match=rf"position {bad:g} lies outside 1\.\.3"):
+            quantile_exc([1.0, 2.0, 3.0], bad)
+
+
+@pytest.mark.parametrize(("n", "text"), [(0, "only 0 values"), (1, "only 1 value;"),
+                                         (2, "only 2 values"), (3, "only 3 values")])
+def test_too_few_values_message_counts_them(n, text):
+    from zeno_session.study.stats import TooFewValues, quartiles_exc
+
+    with pytest.raises(TooFewValues) as err:
+        quartiles_exc([1.0] * n)
+    assert str(err.value) == f"{text.rstrip(';')}; the IQR rule needs at least 4"
+
+
+def test_fences_keep_n_and_k():
+    """k = 3 (Tukey's 'far out' fences): Q1 1.25, Q3 3.75 (positions 1.25, 3.75 of 1..4)."""
+    from zeno_session.study import iqr_fences
+
+    f = iqr_fences([4.0, 1.0, 3.0, 2.0], k=3.0)
+    assert (f.n, f.k, f.low, f.high) == (4, 3.0, 1.25 - 3 * 2.5, 3.75 + 3 * 2.5)
+
+
+def test_mean_var_of_one_value_has_no_variance():
+    """n - 1 = 0: the sample variance is undefined (NaN), the mean is the value."""
+    from zeno_session.study.stats import mean_var
+
+    m, v = mean_var([5.0])
+    assert m == 5.0 and math.isnan(v)
+    assert mean_var([2.0, 2.0, 2.0]) == (2.0, 0.0)
+    assert mean_var([1.0, 3.0]) == (2.0, 2.0)  # (1 + 1) / (2 - 1)
+
+
+def test_constant_groups_are_refused_with_the_reason():
+    from zeno_session.study.stats import TooFewValues, welch_greater
+
+    with pytest.raises(TooFewValues) as err:
+        welch_greater([1.0, 1.0], [2.0, 2.0])
+    assert str(err.value) == "both groups are constant; the t statistic is undefined"
