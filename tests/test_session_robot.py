@@ -207,7 +207,8 @@ def test_a_take_never_played_scores_the_command_over_the_motion_and_says_so(tmp_
 
 def test_a_serial_replay_on_the_pty_emulator_is_scored_on_its_feedback(tmp_path, recs):
     """Real time on emulated RX-28s: dropped status replies leave holes in feedback.csv; the
-    series scored holds every read as logged and fills exactly the holes of the motion."""
+    series scored holds every read as logged and fills exactly the holes of the motion. A
+    torso alarm during the replay is a warning of the take, not a fault."""
     import numpy as np
     from robot_helpers import emulator_at_pose
 
@@ -224,14 +225,20 @@ def test_a_serial_replay_on_the_pty_emulator_is_scored_on_its_feedback(tmp_path,
         robot = SerialRobot(s.robot_config, emu.port, 1_000_000, timeout_s=0.05)
         robot.connect()
         try:
+            torso = s.robot_config.joints["torso"].id
+
             def drop(k: int, *_: Any) -> None:
                 if k == 20:
                     emu.drop_replies[beta] = 3  # three reads of right_beta go unanswered
+                if k == 30:
+                    emu.servo(torso).set_alarm(0x04)  # overheating, outside the gesture
 
             take = t.replay(robot, progress=drop)
         finally:
             robot.close()
     assert take.manifest["status"] == "played", take.manifest
+    assert any(w.startswith(f"torso: servo id {torso} reports overheating (not part of")
+               for w in take.manifest["warnings"])  # asked on the bus after the replay
     fb = read_angles_csv(take.file("feedback.csv"))
     sent = read_angles_csv(take.file("sent.csv"))
     series = t.robot_series()

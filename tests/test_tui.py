@@ -627,9 +627,11 @@ def test_a_servo_alarm_mid_replay_is_a_clear_message_and_the_logs_are_kept(
             await press(pilot, app, "p")
             assert isinstance(app.screen, ReplayScreen)
             app.robot._servos["right_alpha"].alarm = ()  # the operator fixed the servo
+            app.robot.inject_alarm("torso", ("overload",))  # not in the gesture: a warning
             await press(pilot, app, "p", "p")
             assert app.trial.used_take("robot").number == 3, status_text(app)
             assert app.trial.robot_fault() is None and app.trial.robot_played()
+            assert "warning: torso: servo id 9 reports overload" in status_text(app)
             return app.session.folder, list(app.errors_shown)
 
     folder, errors = asyncio.run(go())

@@ -123,8 +123,12 @@ class ReplayScreen(StepScreen):
             self.status(f"[b red]robot take {take.number} ended with a fault[/]: "
                         f"{outcome(take.manifest)} — [b]p[/] retakes the robot step")
             return
+        warnings = take.manifest.get("warnings") or []
+        note = (f" · [yellow]warning: {escape(str(warnings[0]))}[/]"
+                + (f" (+{len(warnings) - 1} more in take.json)" if len(warnings) > 1 else "")
+                if warnings else "")
         self.status(f"robot take {take.number}: {outcome(take.manifest)} — "
-                    "[b]p[/] play again · [b]n[/] subject")
+                    f"[b]p[/] play again · [b]n[/] subject{note}")
 
     # -- play ----------------------------------------------------------------------------
     @guarded
