@@ -373,7 +373,7 @@ def test_a_servo_overload_in_trial_1_ends_the_run_with_exit_2(tmp_path, capsys):
     t = s.trial(1)
     take = t.used_take("robot")
     assert take.manifest["status"] == "fault"
-    assert take.manifest["fault"]["robot"] == emu.port
+    assert take.manifest["fault"]["robot"] == emu.port.removeprefix("/dev/")  # device name
     assert "overload" in take.manifest["fault"]["message"]
     assert t.robot_fault() == take.manifest["fault"] and not t.robot_played()
     assert t.used_take("subject") is None and t.used_take("score") is None
@@ -388,6 +388,6 @@ def test_a_servo_overload_in_trial_1_ends_the_run_with_exit_2(tmp_path, capsys):
     # carried on by hand, the faulted take is still never scored nor adapted from
     t.capture_subject(subjects[0])
     for call in (t.score, t.propose):
-        with pytest.raises(InputError, match=r"robot take 1 ended with a fault \(/dev/"):
+        with pytest.raises(InputError, match=r"robot take 1 ended with a fault \(pts/"):
             call()
     assert t.used_take("score") is None and t.proposals() == []

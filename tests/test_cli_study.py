@@ -108,7 +108,7 @@ def test_bad_cells_are_reported_and_the_rest_runs(tmp_path, capsys):
     assert main(["study", str(path), "-o", str(tmp_path / "r.xlsx"), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     [skip] = doc["skipped"]
-    assert skip["rows"] == [12] and skip["column"] == "dtw" and skip["source"] == str(path)
+    assert skip["rows"] == [12] and skip["column"] == "dtw" and skip["source"] == "t.csv"
     assert "not a number: 'n/a'" in skip["message"]
     assert len(doc["tests"]) == 1
 

@@ -393,7 +393,7 @@ def test_outputs_workbook_csv_json_plots(tmp_path):
     from openpyxl import load_workbook
 
     wb = load_workbook(tmp_path / "r.xlsx", read_only=True)
-    assert wb.sheetnames == ["summary", "fist bump left", "removed", "skipped"]
+    assert wb.sheetnames == ["summary", "fist bump left", "removed", "skipped", "inputs"]
     summary = [r for r in wb["summary"].iter_rows(values_only=True)]
     assert summary[1][:6] == ("Gesture", "Hand", "Joint", "5 lb", "10 lb", "15 lb")
     assert summary[2][:6] == ("fist bump", "left", "theta", "Reject H0", "Reject H0",

@@ -164,11 +164,23 @@ def _stop_on_fault(session: Any, trial: Any, take: int, fault: dict[str, Any]) -
     """A faulted replay ends the run (SPEC §7): the folder is made complete (scores.csv and
     session.xlsx written from what is on disk) and the fault is raised as the one error line
     `error: <port or robot>: trial N robot take K: <fault>`; the trial is not scored."""
+    from zeno_session.session.store import port_path
+
     session.log("headless_run_fault", trial=trial.number, take=take, fault=fault)
     session.write_scores_csv()
     session.export_xlsx()
-    raise InputError(str(fault["robot"]), f"trial {trial.number} robot take {take}: "
-                                          f"{fault['message']}")
+    # the folder names the port by its device name; the terminal is told the device's path
+    raise InputError(port_path(str(fault["robot"])),
+                     f"trial {trial.number} robot take {take}: {fault['message']}")
+
+
+def _names_only(text: str, args: argparse.Namespace) -> str:
+    """`text` with every path this run was given reduced to its name (the event is kept in
+    the session folder, SPEC §8; a recording's folder may be named after the patient)."""
+    from zeno_session.session.store import names_only
+
+    given = [args.trainer, *args.subject, args.robot_config, args.port, args.out, args.root]
+    return names_only(text, tuple(p for p in given if p))
 
 
 def _say(args: argparse.Namespace, text: str) -> None:
@@ -265,13 +277,13 @@ def run(args: argparse.Namespace) -> int:
     except InputError as exc:
         if _discard_if_empty(session, created):
             raise
-        session.log("headless_run_failed", error=str(exc))
+        session.log("headless_run_failed", error=_names_only(str(exc), args))
         raise InputError(exc.source, f"{exc.message} (completed steps are kept in "
                                      f"{session.folder})") from None
     except RobotError as exc:
         if _discard_if_empty(session, created):
             raise
-        session.log("headless_run_failed", error=f"robot: {exc}")
+        session.log("headless_run_failed", error=_names_only(f"robot: {exc}", args))
         raise RobotError(f"{exc} (completed steps are kept in {session.folder})") from None
     path = session.export_xlsx()
     session.log("headless_run_finished", trials=len(args.subject))

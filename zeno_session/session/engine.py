@@ -134,6 +134,7 @@ class Session:
         self.info = info
         self._lock = threading.RLock()
         self._robot_config: Any = None
+        self._port: str | None = None  # the port as given to `create` (the folder has its name)
 
     # construction ---------------------------------------------------------------------
     @classmethod
@@ -184,7 +185,7 @@ class Session:
             "operator": operator,
             "created": created,
             "app_version": __version__,
-            "robot": {"kind": robot, "port": port or cfg.bus.port,
+            "robot": {"kind": robot, "port": store.port_name(port or cfg.bus.port),
                       "baud": int(baud or cfg.bus.baud), "config": _config_named(cfg)},
             "capture": (capture or CaptureSettings()).to_dict(),
             "score": (score or ScoreParams()).to_dict(),
@@ -194,6 +195,7 @@ class Session:
         atomic_write_json(folder / store.SESSION_FILE, info)
         s = cls(folder, info)
         s._robot_config = cfg
+        s._port = port or cfg.bus.port
         s.log("session_created", subject_code=code, operator=operator, robot=robot)
         return s
 
@@ -425,7 +427,8 @@ class Session:
 
         r = self.info["robot"]
         if r.get("kind") == "serial":
-            return SerialRobot(self.robot_config, r.get("port"), int(r.get("baud")))
+            port = self._port or store.port_path(r.get("port"))  # reopened: found by name
+            return SerialRobot(self.robot_config, port, int(r.get("baud")))
         return SimulatedRobot(self.robot_config)
 
     # outputs --------------------------------------------------------------------------

@@ -127,7 +127,7 @@ def new_take_dir(trial_dir: Path, step: str) -> tuple[int, Path]:
 
 def complete_take(folder: Path, manifest: dict[str, Any]) -> dict[str, Any]:
     """Mark a take complete by writing its manifest last (atomic + fsync)."""
-    manifest = {"format_version": FORMAT_VERSION, **manifest}
+    manifest = names_only({"format_version": FORMAT_VERSION, **manifest})  # no paths (§8)
     manifest.setdefault("completed", now_iso())
     atomic_write_json(folder / TAKE_FILE, manifest)
     return manifest
@@ -172,9 +172,61 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+#: an absolute path inside a text (POSIX, or a Windows drive), up to a space or quote
+_ABS_PATH = re.compile(r"(?<![\w.~:/\\-])(?:[A-Za-z]:[\\/]|/)(?:[^\s\\/'\"()<>,;]+[\\/])+"
+                       r"[^\s\\/'\"()<>,;]*")
+
+
+def _last_part(path: str) -> str:
+    """A file's name; a device's name relative to /dev (`ttyUSB0`, `pts/3`)."""
+    if path.startswith("/dev/") and len(path) > 5:
+        return path[5:]
+    parts = [p for p in re.split(r"[\\/]", path) if p]
+    return parts[-1] if parts else path
+
+
+def names_only(value: Any, paths: tuple[str | os.PathLike[str], ...] = ()) -> Any:
+    """`value` (text, or dicts and lists of it) with each of `paths` (as given and resolved)
+    and every other absolute path reduced to its last part: a session folder names files
+    and devices, never where they were on this computer (a path can name a person, SPEC §8).
+    """
+    if isinstance(value, str):
+        for p in sorted({f for q in paths for f in (os.fspath(q), str(Path(q).resolve()))},
+                        key=len, reverse=True):
+            if p and p in value:
+                value = value.replace(p, _last_part(p))
+        return _ABS_PATH.sub(lambda m: _last_part(m.group(0)), value)
+    if isinstance(value, dict):
+        return {k: names_only(v, paths) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [names_only(v, paths) for v in value]
+    return value
+
+
+def port_name(port: str | None) -> str | None:
+    """A serial port as session.json records it: its device name (`/dev/ttyUSB0` ->
+    `ttyUSB0`, `/dev/pts/3` -> `pts/3`, `COM3` stays), not a path elsewhere (a pty under a
+    home folder names its owner: only its file name is kept)."""
+    return None if port is None else _last_part(str(port))
+
+
+def port_path(name: str | None) -> str | None:
+    """The device a recorded port name stands for: itself if it exists (or is a path, as in
+    older folders), else the first of /dev/NAME, /dev/serial/by-id/NAME,
+    /dev/serial/by-path/NAME that exists, else the name as it is (the error names it)."""
+    if name is None or os.path.isabs(name) or os.path.exists(name):
+        return name
+    for folder in ("/dev", "/dev/serial/by-id", "/dev/serial/by-path"):
+        candidate = os.path.join(folder, name)
+        if os.path.exists(candidate):
+            return candidate
+    return name
+
+
 def append_event(session_dir: Path, action: str, **data: Any) -> dict[str, Any]:
-    """Append one timestamped operator/engine action to events.jsonl (fsync'ed)."""
-    event = {"time": now_iso(), "action": action, **data}
+    """Append one timestamped operator/engine action to events.jsonl (fsync'ed); absolute
+    paths in it (a port, a recording named in an error) are reduced to their last part."""
+    event = names_only({"time": now_iso(), "action": action, **data})
     append_line(session_dir / EVENTS_FILE,
                 json.dumps(_nan_to_none(event), ensure_ascii=False, allow_nan=False))
     return event

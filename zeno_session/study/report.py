@@ -3,7 +3,9 @@
 Every file goes through `zeno_session.atomic` (whole or not at all). The workbook has a
 summary sheet like thesis Table 5.5 (verdict grid, then every test), one sheet per
 gesture × hand with the sorted data (Tables 5.2–5.3) beside the cleaned data (Table 5.4),
-a sheet of removed values and one of everything skipped or refused.
+a sheet of removed values, one of everything skipped or refused and one of the inputs.
+Files written (the workbook, `--json`) name inputs by file name — a session's tables as
+`<session folder>/scores.csv` — with their SHA-256, never by a path on this computer.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import os
 import re
 import textwrap
 from pathlib import Path
+from typing import cast
 
 from zeno_session.atomic import atomic_open, atomic_write_bytes, atomic_write_text
 from zeno_session.study.analysis import JointTable, StudyResult, load_label, subject_key
@@ -47,9 +50,64 @@ def _finite(obj: object) -> object:
     return obj
 
 
+class InputNames:
+    """How the written reports name the study's inputs: a file by its name, a session's file
+    as `<session folder>/<name>` (many sessions share `scores.csv`), a folder by its name;
+    a name shared by two inputs gets ` (2)`, ` (3)`, ... The text the study keeps (paths as
+    the user gave them, for the terminal) is rewritten with these names."""
+
+    def __init__(self, result: StudyResult) -> None:
+        sources = [*result.files, *(p.source for p in result.problems)]
+        self.names: dict[str, str] = {}
+        taken: set[str] = set()
+        for src in dict.fromkeys(sources):
+            base = _input_name(src)
+            name, k = base, 2
+            while name in taken:
+                name, k = f"{base} ({k})", k + 1
+            taken.add(name)
+            self.names[src] = name
+        # longest first, so a file is renamed before the folder it is in
+        self._order = sorted((s for s in self.names if s != self.names[s]), key=len,
+                             reverse=True)
+        self.files = [(self.names[f], _sha256(f)) for f in dict.fromkeys(result.files)]
+
+    def text(self, value: object) -> object:
+        """`value` with every input path replaced by its name (text, lists, dicts)."""
+        if isinstance(value, str):
+            for src in self._order:
+                if src in value:
+                    value = value.replace(src, self.names[src])
+            return value
+        if isinstance(value, dict):
+            return {k: self.text(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [self.text(v) for v in value]
+        return value
+
+
+def _input_name(source: str) -> str:
+    p = Path(source)
+    if p.name in ("scores.csv", "session.json") and p.parent.name:
+        return f"{p.parent.name}/{p.name}"
+    return p.name or source
+
+
+def _sha256(path: str) -> str | None:
+    from zeno_session.session.store import file_sha256
+
+    try:
+        return file_sha256(Path(path))
+    except OSError:
+        return None
+
+
 def json_text(result: StudyResult, **extra: object) -> str:
-    """The SPEC §10 `study --json` document (one line), with `extra` top-level keys."""
-    doc = result.to_json()
+    """The SPEC §10 `study --json` document (one line), with `extra` top-level keys; inputs
+    are named by `InputNames`, and `input_files` lists each with its SHA-256."""
+    names = InputNames(result)
+    doc = cast(dict, names.text(result.to_json()))
+    doc["input_files"] = [{"name": n, "sha256": h} for n, h in names.files]
     doc.update(extra)
     return json.dumps(_finite(doc), ensure_ascii=False, allow_nan=False)
 
@@ -164,6 +222,7 @@ def workbook_bytes(result: StudyResult) -> bytes:
     """The study workbook as XLSX bytes (openpyxl, write-only for large studies)."""
     from openpyxl import Workbook
 
+    names = InputNames(result)
     wb = Workbook(write_only=True)
     taken: set[str] = set()
     ws = wb.create_sheet(_sheet_title("summary", taken))
@@ -192,16 +251,20 @@ def workbook_bytes(result: StudyResult) -> bytes:
         d = r.to_json()
         ws.append([*(_cell(d[k]) for k in ("gesture", "hand", "joint", "weight_lb", "subject",
                                             "dtw", "q1", "q3", "iqr", "low", "high", "n")),
-                   "; ".join(r.sources)])
+                   names.text("; ".join(r.sources))])
     ws = wb.create_sheet(_sheet_title("skipped", taken))
     ws.append(["kind", "where", "rows", "column", "message"])
     for p in result.problems:
-        ws.append(["input" if p.kind == "skipped" else p.kind, p.source,
-                   ", ".join(map(str, p.rows)), p.column, p.message])
+        ws.append(["input" if p.kind == "skipped" else p.kind, names.text(p.source),
+                   ", ".join(map(str, p.rows)), p.column, names.text(p.message)])
     for f in result.refused:
         ws.append(["refused", f"{f.gesture} ({f.hand})",
                    None if f.weight_lb is None else f"{load_label(f.weight_lb)} lb",
-                   f.joint, f.message])
+                   f.joint, names.text(f.message)])
+    ws = wb.create_sheet(_sheet_title("inputs", taken))
+    ws.append(["file", "sha256"])
+    for name, digest in names.files:
+        ws.append([name, digest])
     buf = io.BytesIO()
     wb.save(buf)
     return buf.getvalue()
