@@ -30,10 +30,10 @@ declare -A MODULES=(
   [adapt]="zeno_session/adapt.py|tests/test_adapt.py"
   [study.stats]="zeno_session/study/stats.py|tests/test_study.py tests/test_study_oracles.py"
   [study.analysis]="zeno_session/study/analysis.py|tests/test_study.py tests/test_study_oracles.py"
-  [robot.protocol]="zeno_session/robot/protocol.py|tests/test_robot_protocol.py tests/test_robot_bus.py"
+  [robot.protocol]="zeno_session/robot/protocol.py|tests/test_robot_protocol.py tests/test_protocol_edges.py tests/test_robot_bus.py"
   [robot.player]="zeno_session/robot/player.py|tests/test_robot_player.py tests/test_robot_estop.py"
   [atomic]="zeno_session/atomic.py|tests/test_atomic.py tests/test_session.py"
-  [session.store]="zeno_session/session/store.py|tests/test_session_store.py tests/test_session.py"
+  [session.store]="zeno_session/session/store.py|tests/test_session_store.py"
 )
 
 if [ "${1:-}" = "--list" ]; then
