@@ -226,3 +226,17 @@ def test_the_sessions_own_export_writes_the_charts(session_dir: Path, tmp_path: 
     out = Session.open(folder).export_xlsx()
     wb = load_workbook(out)
     assert sum(len(ws._charts) for ws in wb.worksheets) == 1 + 3 * 4
+
+
+def test_a_long_proposals_table_continues_on_the_next_pages() -> None:
+    from zeno_session.report import pdf
+
+    rows = [[str(n), f"{n}-1", "ok (meet)", "2.62 (kept)", "1 (kept)",
+             "kept; range beta ×0.67, theta ×0.72", "accepted"] for n in range(1, 61)]
+    pages = pdf.paginate(rows, pdf._PROPOSAL_W, pdf.SUMMARY_TABLE_Y, pdf.CONTINUED_TABLE_Y)
+    assert [r for page in pages for r in page] == rows  # every row once, in order
+    assert len(pages) >= 3 and len(pages[0]) < len(pages[1])  # the chart takes room on p. 1
+    for page, top in zip(pages, [pdf.SUMMARY_TABLE_Y] + [pdf.CONTINUED_TABLE_Y] * 9,
+                         strict=False):
+        used = sum(pdf._row_height(pdf._cells(r, pdf._PROPOSAL_W)) for r in page)
+        assert top - 0.018 - used >= pdf._BOTTOM  # nothing runs into the footer

@@ -238,3 +238,39 @@ def _pdf_pages(path) -> list[str]:
     from pypdf import PdfReader
 
     return [p.extract_text() for p in PdfReader(path).pages]
+
+
+def test_replay_screen_draws_the_robot_arms_live_then_the_take(tmp_path, assets) -> None:  # noqa: F811
+    from zeno_session.tui.replay import ReplayScreen
+
+    async def go() -> None:
+        app = make_app(tmp_path, assets, realtime=True)
+        async with app.run_test(size=(140, 45)) as pilot:
+            await settle(pilot, app)
+            await press(pilot, app, "f5", "a")
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, ReplayScreen), status_text(app)
+            view = app.screen.query_one(PoseView)
+            await pilot.press("p")
+            for _ in range(80):  # the approach to the start pose comes first, then samples
+                await pilot.pause(0.1)
+                if view._live:
+                    break
+            assert app.robot_moving
+            live = view._live  # the arms drawn from the latest samples the player reported
+            assert [label for _, label, _ in live] == ["commanded", "present"]
+            hand = app.trial.hand
+            wrist = live[0][0][f"{hand}_wrist"]
+            assert np.isfinite(wrist).all()  # the active arm is drawn ...
+            assert np.isnan(live[0][0][f"{'left' if hand == 'right' else 'right'}_wrist"]).all()
+            text = _view_text(view)
+            assert "live ·" in text and any(0x2800 < ord(c) <= 0x28FF for c in text)
+            await press(pilot, app, "s")  # soft stop; the take is kept
+            await settle(pilot, app)
+            assert not app.robot_moving
+            # afterwards: the played take, commanded and present, to step through
+            assert [label for _, label, _ in view._layers] == ["commanded", "present"]
+            await press(pilot, app, "right", "right")
+            assert view.frame_index() == 2
+
+    asyncio.run(go())

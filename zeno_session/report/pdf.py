@@ -12,7 +12,6 @@ from __future__ import annotations
 import io
 import math
 import textwrap
-from collections.abc import Iterator
 from typing import Any
 
 from zeno_session import __version__
@@ -22,9 +21,10 @@ from zeno_session.trajectory import JOINT_PLAIN_NAMES, JOINTS, AngleTrajectory, 
 
 #: page sizes in inches (portrait)
 PAPER: dict[str, tuple[float, float]] = {"a4": (8.27, 11.69), "letter": (8.5, 11.0)}
-#: proposal rows that fit under the chart on the summary page; more go on continuation pages
-SUMMARY_ROWS = 14
-CONTINUED_ROWS = 40
+#: where the proposals table starts on the summary page (under the chart) and on a
+#: continuation page; rows that do not fit above the footer go on the next page
+SUMMARY_TABLE_Y = 0.405
+CONTINUED_TABLE_Y = 0.89
 _RC = {"pdf.fonttype": 42, "font.family": "DejaVu Sans", "font.size": 8.5,
        "axes.titlesize": 9.5, "axes.labelsize": 8.5, "xtick.labelsize": 8, "ytick.labelsize": 8,
        "legend.fontsize": 8, "axes.spines.top": False, "axes.spines.right": False,
@@ -55,7 +55,7 @@ def _params_text(p: Any) -> str:
         return "—"
     goal = ", ".join(f"{k.split('_', 1)[-1]} {v:.1f}°" for k, v in sorted(p.goal.items()))
     ranges = ", ".join(f"{k.split('_', 1)[-1]} ×{v:.2f}"
-                       for k, v in sorted(getattr(p, "range_scale", {}).items())
+                       for k, v in sorted(p.range_scale.items())
                        if abs(v - 1.0) > 1e-9)
     return (f"tau {p.tau:.3g}, amplitude {p.amplitude:.3g}" + (f", goal {goal}" if goal else "")
             + (f", range {ranges}" if ranges else ""))
@@ -129,14 +129,13 @@ def _table(fig: Any, y: float, header: list[str], rows: list[list[str]],
            widths: list[float], *, row_h: float = 0.018) -> float:
     """A plain ruled table from `y` down (cells wrapped to their width); returns the y below."""
     x = [_LEFT + sum(widths[:i]) * _WIDTH for i in range(len(widths))]
-    chars = [max(int(w * _WIDTH * 8.27 * 72 / 4.6), 4) for w in widths]
     for i, h in enumerate(header):
         fig.text(x[i] + 0.004, y, h, weight="bold", va="top", fontsize=8)
     y -= row_h
     fig.add_artist(_rule(fig, y + 0.003))
     for r, row in enumerate(rows):
-        cells = [textwrap.wrap(str(c), chars[i]) or [""] for i, c in enumerate(row)]
-        h = row_h + (max(len(c) for c in cells) - 1) * 0.0122
+        cells = _cells(row, widths)
+        h = _row_height(cells, row_h)
         if r % 2:
             from matplotlib.patches import Rectangle
 
@@ -148,6 +147,32 @@ def _table(fig: Any, y: float, header: list[str], rows: list[list[str]],
                      linespacing=1.25)
         y -= h
     return y
+
+
+def _cells(row: list[str], widths: list[float]) -> list[list[str]]:
+    """Each cell's text wrapped to its column (about 4.6 pt per character at 8 pt)."""
+    chars = [max(int(w * _WIDTH * 8.27 * 72 / 4.6), 4) for w in widths]
+    return [textwrap.wrap(str(c), chars[i]) or [""] for i, c in enumerate(row)]
+
+
+def _row_height(cells: list[list[str]], row_h: float = 0.018) -> float:
+    return row_h + (max(len(c) for c in cells) - 1) * 0.0122
+
+
+def paginate(rows: list[list[str]], widths: list[float], first_y: float, next_y: float,
+             row_h: float = 0.018) -> list[list[list[str]]]:
+    """`rows` cut into pages: as many as fit above the footer from `first_y` (the summary
+    page), then from `next_y` on each continuation page (the header takes one row)."""
+    pages: list[list[list[str]]] = [[]]
+    room = first_y - row_h - _BOTTOM
+    for row in rows:
+        h = _row_height(_cells(row, widths), row_h)
+        if h > room and pages[-1]:
+            pages.append([])
+            room = next_y - row_h - _BOTTOM
+        pages[-1].append(row)
+        room -= h
+    return pages
 
 
 def _set_of(values: list[str]) -> str:
@@ -177,7 +202,9 @@ def _score_chart(ax: Any, report: SessionReport) -> None:
         if pts:
             bars = ax.bar([p[0] for p in pts], [p[1] for p in pts], width=0.6,
                           color=colour[g], label=g)
-            ax.bar_label(bars, fmt="%.1f", fontsize=7.5, padding=2)
+            many = len(report.trials) > 12  # narrow bars: the labels stand upright
+            ax.bar_label(bars, fmt="%.1f", fontsize=6.5 if many else 7.5, padding=2,
+                         rotation=90 if many else 0)
     for t in report.trials:
         if t.score is None:
             ax.text(t.number, 0, "not scored", rotation=90, ha="center", va="bottom",
@@ -206,6 +233,10 @@ def _proposal_rows(report: SessionReport) -> list[list[str]]:
                              for k, v in sorted(p.params.goal.items())
                              if k not in p.previous.goal
                              or abs(v - p.previous.goal[k]) > 1e-9) or "kept"
+            ranges = ", ".join(f"{k.split('_', 1)[-1]} ×{v:.2f}"
+                               for k, v in sorted(p.params.range_scale.items())
+                               if abs(v - p.previous.range_scale.get(k, 1.0)) > 1e-9)
+            goal += f"; range {ranges}" if ranges else ""
             rows.append([str(t.number), p.id, f"{p.status} ({p.phase})",
                          _change(p.previous.tau, p.params.tau),
                          _change(p.previous.amplitude, p.params.amplitude), goal,
@@ -213,7 +244,8 @@ def _proposal_rows(report: SessionReport) -> list[list[str]]:
     return rows
 
 
-_PROPOSAL_HEAD = ["trial", "proposal", "status", "tau", "amplitude", "goal", "decision"]
+_PROPOSAL_HEAD = ["trial", "proposal", "status", "tau", "amplitude", "goal; range",
+                  "decision"]
 _PROPOSAL_W = [0.06, 0.09, 0.14, 0.14, 0.13, 0.2, 0.24]
 
 
@@ -236,18 +268,18 @@ def _summary_page(fig: Any, report: SessionReport, rows: list[list[str]], pages:
         best = min(scored, key=lambda t: t.score.weighted)
         facts.append(("Closest imitation", f"trial {best.number} (A_w "
                                            f"{best.score.weighted:.2f}, {best.label})"))
-    y = _facts(fig, 0.895, facts)
-    ax = fig.add_axes([_LEFT + 0.06, y - 0.27, _WIDTH - 0.28, 0.24])
+    _facts(fig, 0.895, facts)  # at most 7 lines: they end above the chart
+    ax = fig.add_axes([_LEFT + 0.06, 0.485, _WIDTH - 0.28, 0.235])
     _score_chart(ax, report)
-    y = _section(fig, y - 0.32, "Proposals and the operator's decisions")
-    _table(fig, y, _PROPOSAL_HEAD, rows, _PROPOSAL_W)
+    _section(fig, SUMMARY_TABLE_Y + 0.022, "Proposals and the operator's decisions")
+    _table(fig, SUMMARY_TABLE_Y, _PROPOSAL_HEAD, rows, _PROPOSAL_W)
 
 
 def _continued_page(fig: Any, report: SessionReport, rows: list[list[str]], page: int,
                     pages: int) -> None:
     _header(fig, "Proposals and decisions (continued)", f"Subject {report.subject_code}",
             page, pages, report.subject_code)
-    _table(fig, 0.89, _PROPOSAL_HEAD, rows, _PROPOSAL_W)
+    _table(fig, CONTINUED_TABLE_Y, _PROPOSAL_HEAD, rows, _PROPOSAL_W)
 
 
 def _joint_axes(fig: Any, t: TrialReport, top: float, height: float) -> None:
@@ -346,12 +378,6 @@ def _trial_page(fig: Any, report: SessionReport, t: TrialReport, page: int, page
         _facts(fig, y - 0.006, [("Not shown", "; ".join(t.problems))], max_lines=2, small=True)
 
 
-def _chunks(rows: list[list[str]]) -> Iterator[list[list[str]]]:
-    yield rows[:SUMMARY_ROWS]
-    for i in range(SUMMARY_ROWS, len(rows), CONTINUED_ROWS):
-        yield rows[i:i + CONTINUED_ROWS]
-
-
 def pdf_bytes(report: SessionReport, paper: str = "a4") -> bytes:
     """The whole report as PDF bytes (matplotlib's Agg/PDF backends, no pyplot state)."""
     import matplotlib
@@ -362,7 +388,7 @@ def pdf_bytes(report: SessionReport, paper: str = "a4") -> bytes:
 
     size = PAPER[paper]
     rows = _proposal_rows(report)
-    chunks = list(_chunks(rows))
+    chunks = paginate(rows, _PROPOSAL_W, SUMMARY_TABLE_Y, CONTINUED_TABLE_Y)
     pages = len(chunks) + len(report.trials)
     buf = io.BytesIO()
     meta = {"Title": f"Imitation session report, subject {report.subject_code}",

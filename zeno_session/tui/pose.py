@@ -73,6 +73,23 @@ def live_frame(values: dict[str, float], body: Body = ROBOT_BODY) -> dict[str, n
     return angles_pose(traj, body).frame(0)
 
 
+def robot_layers(command: Any, feedback: Any) -> list[tuple[Pose, str, str]]:
+    """A played robot take's arms by forward kinematics: commanded and present, to replay."""
+    return [(angles_pose(traj, ROBOT_BODY), label, colour)
+            for traj, label, colour in ((command, "commanded", "cyan"),
+                                        (feedback, "present", "yellow"))
+            if traj is not None and len(traj)]
+
+
+def robot_live(columns: tuple[str, ...], commanded: list[float], present: list[float]
+               ) -> list[tuple[dict[str, np.ndarray], str, str]]:
+    """The robot's arms now, from the latest commanded and present angle of each joint (a
+    joint not read yet is NaN, so its segment is left out rather than drawn at zero)."""
+    return [(live_frame(dict(zip(columns, row, strict=True))), label, colour)
+            for row, label, colour in ((commanded, "commanded", "cyan"),
+                                       (present, "present", "yellow"))]
+
+
 def reach_pose(body: Body = ROBOT_BODY) -> Pose:
     """Points spanning everywhere `body`'s arms can reach (a fixed frame for live figures)."""
     r = body.upper_arm + body.forearm

@@ -14,9 +14,11 @@ import numpy as np
 from rich.markup import escape
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
+from textual.containers import Horizontal
 from textual.widgets import ProgressBar
 
 from zeno_session.tui.messages import JobFinished, JobProgress, RobotSamples
+from zeno_session.tui.pose import PoseView, robot_layers, robot_live
 from zeno_session.tui.step import JOINTS, JointPlots, StepScreen, guarded
 
 SAMPLE_INTERVAL = 0.05  # at most 20 live samples a second reach the UI
@@ -80,7 +82,9 @@ class ReplayScreen(StepScreen):
         "moment, also while you look at another screen.\n"
         "- **s**: stop the stream softly (the robot holds where it is).\n"
         "- **n**: on to the subject's imitation once the robot has played.\n"
-        "- **b**: back to the DMP parameters."
+        "- **b**: back to the DMP parameters.\n\n"
+        "Beside the plots, the robot's arms (forward kinematics, front and side): live while "
+        "it plays, then the take to replay with **space** and step with **←/→**."
     )
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("p", "play", "Play", tooltip="Roll out and play the gesture on the robot"),
@@ -92,7 +96,9 @@ class ReplayScreen(StepScreen):
 
     def body(self) -> ComposeResult:
         yield ProgressBar(total=100, show_eta=False, id="progress")
-        yield JointPlots(self.zapp.trial.hand, id="plots")
+        with Horizontal(classes="plots-row"):
+            yield JointPlots(self.zapp.trial.hand, id="plots")
+            yield PoseView("robot pose", id="pose")
 
     @guarded
     def on_mount(self) -> None:
@@ -119,6 +125,8 @@ class ReplayScreen(StepScreen):
         feedback = trial.feedback()
         self.query_one(JointPlots).show([(command, "commanded", "cyan"),
                                          (feedback, "present", "yellow")])
+        self.query_one(PoseView).show_take(robot_layers(command, feedback),
+                                           note="forward kinematics")
         if trial.robot_fault() is not None:  # never scored: the way on is a robot retake
             self.status(f"[b red]robot take {take.number} ended with a fault[/]: "
                         f"{outcome(take.manifest)} — [b]p[/] retakes the robot step")
@@ -182,6 +190,10 @@ class ReplayScreen(StepScreen):
         cmd, present = self._live.trajectories()
         self.query_one(JointPlots).show([(cmd, "commanded", "cyan"), (present, "present",
                                                                       "yellow")])
+        # the arms now, from the same samples (UI thread: the robot loop is not touched)
+        self.query_one(PoseView).show_live(
+            robot_live(self._live.columns, self._live.cmd[-1], self._live.present[-1]),
+            note=f"live · {self._live.t[-1]:.1f} s")
 
     def on_job_progress(self, event: JobProgress) -> None:
         if event.job == self.JOB and event.total:
