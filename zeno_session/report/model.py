@@ -41,6 +41,8 @@ class TrialReport:
     robot_status: str = ""
     robot_message: str = ""
     scored: str = ""
+    #: what the score compared the subject with: "feedback" (measured) or "command"
+    scored_against: str = ""
     library: str = ""
     proposals: tuple[Proposal, ...] = ()
     decisions: tuple[dict[str, Any], ...] = ()
@@ -124,11 +126,13 @@ def read_trial(n: int, tdir: Path) -> TrialReport:
     hand = str(trial.get("hand", "right"))
     robot = rec["robot"]
     score = None
-    scored = ""
+    scored = against = ""
     if rec["score"] is not None:
         try:
-            score = Score.from_dict(store.read_json(rec["score"].file("score.json"))["score"])
+            doc = store.read_json(rec["score"].file("score.json"))
+            score = Score.from_dict(doc["score"])
             scored = str(rec["score"].manifest.get("completed", ""))
+            against = str(doc.get("robot_series") or "")
         except (InputError, KeyError, TypeError, ValueError) as exc:
             why = exc.message if isinstance(exc, InputError) else f"incomplete ({exc})"
             problems.append(f"score (take {rec['score'].number}) cannot be read: {why}")
@@ -154,7 +158,7 @@ def read_trial(n: int, tdir: Path) -> TrialReport:
                    if m.get("requested_params") else None),
         limit_notes=tuple(str(x) for x in m.get("limit_notes") or ()),
         robot_status=str(m.get("status", "")), robot_message=str(m.get("playback_message") or ""),
-        scored=scored,
+        scored=scored, scored_against=against,
         library=f"{lib['name']} v{lib.get('version')}" if lib.get("name") else "",
         proposals=tuple(proposals), decisions=tuple(_records(tdir, "decision", problems)),
         problems=tuple(problems))
