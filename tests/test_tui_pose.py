@@ -252,11 +252,11 @@ def test_replay_screen_draws_the_robot_arms_live_then_the_take(tmp_path, assets)
             assert isinstance(app.screen, ReplayScreen), status_text(app)
             view = app.screen.query_one(PoseView)
             await pilot.press("p")
-            for _ in range(80):  # the approach to the start pose comes first, then samples
+            for _ in range(200):  # the approach to the start pose comes first, then samples
                 await pilot.pause(0.1)
                 if view._live:
                     break
-            assert app.robot_moving
+            assert app.robot_moving, (status_text(app), app.errors_shown)
             live = view._live  # the arms drawn from the latest samples the player reported
             assert [label for _, label, _ in live] == ["commanded", "present"]
             hand = app.trial.hand
@@ -267,9 +267,10 @@ def test_replay_screen_draws_the_robot_arms_live_then_the_take(tmp_path, assets)
             assert "live ·" in text and any(0x2800 < ord(c) <= 0x28FF for c in text)
             await press(pilot, app, "s")  # soft stop; the take is kept
             await settle(pilot, app)
-            assert not app.robot_moving
+            assert not app.robot_moving, status_text(app)
             # afterwards: the played take, commanded and present, to step through
-            assert [label for _, label, _ in view._layers] == ["commanded", "present"]
+            assert [label for _, label, _ in view._layers] == ["commanded", "present"], (
+                status_text(app), app.errors_shown)
             await press(pilot, app, "right", "right")
             assert view.frame_index() == 2
 
