@@ -1,6 +1,9 @@
 """Benchmark: thesis DTW (`zeno_session.dtw`) side by side with dtaidistance's C code.
 
-Run: /work/venv/bin/python benchmarks/bench_dtw.py  → writes benchmarks/results/dtw.md
+Run: /work/venv/bin/python benchmarks/bench_dtw.py [--wait-quiet SECONDS]
+→ writes benchmarks/results/dtw.md. On a machine shared with other work, `--wait-quiet`
+waits (at most SECONDS) before the batch timings until the CPUs are mostly idle, and the
+table says how idle they were.
 
 Like for like: dtaidistance `distance_fast(..., inner_dist="euclidean")` computes the same
 thesis value (sum of |a_i - b_j| along the optimal path; its default is sqrt of the sum of
@@ -132,13 +135,42 @@ print(json.dumps({"delta_kib": status("VmHWM:") - before}))
 """
 
 
+def idle_cores(sample_s: float = 1.0) -> float:
+    """How many cores were idle over the last `sample_s` seconds (from /proc/stat)."""
+    def read() -> tuple[int, int]:
+        with open("/proc/stat") as f:
+            v = [int(t) for t in f.readline().split()[1:]]
+        return v[3] + v[4], sum(v)  # idle + iowait, total
+
+    i0, t0 = read()
+    time.sleep(sample_s)
+    i1, t1 = read()
+    return (os.cpu_count() or 1) * (i1 - i0) / max(t1 - t0, 1)
+
+
+def wait_quiet(limit_s: float, want: float) -> float:
+    """Wait up to `limit_s` until at least `want` cores are idle; the idle cores last seen."""
+    end = time.monotonic() + limit_s
+    idle = idle_cores()
+    while idle < want and time.monotonic() < end:
+        idle = idle_cores()
+    return idle
+
+
 def child(code: str, *args: str, env: dict | None = None) -> dict:
     out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
                          check=True, env={**os.environ, **(env or {})})
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--wait-quiet", type=float, default=0.0, metavar="SECONDS",
+                        help="before the batch timings, wait up to this long for idle CPUs")
+    args = parser.parse_args(argv)
+
     import dtaidistance
     import dtw as dtwpy
     import numba
@@ -266,6 +298,8 @@ def main() -> int:
     equal = bool(np.allclose(batch, serial, rtol=1e-12) and np.allclose(batch, theirs, rtol=1e-12)
                  and np.allclose(batch[idx], refs, rtol=1e-12))
     ok_all &= equal
+    idle = wait_quiet(args.wait_quiet, want=0.9 * z.cores()) if args.wait_quiet else None
+    load_then = os.getloadavg()[0]
     b_best, b_med, b_cpu = wall(lambda: z.dtw_batch(robot, subject), 9)
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
@@ -283,6 +317,10 @@ def main() -> int:
       "which favours dtaidistance's pruning).\n")
     w("CPU = process CPU time summed over threads (what the run costs when the cores are not "
       "shared with other work; the wall times depend on the machine's load).\n")
+    w(f"When the batch timings started: load average (1 min) {load_then:.2f}"
+      + (f", {idle:.1f} of {os.cpu_count()} cores idle over the second before "
+         f"(waited up to {args.wait_quiet:.0f} s for idle cores)" if idle is not None else "")
+      + ".\n")
     w("| method | best wall | median wall | best CPU | target |")
     w("|---|---|---|---|---|")
     w(f"| zeno `dtw_batch` ({numba.get_num_threads()} threads, {z.cores()} cores) | "
