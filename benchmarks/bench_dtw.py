@@ -65,11 +65,12 @@ def met(ok: bool) -> str:
 
 
 def row_sweep():
-    """The row-by-row distance kernel the anti-diagonal one replaced (same inlined helpers),
-    compiled here only to measure the choice."""
+    """The row-by-row distance kernel the anti-diagonal one replaced, compiled here only to
+    measure the choice: its recurrence as it was (a branch for `left`, which lets the CPU
+    speculate past part of the add + min chain), with the shared point distance and band."""
     from numba import njit
 
-    from zeno_session.dtw_kernels import best, point_dist, row_band
+    from zeno_session.dtw_kernels import point_dist, row_band
 
     @njit(nogil=True)
     def rows(x, y, lo, hi):
@@ -82,7 +83,11 @@ def row_sweep():
             cur[first] = np.inf
             left = np.inf
             for j in range(first, last + 1):
-                left = point_dist(x, i, y, j) + best(prev[j], prev[j + 1], left)[0]
+                u, v = prev[j], prev[j + 1]
+                mm = u if u < v else v
+                if left < mm:
+                    mm = left
+                left = point_dist(x, i, y, j) + mm
                 cur[j + 1] = left
             cur[last + 2:last_next + 2] = np.inf
             prev[0] = np.inf
