@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import random
 import resource
@@ -62,8 +63,27 @@ print(json.dumps({"seconds": time.perf_counter() - t0, "tests": out}))
 '''
 
 
-def make_sessions(root: Path, n: int, seed: int = 11) -> int:
-    """Write n session folders; returns the number of scores.csv rows written."""
+def _robot_take(folder: Path, trial: int, take: int, hand: str, rng: random.Random) -> None:
+    """A robot command (4 s at 30 Hz, the hand's four joints) and the score.json naming it,
+    as the session engine writes them; what `study --select-by-variance` reads."""
+    rdir = folder / f"trial_{trial:03d}" / "robot" / "take_01"
+    sdir = folder / f"trial_{trial:03d}" / "score" / f"take_{take:02d}"
+    rdir.mkdir(parents=True, exist_ok=True)
+    sdir.mkdir(parents=True, exist_ok=True)
+    amps = [rng.uniform(5, 60) for _ in range(4)]
+    lines = [f"time_s,{hand}_alpha,{hand}_beta,{hand}_gamma,{hand}_theta"]
+    for i in range(120):
+        u = i / 119
+        bump = (1 - math.cos(2 * math.pi * u)) / 2
+        lines.append(f"{i / 30:.6f}," + ",".join(f"{a * bump:.4f}" for a in amps))
+    (rdir / "command.csv").write_text("\n".join(lines) + "\n")
+    (sdir / "score.json").write_text(json.dumps({"robot_take": 1, "robot_series": "command",
+                                                 "subject_take": take}))
+
+
+def make_sessions(root: Path, n: int, seed: int = 11, robot: bool = False) -> int:
+    """Write n session folders (with `robot`, each take's robot command and score.json too);
+    returns the number of scores.csv rows written."""
     rng = random.Random(seed)
     rows_written = 0
     for s in range(1, n + 1):
@@ -73,7 +93,7 @@ def make_sessions(root: Path, n: int, seed: int = 11) -> int:
         (folder / "session.json").write_text(json.dumps({"subject_code": code}))
         with open(folder / "scores.csv", "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(HEADER)
+            w.writerow(HEADER + (["robot_take", "score_take"] if robot else []))
             trial = 0
             for load in LOADS:
                 for g, h in PAIRS:
@@ -87,7 +107,10 @@ def make_sessions(root: Path, n: int, seed: int = 11) -> int:
                         weighted = (js[0] + js[2]) / 2
                         w.writerow([folder.name, code, trial, take, int(take == takes), g, h,
                                     f"{h[0].upper()} {g}", 150, load, 30,
-                                    *(f"{v:.5f}" for v in js), f"{weighted:.5f}", 0.12, 1.05])
+                                    *(f"{v:.5f}" for v in js), f"{weighted:.5f}", 0.12, 1.05]
+                                   + ([1, take] if robot else []))
+                        if robot and take == takes:
+                            _robot_take(folder, trial, take, h, rng)
                         rows_written += 1
     return rows_written
 
@@ -120,6 +143,8 @@ def main() -> int:
         t0 = time.perf_counter()
         rows = make_sessions(root, args.sessions)
         gen_s = time.perf_counter() - t0
+        robot_root = tmpdir / "sessions_with_robot"  # the same scores + each robot take
+        make_sessions(robot_root, args.sessions, robot=True)
         os.environ["BENCH_OUT"] = str(tmpdir / "stdout.txt")
         py = sys.executable
         variants = {
@@ -130,8 +155,9 @@ def main() -> int:
                                                "-o", str(tmpdir / "r2.xlsx"), "--csv",
                                                str(tmpdir / "r2.csv"), "--plots",
                                                str(tmpdir / "png")],
-            "study --select-by-variance": [py, "-m", "zeno_session", "study", str(root), "-o",
-                                           str(tmpdir / "r3.xlsx"), "--select-by-variance"],
+            "study --select-by-variance (reads 24 robot takes a folder)": [
+                py, "-m", "zeno_session", "study", str(robot_root), "-o",
+                str(tmpdir / "r3.xlsx"), "--select-by-variance"],
             "peer: pandas + numpy + scipy (tests only)": [py, "-c", PEER, str(root)],
         }
         table = []
