@@ -93,6 +93,10 @@ def test_run_with_adaptation_between_trials(shared_data, tmp_path, capsys):
     speeds = [float(r["Speed"]) for r in _rows(out)]
     ran = [t.used_take("robot").manifest["params"]["tau"] for t in (t1, t2, t3)]
     assert speeds == pytest.approx(ran, rel=1e-5)
+    # and range_scale the per-joint range scales it ran with
+    scales = [json.loads(r["range_scale"]) for r in _rows(out)]
+    assert scales == [t.used_take("robot").manifest["params"].get("range_scale", {})
+                      for t in (t1, t2, t3)]
 
 
 def test_run_with_a_library_gesture(tmp_path, assets, shared_data):

@@ -35,7 +35,7 @@ SCORE_COLUMNS: tuple[str, ...] = (
     "lag_s", "duration_ratio",
 )
 EXTRA_COLUMNS: tuple[str, ...] = (
-    "amplitude", "goal", "robot_take", "trainer_take", "dmp_take", "score_take",
+    "amplitude", "goal", "range_scale", "robot_take", "trainer_take", "dmp_take", "score_take",
     "library_gesture", "library_version", "trainer_source", "subject_source", "normalize",
     "robot_series", "selected_joints", "alpha_per_step", "beta_per_step", "gamma_per_step",
     "theta_per_step", "scored", "app_version",
@@ -218,6 +218,7 @@ def _trial_rows(folder: Path, info: dict[str, Any], td: _Trial,
                 "lag_s": timing.get("lag_s"), "duration_ratio": timing.get("duration_ratio"),
                 "amplitude": params.get("amplitude"),
                 "goal": json.dumps(params.get("goal") or {}, sort_keys=True),
+                "range_scale": json.dumps(params.get("range_scale") or {}, sort_keys=True),
                 "robot_take": rt.number if rt else None, "trainer_take": tr_take,
                 "dmp_take": dmp_take, "score_take": sc.number,
                 "library_gesture": lib.get("name"), "library_version": lib.get("version"),
