@@ -732,3 +732,28 @@ def test_text_summary_lists_ten_problems_and_three_averages_then_counts_the_rest
     averaged = lines.index("averaged: 4 cell group(s) with several values (the mean is used)")
     assert all("their mean is used" in ln for ln in lines[averaged + 1:averaged + 4])
     assert lines[averaged + 4] == "  … 1 more (see the 'skipped' sheet)"
+
+
+def test_robot_series_read_by_the_study_is_the_one_the_session_scored(tmp_path, shared_data):
+    # a real session (simulated robot with feedback): the study's robot ranges for the row
+    # equal the W_j the scorer used, so its variances are over that same series
+    from zeno_session.cli.main import main
+    from zeno_session.session import Session
+    from zeno_session.study.inputs import read_inputs
+
+    out = tmp_path / "s"
+    msr = shared_data / "msr-action3d"
+    assert main(["run", "--trainer", str(msr / "a01_s01_e01_skeleton3D.txt"), "--subject",
+                 str(msr / "a01_s02_e01_skeleton3D.txt"), "--fast", "--out", str(out),
+                 "--quiet"]) == 0
+    score = Session.open(out).trial(1).score_result()
+    doc = json.loads(next((out / "trial_001" / "score").glob("take_*/score.json")).read_text())
+    assert doc["robot_series"] == "feedback"
+    inputs = read_inputs([out], robot=True)
+    [motion] = inputs.robot.values()
+    for j in ("alpha", "beta", "gamma", "theta"):
+        assert motion.range[j] == pytest.approx(score.joints[f"right_{j}"].range, rel=1e-9)
+        # the scorer's robot_std is of the same series resampled to its 30 Hz grid (and
+        # floored at 1 deg): equal within the resampling
+        sd = score.joints[f"right_{j}"].robot_std
+        assert motion.variance[j] == pytest.approx(sd ** 2, rel=0.01) or sd == 1.0

@@ -3,9 +3,10 @@
 Thesis §6.1.2/§6.2: the joints of the weighted DTW are chosen "by calculating the variance
 of the joint angles through motion" — the *robot's* joint angles (the gesture shown), not
 the DTW outcome, which would select on the result and bias the load tests. A session folder
-holds, per scored take, the robot series that was scored (`score.json`'s `robot_series`:
-the robot take's `command.csv` or `feedback.csv`); this module reads it and returns each
-arm joint's variance (deg²) and range W_j (deg, thesis eq. 9) over that series.
+holds, per scored take, the robot take it was scored against (`score.json`); this module
+rebuilds the very series the scorer used — the robot's feedback over the motion, or the
+command for a take never played (`session.robot_take.scored_series_of`) — and returns each
+arm joint's variance (deg²) and range W_j (deg, thesis eq. 9) over it.
 """
 
 from __future__ import annotations
@@ -18,6 +19,16 @@ from zeno_session.errors import InputError
 
 #: score.json's robot_series -> the robot take's file
 SERIES_FILES = {"command": "command.csv", "feedback": "feedback.csv"}
+
+
+@dataclass(frozen=True)
+class _Take:
+    """The one thing `scored_series_of` needs of a take: its files."""
+
+    folder: Path
+
+    def file(self, name: str) -> Path:
+        return self.folder / name
 
 
 @dataclass(frozen=True)
@@ -50,10 +61,20 @@ def robot_motion(session: Path, trial: int, score_take: int | None, robot_take: 
     name = SERIES_FILES.get(series)
     if name is None:
         raise InputError(trial_dir, f"unknown robot_series {series!r}")
-    path = trial_dir / "robot" / f"take_{robot_take:02d}" / name
+    take = trial_dir / "robot" / f"take_{robot_take:02d}"
+    path = take / name
     if not path.is_file():
         raise InputError(path, "missing (the robot series this score was computed against)")
-    traj = read_angles_csv(path)
+    if series == "command" and not (take / "feedback.csv").is_file():
+        traj = read_angles_csv(path)  # a dry run: the command as scored
+    else:  # rebuilt exactly as the scorer did (feedback over the motion)
+        from zeno_session.session.robot_take import scored_series_of
+
+        scored = scored_series_of(_Take(take))
+        if scored.kind != series:
+            raise InputError(take, f"scored against its {series}, but it now gives the "
+                                   f"{scored.kind} (files changed since)")
+        traj = scored.trajectory
     cols = [f"{hand}_{j}" for j in JOINTS]
     missing = [c for c in cols if c not in traj.columns]
     if missing:
