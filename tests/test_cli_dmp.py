@@ -89,6 +89,25 @@ def test_rollout_options_and_summary(angles_csv: Path, tmp_path: Path, capsys):
     assert meta["dmp_rollout"]["tau"] == 2.0
 
 
+def test_rollout_range_scale_scales_each_named_joint_about_its_start(angles_csv: Path,
+                                                                     tmp_path: Path, capsys):
+    # the demo's joints all travel 10 -> 50 deg (start != goal): --range-scale 0.4 makes
+    # right_alpha's range 0.4 x, measured on the written CSV; --amplitude 0.4 could not
+    model_path = tmp_path / "m.json"
+    assert fit(angles_csv, model_path) == 0
+    outs = {}
+    for name, extra in (("base", []), ("range", ["--range-scale", "right_alpha=0.4"]),
+                        ("weights", ["--amplitude", "right_alpha=0.4"])):
+        outs[name] = tmp_path / f"{name}.csv"
+        assert main(["rollout", str(model_path), *extra, "-o", str(outs[name])]) == 0
+    rng = {k: np.ptp(read_angles_csv(v).column("right_alpha")) for k, v in outs.items()}
+    assert rng["range"] / rng["base"] == pytest.approx(0.4, rel=0.01)
+    assert rng["weights"] / rng["base"] > 0.9
+    capsys.readouterr()
+    _bad(["rollout", str(model_path), "--range-scale", "right_alpha=-1", "-o",
+          str(tmp_path / "x.csv")], capsys, expect_source="--range-scale", expect=">= 0")
+
+
 def test_rollout_accepts_bare_joint_names_for_a_one_arm_model(tmp_path: Path, capsys):
     t = np.arange(60) / 30
     vals = np.column_stack([np.linspace(0, 30, 60) + k for k in range(4)])

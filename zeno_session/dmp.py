@@ -500,7 +500,7 @@ class DMP:
             amp = np.full(len(self.columns), float(amplitude))
         scale = self._per_joint(range_scale, np.ones(len(self.columns)), "range_scale")
         if (scale < 0).any():
-            raise ValueError(f"range_scale must be >= 0, not {scale.min():g}")
+            raise ParameterError("range_scale", f"range_scale must be >= 0, not {scale.min():g}")
         t_change, g1 = math.inf, g0
         if goal_change is not None:
             try:

@@ -16,6 +16,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                               "as slow)")
     p.add_argument("--amplitude", action="append", default=[], metavar="A|J=A",
                    help="weight scaling: a factor for all joints, or J=FACTOR (repeatable)")
+    p.add_argument("--range-scale", action="append", default=[], metavar="J=R",
+                   help="per-joint amplitude as a range: joint J's motion scaled about its "
+                        "start by R, its end moving with it (repeatable; docs/dmp.md)")
     p.add_argument("--goal", action="append", default=[], metavar="J=DEG",
                    help="goal of joint J in degrees (repeatable)")
     p.add_argument("--start", action="append", default=[], metavar="J=DEG",
@@ -67,6 +70,7 @@ def _assignments(option: str, items: list[str], columns: tuple[str, ...]) -> dic
 #: DMP.rollout's parameter (`ParameterError.param`) -> the option that sets it
 _OPTIONS = {"tau": "--tau", "dt": "--dt", "start": "--start", "goal": "--goal",
             "goal_change": "--goal-change", "amplitude": "--amplitude",
+            "range_scale": "--range-scale",
             "settle_tol_deg": "--settle-tol", "max_time_factor": "--max-time-factor"}
 
 
@@ -109,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         base = amplitude if isinstance(amplitude, float) else 1.0
         amplitude = {c: base for c in cols} | _assignments("--amplitude", per_joint, cols)
     goal = _assignments("--goal", args.goal, cols) or None
+    scale = _assignments("--range-scale", args.range_scale, cols) or None
     start = _assignments("--start", args.start, cols) or None
     change = None
     if args.goal_change:
@@ -124,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
         change = (t_c, _assignments("--goal-change", [rest], cols))
     try:
         ro = model.rollout(tau=tau, start=start, goal=goal, amplitude=amplitude,
-                           goal_change=change, dt=dt, settle_tol_deg=tol, max_time_factor=mtf)
+                           goal_change=change, dt=dt, settle_tol_deg=tol, max_time_factor=mtf,
+                           range_scale=scale)
     except ParameterError as exc:  # an option out of range: name it
         raise InputError(_OPTIONS.get(exc.param, args.model), str(exc)) from None
     except ValueError as exc:
