@@ -805,10 +805,17 @@ def test_editing_the_proposal_records_an_edit_decision_with_the_values_run(
             assert app.pending_edit is not None and app.pending_edit.id == proposal.id
             assert float(app.screen.query_one("#tau").value) == pytest.approx(
                 proposal.params.tau, rel=1e-3)
+            # the proposal's per-joint range scales are in the range fields
+            hand = app.trial.hand
+            for j in ("alpha", "beta", "gamma", "theta"):
+                r = proposal.params.range_scale.get(f"{hand}_{j}")
+                shown = app.screen.query_one(f"#range-{j}").value
+                assert (shown == "") if r is None else float(shown) == pytest.approx(r, 1e-3)
             # the operator keeps the movement's size and goal, and lets F7 pick a safe pace
             app.screen.query_one("#amplitude").value = "1"
             for j in ("alpha", "beta", "gamma", "theta"):
                 app.screen.query_one(f"#goal-{j}").value = ""
+                app.screen.query_one(f"#range-{j}").value = ""
             await pilot.pause(0.3)
             await settle(pilot, app)
             await press(pilot, app, "f7")
@@ -827,5 +834,6 @@ def test_editing_the_proposal_records_an_edit_decision_with_the_values_run(
     edit = decisions[-1]
     assert edit["decision"] == "edit" and edit["proposal_id"] == pid
     assert edit["params"]["tau"] == pytest.approx(tau, rel=1e-3)
+    assert edit["params"]["range_scale"] == {}  # cleared fields: every joint at 1
     played = json.loads((folder / "trial_002/robot/take_01/take.json").read_text())
     assert played["params"]["tau"] == pytest.approx(tau, rel=1e-3)
