@@ -23,7 +23,7 @@ MUTMUT="$(dirname "$PY")/mutmut"
 
 # MODULE -> "source file|test files (space separated)"
 declare -A MODULES=(
-  [kinematics]="zeno_session/kinematics.py|tests/test_kinematics.py"
+  [kinematics]="zeno_session/kinematics.py|tests/test_kinematics.py tests/test_kinematics_edges.py"
   [dmp]="zeno_session/dmp.py|tests/test_dmp.py tests/test_dmp_oracles.py"
   [dtw]="zeno_session/dtw.py|tests/test_dtw.py"
   [score]="zeno_session/score.py|tests/test_score.py"
