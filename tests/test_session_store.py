@@ -191,3 +191,38 @@ def test_is_session_dir(tmp_path):
     (tmp_path / store.SESSION_FILE).rmdir()
     (tmp_path / store.SESSION_FILE).write_text("{}")
     assert store.is_session_dir(tmp_path)
+
+
+def test_now_iso_is_utc_whatever_the_local_zone(monkeypatch):
+    import time
+
+    monkeypatch.setenv("TZ", "Asia/Tokyo")  # UTC+9, no daylight saving
+    time.tzset()
+    try:
+        t = dt.datetime.strptime(store.now_iso(), "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=dt.UTC)
+        assert abs((dt.datetime.now(dt.UTC) - t).total_seconds()) < 5
+    finally:
+        monkeypatch.undo()
+        time.tzset()
+
+
+def test_read_json_says_why_it_cannot_read(tmp_path):
+    with pytest.raises(InputError) as err:
+        store.read_json(tmp_path)  # a folder
+    assert str(err.value) == f"{tmp_path}: cannot read: Is a directory"
+
+
+@pytest.mark.parametrize(("exc", "reason"), [
+    (PermissionError(13, "Permission denied"), "Permission denied"),
+    (OSError("the disk went away"), "the disk went away"),
+])
+def test_an_event_log_that_cannot_be_read_says_why(tmp_path, monkeypatch, exc, reason):
+    (tmp_path / store.EVENTS_FILE).write_text('{"action": "a"}\n')
+
+    def refuse(self, *a, **kw):
+        raise exc
+
+    monkeypatch.setattr(type(tmp_path), "read_text", refuse)
+    problems: list[str] = []
+    assert store.read_events(tmp_path, problems) == []
+    assert problems == [f"cannot read ({reason}); no events shown"]
