@@ -630,6 +630,14 @@ def test_a_servo_alarm_mid_replay_is_a_clear_message_and_the_logs_are_kept(
             app.robot.inject_alarm("torso", ("overload",))  # not in the gesture: a warning
             await press(pilot, app, "p", "p")
             assert app.trial.used_take("robot").number == 3, status_text(app)
+            for _ in range(2):
+                # on a loaded machine the in-process stream can starve past its 250 ms
+                # watchdog (the app and the loop share one interpreter until issue 10's loop
+                # process): that is a fault too, so the operator's answer is another retake
+                fault = app.trial.robot_fault()
+                if fault is None or not fault["message"].startswith("watchdog"):
+                    break
+                await press(pilot, app, "enter", "p", "p")
             assert app.trial.robot_fault() is None and app.trial.robot_played()
             assert "warning: torso: servo id 9 reports overload" in status_text(app)
             return app.session.folder, list(app.errors_shown)
