@@ -52,7 +52,9 @@ def test_run_on_kinect_recordings(shared_data, tmp_path, capsys, trainer, subjec
     # the weighted score is over beta and theta unless told otherwise (thesis §4.2.2)
     assert row["selected_joints"] == "right_beta right_theta"
     text = capsys.readouterr().out
-    assert "trial 1:" in text and "weighted" in text
+    assert "trial 1:" in text and "weighted" in text and "vs the robot's feedback" in text
+    score = json.loads((out / "trial_001/score/take_01/score.json").read_text())
+    assert score["robot_series"] == "feedback" and row["robot_series"] == "feedback"
 
 
 def test_run_thesis_preset_prints_and_logs_what_the_thesis_leaves_open(shared_data, tmp_path,

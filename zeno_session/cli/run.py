@@ -257,7 +257,8 @@ def run(args: argparse.Namespace) -> int:
             per = " ".join(f"{c.split('_', 1)[1]}={j.dtw:.1f}" for c, j in sc.joints.items()
                            if j.dtw is not None)
             _say(args, f"trial {i}: {Path(subject).name}: weighted {sc.weighted:.2f} "
-                       f"({per}); tau {tau:.2f}, amplitude {amp:.2f}; lag "
+                       f"({per}) vs the robot's {sc.params.get('robot_series', 'command')}; "
+                       f"tau {tau:.2f}, amplitude {amp:.2f}; lag "
                        f"{sc.timing.get('lag_s', float('nan')):.2f} s, duration ratio "
                        f"{sc.timing.get('duration_ratio', float('nan')):.2f}")
             if args.adapt and i < len(args.subject):
