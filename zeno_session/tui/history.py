@@ -36,7 +36,8 @@ def trial_rows(session: Any) -> list[dict[str, Any]]:
                      "weight_lb": t.weight_lb, "status": status, "weighted": weighted,
                      "decision": decisions[-1].get("decision") if decisions else None,
                      "tau": (params or {}).get("tau"),
-                     "amplitude": (params or {}).get("amplitude")})
+                     "amplitude": (params or {}).get("amplitude"),
+                     "range_scale": dict((params or {}).get("range_scale") or {})})
     return rows
 
 
@@ -68,7 +69,7 @@ class HistoryScreen(Screen[None]):
             f"{session.session_id} · {session.folder}")
         table = self.query_one(DataTable)
         table.add_columns("trial", "gesture", "hand", "load lb", "takes T/D/R/S/Sc", "tau",
-                          "amplitude", "A_w", "decision")
+                          "amplitude", "range ×", "A_w", "decision")
         rows = trial_rows(session)
         for r in rows:
             takes = "/".join("-" if r["status"][s] is None else str(r["status"][s])
@@ -76,6 +77,8 @@ class HistoryScreen(Screen[None]):
             table.add_row(str(r["trial"]), r["gesture"], r["hand"], f"{r['weight_lb']:g}", takes,
                           "" if r["tau"] is None else f"{r['tau']:.3g}",
                           "" if r["amplitude"] is None else f"{r['amplitude']:.3g}",
+                          " ".join(f"{k.split('_', 1)[-1]} {v:.2f}"
+                                   for k, v in sorted(r["range_scale"].items())),
                           "" if r["weighted"] is None else f"{r['weighted']:.2f}",
                           r["decision"] or "")
         scored = [r for r in rows if r["weighted"] is not None]
