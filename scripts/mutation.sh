@@ -11,8 +11,8 @@
 # the end; `cd build/mutation/MODULE && mutmut show NAME` prints one mutant's diff.
 # Tests that run the package in a child process (the crash test's fork server, CLI runs
 # through subprocess) import the unmutated package, so only in-process tests are listed.
-# Runs under `nice -n 10` (a shared machine). numba kernels run with NUMBA_DISABLE_JIT=1 so
-# the mutated Python is what runs.
+# Runs under `nice -n 10` (a shared machine). A module with numba kernels runs with
+# NUMBA_DISABLE_JIT=1 so the mutated Python is what runs.
 set -euo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -69,7 +69,10 @@ ln -sfn "$HERE/assets" "$WORK/assets"
 } > "$WORK/pyproject.toml"
 
 cd "$WORK"
-export NUMBA_DISABLE_JIT=1 PYTHONDONTWRITEBYTECODE=1
+export PYTHONDONTWRITEBYTECODE=1
+# numba kernels: run as Python so the mutated code is what runs (only where the module has
+# them: elsewhere tests of other modules would hit the kernels' compiled-only paths)
+if grep -q "numba" "$HERE/$SRC"; then export NUMBA_DISABLE_JIT=1; fi
 echo "mutmut run on $SRC against ${existing[*]} (progress in $WORK/run.log)"
 nice -n 10 "$MUTMUT" run --max-children "${MUTATION_JOBS:-1}" "$@" > run.log 2>&1 || {
   tail -n 20 run.log >&2; echo "error: $MODULE: mutmut run failed (see $WORK/run.log)" >&2; exit 1; }

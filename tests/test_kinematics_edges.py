@@ -114,7 +114,7 @@ def _frames(*skeletons: Skeleton) -> Skeleton:
 
 def test_an_untracked_frame_does_not_hide_a_singular_one():
     lost = pose_skeleton((10, 20, 30, 40), (0, 0, 0, 0))
-    lost.positions[0, lost.joints.index("right_wrist")] = np.nan
+    lost.positions[0, lost.joints.index("right_elbow")] = np.nan  # both u and f lost
     sideways = pose_skeleton((10, 89.0, 30, 40), (0, 0, 0, 0))  # |beta| > 85: alpha held
     tr = arm_angles(_frames(lost, sideways), "right")
     assert tr.meta["singular"]["right_alpha"] == [1]
@@ -151,3 +151,64 @@ def test_bad_side_names_the_choices():
     with pytest.raises(ValueError) as err:
         arm_vectors(sk, "middle")
     assert str(err.value) == "side must be one of ('right', 'left'), not 'middle'"
+
+
+def test_angles_are_double_precision_whatever_the_input():
+    """float32 input (a camera pipeline's) still gives float64 angles, equal to the float64
+    computation: the precision is the package's, not the caller's."""
+    u, f = forward_kinematics(20.0, 30.0, 40.0, 50.0)
+    x, y, z = body_frame(*(np.array(v, np.float32) for v in (
+        [-0.2, 1.4, 0.0], [0.2, 1.4, 0.0], [-0.1, 0.9, 0.3], [0.1, 0.9, 0.3])))
+    assert x.dtype == y.dtype == z.dtype == np.float64
+    for got, want in zip(inverse_kinematics(u.astype(np.float32), f.astype(np.float32)),
+                         inverse_kinematics(u.astype(np.float32).astype(float),
+                                            f.astype(np.float32).astype(float)), strict=True):
+        assert got.dtype == np.float64 and got == want
+    fk = forward_kinematics(np.float32(20.0), np.float32(30.0), np.float32(40.0),
+                            np.float32(50.0))
+    assert fk[0].dtype == np.float64
+    np.testing.assert_array_equal(fk[0], u)
+
+
+def test_gamma_of_a_held_alpha_frame_is_measured_against_the_held_alpha():
+    """Frame 1 points straight out (alpha unobservable, held at frame 0's): its gamma is
+    computed against the held alpha's reference r0, not the frame's own (undefined) alpha."""
+    sk = _frames(pose_skeleton((40, 20, 30, 60), (0, 0, 0, 0)),
+                 pose_skeleton((10, 88.0, 30, 60), (0, 0, 0, 0)))
+    tr = arm_angles(sk, "right")
+    assert tr.meta["singular"]["right_alpha"] == [1]
+    u, f = arm_vectors(sk, "right")
+    held = tr.column("right_alpha")[0]
+    assert tr.column("right_alpha")[1] == held
+    want = inverse_kinematics(u[1], f[1], alpha_override=held)[2]
+    own = inverse_kinematics(u[1], f[1])[2]
+    assert abs(want - own) > 1.0  # the two references differ here
+    assert tr.column("right_gamma")[1] == pytest.approx(float(want), abs=1e-9)
+
+
+def test_the_folded_and_sideways_thresholds_are_strict_too():
+    """Exactly at 180 - singular_deg (theta) and at sin(singular_deg) (the upper arm's
+    up/fwd projection) a sample is not singular; just inside, it is."""
+    import math
+
+    for t in np.linspace(170.0, 178.0, 400):
+        sk = pose_skeleton((10, 20, 30, float(t)), (0, 0, 0, 0))
+        theta = float(arm_angles(sk, "right").column("right_theta")[0])
+        lim = 180.0 - theta
+        if 180.0 - lim == theta:
+            break
+    else:
+        pytest.fail("no exactly representable fold angle found")
+    assert arm_angles(sk, "right", singular_deg=lim).meta["singular"]["right_gamma"] == []
+    for b in np.linspace(80.0, 88.0, 800):
+        sk = pose_skeleton((10, float(b), 30, 60), (0, 0, 0, 0))
+        u, _f = arm_vectors(sk, "right")
+        h = float(np.hypot(u[0, 1], u[0, 2]))
+        lim = math.degrees(math.asin(h))
+        if np.sin(np.radians(lim)) == h:
+            break
+    else:
+        pytest.fail("no exactly representable sideways angle found")
+    assert arm_angles(sk, "right", singular_deg=lim).meta["singular"]["right_alpha"] == []
+    assert arm_angles(sk, "right", singular_deg=lim * (1 + 1e-9)).meta["singular"][
+        "right_alpha"] == [0]
