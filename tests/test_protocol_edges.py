@@ -132,3 +132,34 @@ def test_parser_resyncs_inside_a_packet_with_a_bad_checksum():
     parser = p.StatusParser()
     parser.feed(b"\xff\xff\x01\x04")                # exactly 4 bytes: wait for the rest
     assert parser.next_packet() is None and parser.discarded == 0
+
+
+def test_needed_uses_the_first_header_and_counts_from_it():
+    pkt = status(1, 0, b"\xff\xff")                 # params that look like a header
+    parser = p.StatusParser()
+    parser.feed(pkt[:7])
+    assert parser.needed() == 1                     # the packet that started first
+    parser.clear()
+    parser.feed(b"\x00\x00" + pkt[:3])              # garbage, then FF FF 01
+    assert parser.needed() == 3
+
+
+def test_parser_counts_accumulate_over_repeated_damage():
+    parser = p.StatusParser()
+    parser.feed(b"\xff\xff\x01\x01")                # exactly 4 bytes, LEN 1: refused now
+    assert parser.next_packet() is None
+    assert parser.discarded == 4 and parser.bad_checksums == 0  # all four bytes dropped
+    parser = p.StatusParser()
+    parser.feed(b"\xff\xff\x01\x01" * 2 + status(3))
+    assert parser.next_packet().servo_id == 3
+    assert parser.discarded == 8 and parser.bad_checksums == 0
+    bad = bytearray(status(1, 0, b"\x05"))
+    bad[-1] ^= 0x55
+    parser = p.StatusParser()
+    parser.feed(bytes(bad) * 2 + status(2))
+    assert parser.next_packet().servo_id == 2
+    assert parser.bad_checksums == 2 and parser.discarded == 2 * len(bad)
+    parser = p.StatusParser()
+    parser.feed(b"\xff\xff" + bytes([p.MAX_ID + 1, 2]) + status(4))  # id 254, LEN 2
+    assert parser.next_packet().servo_id == 4
+    assert parser.bad_checksums == 0                # refused as a header, not a checksum
