@@ -32,7 +32,7 @@ declare -A MODULES=(
   [study.analysis]="zeno_session/study/analysis.py|tests/test_study.py tests/test_study_oracles.py"
   [robot.protocol]="zeno_session/robot/protocol.py|tests/test_robot_protocol.py tests/test_protocol_edges.py tests/test_robot_bus.py"
   [robot.player]="zeno_session/robot/player.py|tests/test_robot_player.py tests/test_robot_estop.py"
-  [atomic]="zeno_session/atomic.py|tests/test_atomic.py tests/test_session.py"
+  [atomic]="zeno_session/atomic.py|tests/test_atomic.py tests/test_atomic_edges.py tests/test_session.py"
   [session.store]="zeno_session/session/store.py|tests/test_session_store.py"
 )
 
