@@ -116,3 +116,53 @@ def test_rollout_of_a_model_with_a_huge_weight(work, capsys):
 ])
 def test_rollout_options_out_of_range(work, capsys, options, line):
     _refused(["rollout", "M.json", "-o", "r.csv", *options], capsys, work, line)
+
+
+def test_a_body_weight_of_zero_is_refused(work, capsys):
+    from hardening_helpers import SUBJECT
+
+    _refused(["run", "--trainer", str(WAVE), "--subject", str(SUBJECT), "--fast", "--out", "S",
+              "--body-weight-lb", "0"], capsys, work,
+             "error: --body-weight-lb: a body weight must be above 0 and below 10000 lb, not 0.0")
+    assert not Path("S").exists()
+
+
+@pytest.mark.parametrize(("loads", "why"), [
+    ("0,0", "each load once, not '0,0'"),
+    ("5,10", "give 0 (the baseline each load is tested against) and at least one more load, "
+             "not '5,10'"),
+    ("0", "give 0 (the baseline each load is tested against) and at least one more load, "
+          "not '0'"),
+])
+def test_study_loads_that_cannot_be_tested_are_refused(work, capsys, loads, why):
+    before = state(work)
+    with pytest.raises(SystemExit) as exc:
+        main(["study", "A.csv", "-o", "r.xlsx", "--loads", loads])
+    assert exc.value.code == 2
+    assert error_line(capsys) == (f"error: zeno-session study: argument --loads: {why} (see "
+                                  "zeno-session study --help)")
+    assert state(work) == before
+
+
+def test_an_arm_never_tracked_is_left_out_with_a_warning(work, capsys):
+    import dataclasses
+
+    import numpy as np
+
+    from zeno_session.capture import load_skeleton, write_skeleton_csv
+    from zeno_session.trajectory import read_angles_csv
+
+    sk = load_skeleton(WAVE)
+    pos, conf = sk.positions.copy(), sk.confidence.copy()
+    for j in ("left_elbow", "left_wrist"):
+        pos[:, sk.joints.index(j)] = np.nan
+        conf[:, sk.joints.index(j)] = 0.0
+    write_skeleton_csv(dataclasses.replace(sk, positions=pos, confidence=conf), "noleft.csv")
+    assert main(["angles", "noleft.csv", "-o", "nl.csv"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0] == ("warning: noleft.csv: the left arm is never tracked (its shoulder, elbow "
+                      "or wrist is missing in every frame); its columns are left out")
+    assert ", arms right;" in err[1]
+    traj = read_angles_csv("nl.csv")
+    assert traj.arms == ("right",) and traj.meta["untracked_arms"] == ["left"]
+    assert main(["fit", "nl.csv", "-o", "nl.json"]) == 0  # the file is usable as it is

@@ -32,7 +32,7 @@ def test_each_alarm_kind_stops_the_simulated_robot(kind, _bit):
                           progress=lambda i, *_: robot.inject_alarm("right_beta", [kind])
                           if i == 10 else None)
     assert res.status == "fault"
-    assert f"reports {kind}" in res.message and "right_beta" in res.message
+    assert f"reports {p.describe_errors([kind])}" in res.message and "right_beta" in res.message
     assert res.message.endswith("robot stopped (torque off)")
     assert robot.estopped and not any(s.torque_on for s in robot.status().values())
     assert len(res.command) == 11  # frames 0..10 logged, frame 11's write hit the alarm
@@ -45,7 +45,7 @@ def test_each_alarm_kind_stops_the_serial_robot(kind, bit):
                               progress=lambda i, *_: emu.servo(3).set_alarm(bit) if i == 5
                               else None)
         assert res.status == "fault", res.message
-        assert kind in res.message and "right_gamma" in res.message  # servo id 3
+        assert p.describe_errors([kind]) in res.message and "right_gamma" in res.message  # id 3
         assert res.message.endswith("; robot stopped (torque off)")
         assert 6 <= len(res.command) < len(_nine())
         robot.bus.ping(1)  # the broadcast torque-off has been handled by now

@@ -48,7 +48,8 @@ def test_ping_read_write_round_trip(emu, bus):
 
 
 def test_read_outside_the_table_is_refused_by_the_servo(bus):
-    with pytest.raises(p.BusError, match=r"servo 1 refused READ of 10 byte.* at 45: range"):
+    with pytest.raises(p.BusError, match=r"servo 1 refused READ of 10 byte.* at 45: a command "
+                       r"value out of range"):
         bus.read(1, 45, 10)
 
 

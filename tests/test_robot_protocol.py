@@ -148,3 +148,19 @@ def test_bus_timing_figures_match_the_notes():
     assert p.wire_time_s(1, 57600) == pytest.approx(173.6e-6, rel=1e-3)
     assert p.read_roundtrip_s(1_000_000, 2, 500, 0) == pytest.approx(0.66e-3, rel=1e-3)
     assert p.read_roundtrip_s(57600, 2, 500, 0) == pytest.approx(3.28e-3, rel=2e-3)
+
+
+def test_errors_are_said_in_words_not_python_names():
+    """Messages show the error in words: not "input_voltage", not "(5, 'Input/output error')"."""
+    import termios
+
+    from zeno_session.robot.bus import _reason
+
+    assert p.describe_errors(("input_voltage", "overload")) == ("input voltage out of its "
+                                                                "range, overload")
+    assert str(p.ServoAlarm(2, ("input_voltage",), "right_beta")) == (
+        "servo 2 (right_beta) reports input voltage out of its range")
+    assert _reason(termios.error(5, "Input/output error")) == "Input/output error"
+    assert _reason(OSError(5, "Input/output error")) == "Input/output error"
+    assert _reason(OSError("[Errno 2] could not open port x: [Errno 2] No such file")) == (
+        "could not open port x: No such file")

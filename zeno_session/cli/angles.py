@@ -83,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         sk, traj = angles_from_source(source, args.format, side=args.side, rate_hz=args.rate,
                                       smooth=args.smooth, max_gap_s=args.max_gap, stop=stop,
                                       progress=started)
+    traj = _drop_untracked_arms(args.source, traj)
     from zeno_session.atomic import output_set
 
     with output_set():  # the angle CSV, the skeleton CSV and their sidecars: all or none
@@ -106,6 +107,21 @@ def _check_outputs(source: str, output: str, skeleton_out: str | None) -> None:
     named = [("-o", output)] + ([("--skeleton-out", skeleton_out)] if skeleton_out else [])
     inputs = [] if camera_index(source) is not None else [source, meta_path(source)]
     check_outputs([(opt, f) for opt, p in named for f in (p, meta_path(p))], inputs)
+
+
+def _drop_untracked_arms(source: str, traj: Any) -> Any:
+    """`traj` without an arm that is never tracked (all its angles NaN): the file would list
+    it among its arms with empty columns, which `fit` then refuses. Warned about."""
+    import numpy as np
+
+    untracked = [a for a in traj.arms if np.isnan(traj.arm(a).values).all()]
+    if not untracked:
+        return traj  # (all arms untracked is refused by angles_from_source)
+    for arm in untracked:
+        print(f"warning: {source}: the {arm} arm is never tracked (its shoulder, elbow or "
+              f"wrist is missing in every frame); its columns are left out", file=sys.stderr)
+    kept = tuple(c for c in traj.columns if c.split("_", 1)[0] not in untracked)
+    return traj.select(kept).with_meta(untracked_arms=untracked)
 
 
 def _write(path: str, writer: Callable[[Any, str], None], data: Any) -> None:

@@ -117,7 +117,7 @@ def _check_options(args: argparse.Namespace) -> None:
     validate_gesture(_default_gesture(args), source="--gesture")
     validate_weight_lb("--weight-lb", args.weight_lb)
     if args.body_weight_lb is not None:
-        validate_weight_lb("--body-weight-lb", args.body_weight_lb)
+        validate_weight_lb("--body-weight-lb", args.body_weight_lb, body=True)
     try:
         joints = parse_joints(args.hand, args.joints)
     except ValueError as exc:

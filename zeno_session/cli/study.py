@@ -18,6 +18,11 @@ def _loads(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"not a list of numbers: {text!r}") from None
     if not values or not all(v >= 0 and math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"loads must be finite numbers ≥ 0: {text!r}")
+    if len(set(values)) != len(values):
+        raise argparse.ArgumentTypeError(f"each load once, not {text!r}")
+    if 0.0 not in values or len(values) < 2:
+        raise argparse.ArgumentTypeError(f"give 0 (the baseline each load is tested against) "
+                                         f"and at least one more load, not {text!r}")
     return values
 
 

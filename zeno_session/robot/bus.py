@@ -35,6 +35,21 @@ def _serial_errors() -> tuple[type[BaseException], ...]:
     return (serial.SerialException, *_PORT_ERRORS)
 
 
+def _reason(exc: BaseException) -> str:
+    """A port error in words: termios.error's (5, 'Input/output error') and OSError's
+    "[Errno 5] ..." become "Input/output error"."""
+    import re
+
+    args = getattr(exc, "args", ())
+    if isinstance(exc, OSError) and exc.strerror:
+        text = exc.strerror
+    elif len(args) == 2 and isinstance(args[0], int) and isinstance(args[1], str):
+        text = args[1]
+    else:
+        text = str(exc) or type(exc).__name__
+    return re.sub(r"\[Errno \d+\] ", "", text)
+
+
 @dataclass
 class BusStats:
     """Counters a replay reports (how healthy the bus was)."""
@@ -92,7 +107,8 @@ class DynamixelBus:
                     ser = serial.Serial(self.port, self.baud, timeout=0, write_timeout=0.5)
                 ser.timeout = 0
             except _serial_errors() as exc:
-                raise p.PortLost(f"cannot open {self.port} at {self.baud} bps: {exc}") from None
+                raise p.PortLost(f"cannot open {self.port} at {self.baud} bps: "
+                                 f"{_reason(exc)}") from None
             self._ser = ser
             self._parser.clear()
             self._busy_until = 0.0
@@ -149,7 +165,7 @@ class DynamixelBus:
 
     def _fail(self, exc: BaseException) -> p.PortLost:
         self.close()
-        return p.PortLost(f"serial port {self.port} failed: {exc}")
+        return p.PortLost(f"serial port {self.port} failed: {_reason(exc)}")
 
     def _transmit(self, packet: bytes, *, pace: bool) -> float:
         """Write one packet; returns when it will have left the wire (monotonic seconds)."""
@@ -279,7 +295,7 @@ class DynamixelBus:
                                 retries=retries, deadline=deadline)
         if len(pkt.params) != length:
             raise p.BusError(f"servo {servo_id} refused READ of {length} byte(s) at {address}: "
-                             f"{', '.join(pkt.errors)}")
+                             f"{p.describe_errors(pkt.errors)}")
         return pkt
 
     def write(self, servo_id: int, address: int, data: bytes, *,

@@ -34,6 +34,23 @@ ERROR_BITS: tuple[tuple[int, str], ...] = (
     (0x20, "overload"),
     (0x40, "instruction"),
 )
+#: each error bit in words, for messages (the names above are identifiers)
+ERROR_WORDS: dict[str, str] = {
+    "input_voltage": "input voltage out of its range",
+    "angle_limit": "a goal outside its angle limits",
+    "overheating": "overheating",
+    "range": "a command value out of range",
+    "checksum": "a corrupted instruction (checksum error)",
+    "overload": "overload",
+    "instruction": "an unknown instruction",
+}
+
+
+def describe_errors(names: Iterable[str]) -> str:
+    """Error bit names in words, for a message: "input voltage out of its range, overload"."""
+    return ", ".join(ERROR_WORDS.get(n, n.replace("_", " ")) for n in names)
+
+
 #: errors that mean the servo is (or is about to be) in alarm shutdown: stop the robot
 ALARM_ERRORS = frozenset({"overheating", "overload", "input_voltage"})
 
@@ -66,7 +83,7 @@ class ServoAlarm(RobotError):
         self.errors = errors
         self.joint = joint
         who = f"servo {servo_id}" + (f" ({joint})" if joint else "")
-        super().__init__(f"{who} reports {', '.join(errors)}")
+        super().__init__(f"{who} reports {describe_errors(errors)}")
 
 
 def decode_errors(error_byte: int) -> tuple[str, ...]:

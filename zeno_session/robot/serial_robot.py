@@ -78,7 +78,8 @@ class SerialRobot(Robot):
                 continue
             rtts.append(time.monotonic() - t)
             if reply.errors:
-                self.warnings.append(f"{name}: servo id {j.id} reports {', '.join(reply.errors)}")
+                self.warnings.append(f"{name}: servo id {j.id} reports "
+                                     f"{p.describe_errors(reply.errors)}")
             try:
                 pkt = self.bus.read(j.id, 0, _EEPROM_BLOCK)
             except (p.BusTimeout, p.CorruptPacket) as exc:

@@ -319,7 +319,7 @@ class Session:
             raise InputError("hand", f"must be right or left, not {hand!r}")
         weight = validate_weight_lb("weight_lb", weight_lb)
         body = (None if body_weight_lb is None
-                else validate_weight_lb("body_weight_lb", body_weight_lb))
+                else validate_weight_lb("body_weight_lb", body_weight_lb, body=True))
         if params is not None:
             planned, origin = params, {"kind": "given"}
         else:
@@ -1099,13 +1099,16 @@ def validate_gesture(gesture: str, *, source: str = "gesture") -> str:
     return gesture
 
 
-def validate_weight_lb(name: str, value: Any) -> float:
-    """A weight in lb (load lifted, body weight): a number from 0 to 10000; `name` is the
-    option or field named in the error."""
+def validate_weight_lb(name: str, value: Any, *, body: bool = False) -> float:
+    """A weight in lb: a load lifted from 0 up to 10000, or (`body`) a body weight above 0;
+    `name` is the option or field named in the error."""
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise InputError(name, f"not a number: {value!r}") from None
+    if body and not (v > 0 and v < 1e4):
+        raise InputError(name, f"a body weight must be above 0 and below 10000 lb, not "
+                               f"{value!r}")
     if not (v >= 0 and v < 1e4):
         raise InputError(name, f"must be between 0 and 10000 lb, not {value!r}")
     return v
