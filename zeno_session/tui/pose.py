@@ -98,6 +98,21 @@ def reach_pose(body: Body = ROBOT_BODY) -> Pose:
     return Pose(np.zeros(3), {"reach": box})
 
 
+def _append_row(out: Text, mask: np.ndarray, owner: np.ndarray, colours: list[str]) -> None:
+    """One row of braille cells, appended as runs of one colour (few spans, cheap redraws)."""
+    run: list[str] = []
+    style: str | None = None
+    for v, k in zip(mask.tolist(), owner.tolist(), strict=True):
+        cell_style = colours[k] if v else None
+        if cell_style != style and run:
+            out.append("".join(run), style=style)
+            run = []
+        style = cell_style
+        run.append(chr(0x2800 + v) if v else " ")
+    if run:
+        out.append("".join(run), style=style)
+
+
 class PoseView(Widget, can_focus=True):
     """Front and side stick figures; one colour per figure, a caption and a time line."""
 
@@ -117,6 +132,7 @@ class PoseView(Widget, can_focus=True):
         self._layers: list[tuple[Pose, str, str]] = []
         self._live: list[tuple[dict[str, np.ndarray], str, str]] = []
         self._frame_of: list[Pose] = []
+        self._boxes: dict[str, tuple[float, float, float, float] | None] = {}
         self.t = 0.0
         self.playing = False
         self._last = 0.0
@@ -131,6 +147,7 @@ class PoseView(Widget, can_focus=True):
         self._layers = [x for x in layers if len(x[0])]
         self._live = []
         self._frame_of = [p for p, _, _ in self._layers]
+        self._boxes = {}
         self.t, self.playing, self.note = 0.0, False, note
         self.refresh()
 
@@ -139,7 +156,9 @@ class PoseView(Widget, can_focus=True):
         """Figures of one moment (e.g. the robot now); `frame` fixes the picture's bounds."""
         self._layers = []
         self._live = layers
-        self._frame_of = [frame or reach_pose()]
+        if frame is not None or "live" not in self._boxes:  # a fixed frame, kept while live
+            self._frame_of = [frame or reach_pose()]
+            self._boxes = {"live": None}
         self.note = note
         self.refresh()
 
@@ -200,7 +219,10 @@ class PoseView(Widget, can_focus=True):
             out.append("\n  (nothing to draw yet)")
             return out
         vw, vh = max((w - 1) // 2, 1), max(h - 3, 1)
-        boxes = [extent(self._frame_of, view) for view in ("front", "side")]
+        for view in ("front", "side"):  # fixed for a take: computed once, not every frame
+            if view not in self._boxes:
+                self._boxes[view] = extent(self._frame_of, view)
+        boxes = [self._boxes[view] for view in ("front", "side")]
         # one scale for both views: the same arm is as long in front as from the side
         scale = max((dot_size(b, vw, vh) for b in boxes if b is not None), default=0.0)
         grids = []
@@ -219,10 +241,7 @@ class PoseView(Widget, can_focus=True):
                     out.append(" " * vw)
                     continue
                 mask, owner = grid
-                for c in range(vw):
-                    v = int(mask[r, c])
-                    out.append(chr(0x2800 + v) if v else " ",
-                               style=colours[owner[r, c]] if v else None)
+                _append_row(out, mask[r], owner[r], colours)
         if self._layers:
             pose = self._layers[0][0]
             i = pose.index_at(self.t)

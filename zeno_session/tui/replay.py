@@ -23,6 +23,7 @@ from zeno_session.tui.step import JOINTS, JointPlots, StepScreen, guarded
 
 SAMPLE_INTERVAL = 0.05  # at most 20 live samples a second reach the UI
 REDRAW_INTERVAL = 0.1
+POSE_EVERY = 2  # the live stick figure is redrawn on every 2nd redraw (5 a second)
 
 
 def outcome(manifest: dict[str, Any]) -> str:
@@ -190,10 +191,12 @@ class ReplayScreen(StepScreen):
         cmd, present = self._live.trajectories()
         self.query_one(JointPlots).show([(cmd, "commanded", "cyan"), (present, "present",
                                                                       "yellow")])
-        # the arms now, from the same samples (UI thread: the robot loop is not touched)
-        self.query_one(PoseView).show_live(
-            robot_live(self._live.columns, self._live.cmd[-1], self._live.present[-1]),
-            note=f"live · {self._live.t[-1]:.1f} s")
+        # the arms now, from the same samples (UI thread, 5 a second: the loop is not touched)
+        self._pose_tick = (getattr(self, "_pose_tick", 0) + 1) % POSE_EVERY
+        if self._pose_tick == 0:
+            self.query_one(PoseView).show_live(
+                robot_live(self._live.columns, self._live.cmd[-1], self._live.present[-1]),
+                note=f"live · {self._live.t[-1]:.1f} s")
 
     def on_job_progress(self, event: JobProgress) -> None:
         if event.job == self.JOB and event.total:
