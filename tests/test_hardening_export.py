@@ -160,7 +160,7 @@ def test_deeply_nested_json_is_an_input_error_not_a_recursion_error(session, cap
     assert state(session) == before
 
 
-def test_a_newer_format_is_refused_by_export_and_study(session, tmp_path, capsys):
+def test_a_newer_format_is_refused_by_export_study_and_report(session, tmp_path, capsys):
     info = json.loads((session / "session.json").read_text())
     info["format_version"] = 99
     (session / "session.json").write_text(json.dumps(info))
@@ -170,6 +170,8 @@ def test_a_newer_format_is_refused_by_export_and_study(session, tmp_path, capsys
     assert main(["export", str(session), "-o", str(tmp_path / "x.xlsx")]) == 2
     assert error_line(capsys) == expected
     assert main(["study", str(session), "-o", str(tmp_path / "r.xlsx")]) == 2
+    assert error_line(capsys) == expected
+    assert main(["report", str(session), "-o", str(tmp_path / "r.pdf")]) == 2
     assert error_line(capsys) == expected
     assert state(session) == before and not (tmp_path / "x.xlsx").exists()
     assert not (tmp_path / "r.xlsx").exists()

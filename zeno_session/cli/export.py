@@ -30,12 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.session.export import export_xlsx, write_scores_csv
 
     folder = Path(args.session_dir)
-    if not folder.exists():
-        raise InputError(folder, "no such session folder")
-    if not folder.is_dir():
-        raise InputError(folder, "is a file, not a session folder")
-    if not store.is_session_dir(folder):
-        raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
+    store.read_session_info(folder)  # a folder export can read, before any output is checked
     out = Path(args.output) if args.output else folder / "session.xlsx"
     if out.is_dir():
         raise InputError(out, "is a folder; give a file name ending in .xlsx")

@@ -167,13 +167,7 @@ def read_trial(n: int, tdir: Path) -> TrialReport:
 def read_session(session_dir: str | os.PathLike[str]) -> SessionReport:
     """The report's view of a session folder (`InputError` if it is not one)."""
     folder = Path(session_dir)
-    if not folder.exists():
-        raise InputError(folder, "no such session folder")
-    if not folder.is_dir():
-        raise InputError(folder, "is a file, not a session folder")
-    if not store.is_session_dir(folder):
-        raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
-    info = store.read_json(folder / store.SESSION_FILE)
+    info = store.read_session_info(folder)  # also refuses a folder of a newer format
     if "subject_code" not in info:
         raise InputError(folder / store.SESSION_FILE, "has no 'subject_code'")
     trials: list[TrialReport] = []

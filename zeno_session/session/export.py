@@ -97,10 +97,7 @@ def _read_folder(folder: Path, found: _Found) -> tuple[dict[str, Any], list[_Tri
     """session.json (refused when damaged or of a newer format) and every readable trial;
     a trial folder without a readable trial.json, a damaged take.json and an interrupted
     take are described in `found`."""
-    if not store.is_session_dir(folder):
-        raise InputError(folder, f"not a session folder (no {store.SESSION_FILE})")
-    info = store.read_json(folder / store.SESSION_FILE)
-    store.check_format(folder / store.SESSION_FILE, info)
+    info = store.read_session_info(folder)
     trials = []
     for n, tdir in store.trial_dirs(folder, all_numbered=True):
         tfile = tdir / store.TRIAL_FILE

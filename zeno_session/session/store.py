@@ -281,5 +281,20 @@ def remove_stale_temp_files(session_dir: Path) -> list[Path]:
     return removed
 
 
+def read_session_info(folder: Path) -> dict[str, Any]:
+    """A session folder's session.json, checked as every reader of a folder needs it:
+    `InputError` when the folder is missing, a file, not a session folder, or its
+    session.json unreadable or of a newer format (`check_format`)."""
+    if not folder.exists():
+        raise InputError(folder, "no such session folder")
+    if not folder.is_dir():
+        raise InputError(folder, "is a file, not a session folder")
+    if not is_session_dir(folder):
+        raise InputError(folder, f"not a session folder (no {SESSION_FILE})")
+    info = read_json(folder / SESSION_FILE)
+    check_format(folder / SESSION_FILE, info)
+    return info
+
+
 def is_session_dir(folder: Path) -> bool:
     return (folder / SESSION_FILE).is_file()
