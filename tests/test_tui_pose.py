@@ -11,16 +11,17 @@ from the Unicode braille dot numbering — not from the code under test.
 from __future__ import annotations
 
 import asyncio
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
-from test_tui import (  # the app's Pilot helpers and its one-whole-trial fixture
+from test_tui import (  # the app's Pilot helpers
+    BUNDLED,
     assets,  # noqa: F401 - a fixture
-    finished,  # noqa: F401 - a fixture
     make_app,
     press,
     reopen_first,
-    reopened,
     settle,
     status_text,
 )
@@ -149,6 +150,30 @@ def test_a_trajectory_with_one_arm_draws_no_other_arm() -> None:
 
 
 # -- the app: Pilot drives the keys --------------------------------------------------------
+@pytest.fixture(scope="module")
+def scored(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A scored trial as the app makes it (bundled wave, simulated robot, a bundled subject
+    recording), built with the engine directly: quicker than driving a whole trial."""
+    from zeno_session.session import Session
+
+    root = tmp_path_factory.mktemp("scored") / "sessions"
+    s = Session.create(root, "DEMO01")
+    t = s.new_trial("wave", "right", 0.0)
+    t.capture_trainer(gesture_name="wave")
+    t.rollout()
+    t.replay(realtime=False)
+    t.capture_subject(BUNDLED / "recordings" / "msr-action3d"
+                      / "a01_s01_e01_high_arm_wave_skeleton3D.txt")
+    t.score()
+    t.propose()
+    return s.folder
+
+
+def copied(folder: Path, tmp_path: Path) -> Path:
+    """A copy of `folder` as the one session under this test's sessions root."""
+    return Path(shutil.copytree(folder, tmp_path / "sessions" / folder.name))
+
+
 def _view_text(view: object) -> str:
     return str(view.render())  # type: ignore[attr-defined]
 
@@ -189,11 +214,11 @@ def test_trainer_screen_steps_and_plays_the_stick_figure(tmp_path, assets) -> No
     asyncio.run(go())
 
 
-def test_subject_screen_f7_plays_the_subject_figure_while_typing(tmp_path, finished) -> None:  # noqa: F811
-    reopened(finished, tmp_path)
+def test_subject_screen_f7_plays_the_subject_figure_while_typing(tmp_path, scored) -> None:
+    copied(scored, tmp_path)
 
     async def go() -> None:
-        app = make_app(tmp_path, finished["assets"])
+        app = make_app(tmp_path, BUNDLED)
         async with app.run_test(size=(140, 45)) as pilot:
             await reopen_first(pilot, app)
             await press(pilot, app, "s")
@@ -210,12 +235,12 @@ def test_subject_screen_f7_plays_the_subject_figure_while_typing(tmp_path, finis
     asyncio.run(go())
 
 
-def test_score_screen_d_writes_the_report_and_o_writes_both(tmp_path, finished) -> None:  # noqa: F811
-    folder = reopened(finished, tmp_path)
-    (folder / "session.xlsx").unlink()
+def test_score_screen_d_writes_the_report_and_o_writes_both(tmp_path, scored) -> None:
+    folder = copied(scored, tmp_path)
+    assert not (folder / "session.xlsx").exists() and not (folder / "report.pdf").exists()
 
     async def go() -> tuple[str, str]:
-        app = make_app(tmp_path, finished["assets"])
+        app = make_app(tmp_path, BUNDLED)
         async with app.run_test(size=(140, 45)) as pilot:
             await reopen_first(pilot, app)
             await press(pilot, app, "d")
@@ -230,8 +255,8 @@ def test_score_screen_d_writes_the_report_and_o_writes_both(tmp_path, finished) 
     assert "session.xlsx" in after_o and "report.pdf" in after_o
     assert (folder / "report.pdf").is_file() and (folder / "session.xlsx").is_file()
     assert len(_pdf_pages(folder / "report.pdf")) == 2  # summary + the one trial
-    events = (folder / "events.jsonl").read_text().split('"session_reopened"')[-1]
-    assert events.count('"report_written"') == 2  # d, then o (after this test's reopen)
+    events = (folder / "events.jsonl").read_text()
+    assert events.count('"report_written"') == 2  # d, then o
 
 
 def _pdf_pages(path) -> list[str]:
