@@ -221,3 +221,19 @@ def test_export_refuses_an_output_that_is_one_of_its_inputs(session, tmp_path, c
                                   f"overwrite the -o output {tmp_path / 'sc.xlsx'}, the same "
                                   "file; give each output its own name")
     assert state(session) == before
+
+
+def test_json_of_the_wrong_shape_is_a_problem_in_words(session, capsys):
+    (session / "trial_001/score/take_01/score.json").write_text('{"score": []}')
+    trial = json.loads((session / "trial_002/trial.json").read_text())
+    trial["used"] = ["not", "a", "mapping"]
+    (session / "trial_002/trial.json").write_text(json.dumps(trial))
+    rc, err, _ = _export(session, capsys)
+    assert rc == 0
+    texts = _warned(err, session)
+    assert ("trial 1, trial_001/score/take_01/score.json: not a score this program wrote (a "
+            "field holds a value of the wrong kind); no row for subject take 1") in texts
+    assert ("trial 2, trial_002/trial.json: a field holds a value of the wrong kind (not "
+            "written by this program); the trial is left out, its takes stay in the folder") \
+        in texts
+    assert not any("Error" in t for t in texts)  # no Python exception names

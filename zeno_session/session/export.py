@@ -110,6 +110,11 @@ def _read_folder(folder: Path, found: _Found) -> tuple[dict[str, Any], list[_Tri
         except InputError as exc:
             found.error(n, exc, "the trial is left out, its takes stay in the folder")
             continue
+        if not (isinstance(data.get("used", {}), dict)
+                and all(isinstance(data.get(k, ""), str) for k in ("gesture", "hand"))):
+            found.add(n, tfile, "a field holds a value of the wrong kind (not written by this "
+                                "program); the trial is left out, its takes stay in the folder")
+            continue
         takes: dict[str, dict[int, store.TakeRecord]] = {}
         for step in store.STEPS:
             damaged: list[InputError] = []
@@ -158,10 +163,10 @@ def _rows(folder: Path, info: dict[str, Any], trials: list[_Trial],
     for td in trials:
         try:
             rows.extend(_trial_rows(folder, info, td, found))
-        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+        except (AttributeError, KeyError, TypeError, ValueError):
             found.add(td.number, td.folder / store.TRIAL_FILE,
-                      f"a field of the wrong kind ({type(exc).__name__}: {exc}); no rows for "
-                      "this trial")
+                      "a field of it (or of a take.json) holds a value of the wrong kind (not "
+                      "written by this program); no rows for this trial")
     return rows
 
 
@@ -231,9 +236,9 @@ def _trial_rows(folder: Path, info: dict[str, Any], td: _Trial,
                 or info.get("app_version"),
             }
             rows.append(row)
-        except (AttributeError, KeyError, TypeError, ValueError) as exc:
-            found.add(n, sc.file("score.json"), f"not a score this program wrote "
-                      f"({type(exc).__name__}: {exc}); no row for subject take {sn}")
+        except (AttributeError, KeyError, TypeError, ValueError):
+            found.add(n, sc.file("score.json"), "not a score this program wrote (a field holds "
+                      f"a value of the wrong kind); no row for subject take {sn}")
     return rows
 
 
