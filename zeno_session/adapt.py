@@ -250,7 +250,7 @@ def propose(score: Any, current: RolloutParams, model: Any, robot_config: Any, *
     m["history_weighted"] = [_num(s.weighted) for s in (history or [])]
     ideal = ideal_params(model, robot_config)
     m["ideal_tau"] = ideal.tau
-    dr, _ar, _cost = m["duration_ratio"], m["amplitude_ratio"], m["cost_per_step"]
+    dr = m["duration_ratio"]
     timing_off = math.isfinite(dr) and abs(dr - 1.0) > cfg.timing_tol
     scales, shape_reasons = _range_moves(m, current, model, cfg)
     range_off = bool(scales)
