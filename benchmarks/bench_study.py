@@ -63,25 +63,34 @@ print(json.dumps({"seconds": time.perf_counter() - t0, "tests": out}))
 '''
 
 
-def _robot_take(folder: Path, trial: int, take: int, hand: str, rng: random.Random) -> None:
+def _robot_take(folder: Path, trial: int, take: int, hand: str, rng: random.Random,
+                with_score: bool) -> None:
     """A robot command (4 s at 30 Hz, the hand's four joints) and the score.json naming it,
-    as the session engine writes them; what `study --select-by-variance` reads."""
+    as the session engine writes them; what `study --select-by-variance` reads (with
+    `with_score`, score.json records each joint's robot range and variance, as the scorer
+    does; without, the study measures them on command.csv)."""
     rdir = folder / f"trial_{trial:03d}" / "robot" / "take_01"
     sdir = folder / f"trial_{trial:03d}" / "score" / f"take_{take:02d}"
     rdir.mkdir(parents=True, exist_ok=True)
     sdir.mkdir(parents=True, exist_ok=True)
     amps = [rng.uniform(5, 60) for _ in range(4)]
     lines = [f"time_s,{hand}_alpha,{hand}_beta,{hand}_gamma,{hand}_theta"]
-    for i in range(120):
-        u = i / 119
-        bump = (1 - math.cos(2 * math.pi * u)) / 2
+    bumps = [(1 - math.cos(2 * math.pi * i / 119)) / 2 for i in range(120)]
+    for i, bump in enumerate(bumps):
         lines.append(f"{i / 30:.6f}," + ",".join(f"{a * bump:.4f}" for a in amps))
     (rdir / "command.csv").write_text("\n".join(lines) + "\n")
-    (sdir / "score.json").write_text(json.dumps({"robot_take": 1, "robot_series": "command",
-                                                 "subject_take": take}))
+    mean = sum(bumps) / len(bumps)
+    var = sum((b - mean) ** 2 for b in bumps) / len(bumps)
+    joints = {f"{hand}_{j}": {"range": a, "robot_variance": a * a * var}
+              for j, a in zip(("alpha", "beta", "gamma", "theta"), amps, strict=True)}
+    doc = {"robot_take": 1, "robot_series": "command", "subject_take": take}
+    if with_score:  # as the scorer writes it since it records robot_variance
+        doc["score"] = {"joints": joints}
+    (sdir / "score.json").write_text(json.dumps(doc))
 
 
-def make_sessions(root: Path, n: int, seed: int = 11, robot: bool = False) -> int:
+def make_sessions(root: Path, n: int, seed: int = 11, robot: bool = False,
+                  with_score: bool = True) -> int:
     """Write n session folders (with `robot`, each take's robot command and score.json too);
     returns the number of scores.csv rows written."""
     rng = random.Random(seed)
@@ -110,7 +119,7 @@ def make_sessions(root: Path, n: int, seed: int = 11, robot: bool = False) -> in
                                     *(f"{v:.5f}" for v in js), f"{weighted:.5f}", 0.12, 1.05]
                                    + ([1, take] if robot else []))
                         if robot and take == takes:
-                            _robot_take(folder, trial, take, h, rng)
+                            _robot_take(folder, trial, take, h, rng, with_score)
                         rows_written += 1
     return rows_written
 
@@ -145,6 +154,8 @@ def main() -> int:
         gen_s = time.perf_counter() - t0
         robot_root = tmpdir / "sessions_with_robot"  # the same scores + each robot take
         make_sessions(robot_root, args.sessions, robot=True)
+        old_root = tmpdir / "sessions_old_scores"  # score.json without robot_variance
+        make_sessions(old_root, args.sessions, robot=True, with_score=False)
         os.environ["BENCH_OUT"] = str(tmpdir / "stdout.txt")
         py = sys.executable
         variants = {
@@ -155,9 +166,12 @@ def main() -> int:
                                                "-o", str(tmpdir / "r2.xlsx"), "--csv",
                                                str(tmpdir / "r2.csv"), "--plots",
                                                str(tmpdir / "png")],
-            "study --select-by-variance (reads 24 robot takes a folder)": [
+            "study --select-by-variance (robot variances from score.json)": [
                 py, "-m", "zeno_session", "study", str(robot_root), "-o",
                 str(tmpdir / "r3.xlsx"), "--select-by-variance"],
+            "study --select-by-variance (older scores: every robot take's CSV read)": [
+                py, "-m", "zeno_session", "study", str(old_root), "-o",
+                str(tmpdir / "r4.xlsx"), "--select-by-variance"],
             "peer: pandas + numpy + scipy (tests only)": [py, "-c", PEER, str(root)],
         }
         table = []

@@ -736,10 +736,12 @@ def test_text_summary_lists_ten_problems_and_three_averages_then_counts_the_rest
 
 def test_robot_series_read_by_the_study_is_the_one_the_session_scored(tmp_path, shared_data):
     # a real session (simulated robot with feedback): the study's robot ranges for the row
-    # equal the W_j the scorer used, so its variances are over that same series
+    # equal the W_j the scorer used, and the variances it reads from score.json equal the
+    # ones it measures on the robot take's files (the feedback over the motion, rebuilt)
     from zeno_session.cli.main import main
     from zeno_session.session import Session
     from zeno_session.study.inputs import read_inputs
+    from zeno_session.study.robot import robot_motion
 
     out = tmp_path / "s"
     msr = shared_data / "msr-action3d"
@@ -750,10 +752,11 @@ def test_robot_series_read_by_the_study_is_the_one_the_session_scored(tmp_path, 
     doc = json.loads(next((out / "trial_001" / "score").glob("take_*/score.json")).read_text())
     assert doc["robot_series"] == "feedback"
     inputs = read_inputs([out], robot=True)
-    [motion] = inputs.robot.values()
+    [recorded] = inputs.robot.values()
+    measured = robot_motion(out, 1, 1, 1, "right", from_score=False)
+    assert measured.file.endswith("feedback.csv") and recorded.file.endswith("score.json")
     for j in ("alpha", "beta", "gamma", "theta"):
-        assert motion.range[j] == pytest.approx(score.joints[f"right_{j}"].range, rel=1e-9)
-        # the scorer's robot_std is of the same series resampled to its 30 Hz grid (and
-        # floored at 1 deg): equal within the resampling
-        sd = score.joints[f"right_{j}"].robot_std
-        assert motion.variance[j] == pytest.approx(sd ** 2, rel=0.01) or sd == 1.0
+        w = score.joints[f"right_{j}"].range
+        assert recorded.range[j] == measured.range[j] == pytest.approx(w, rel=1e-9)
+        assert recorded.variance[j] == pytest.approx(measured.variance[j], rel=1e-9)
+        assert recorded.variance[j] == score.joints[f"right_{j}"].robot_variance

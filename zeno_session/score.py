@@ -91,13 +91,18 @@ class JointScore:
     #: the robot series' standard deviation (degrees, floored at min_std_deg): the unit of
     #: the "robot" normalisation, so a per-step cost in degrees can be made unit-free
     robot_std: float | None = None
+    #: population variance (deg²) of the robot's joint over the same samples as `range`
+    #: (the robot series as scored, before resampling): what `study --select-by-variance`
+    #: selects by (thesis §6.1.2/§6.2)
+    robot_variance: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (None where a value is undefined)."""
         return {"dtw": self.dtw, "dtw_per_step": self.dtw_per_step, "range": self.range,
                 "amplitude_ratio": self.amplitude_ratio, "subject_range": self.subject_range,
                 "path_length": self.path_length, "missing": self.missing,
-                "filled": self.filled, "selected": self.selected, "robot_std": self.robot_std}
+                "filled": self.filled, "selected": self.selected, "robot_std": self.robot_std,
+                "robot_variance": self.robot_variance}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> JointScore:
@@ -106,7 +111,7 @@ class JointScore:
                    amplitude_ratio=d.get("amplitude_ratio"), subject_range=d.get("subject_range"),
                    path_length=d.get("path_length"), missing=float(d.get("missing", 0.0)),
                    filled=int(d.get("filled", 0)), selected=bool(d.get("selected", False)),
-                   robot_std=d.get("robot_std"))
+                   robot_std=d.get("robot_std"), robot_variance=d.get("robot_variance"))
 
 
 @dataclass(frozen=True)
@@ -381,6 +386,7 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
     for c in cols:
         e = series[c]
         w_j = joint_range(robot.column(c))
+        var_j = robot_variances({c: robot.column(c)})[c]
         s_range = joint_range(subject.column(c)) if np.isfinite(subject.column(c)).any() else None
         ratio = (s_range / w_j) if (s_range is not None and w_j > 0) else None
         too_much = [(who, name) for who, name in (("robot", robot_name), ("subject", subject_name))
@@ -397,14 +403,15 @@ def score_trial(robot: AngleTrajectory, subject: AngleTrajectory, *, arm: str = 
                 name = robot_name if r.size < 2 else subject_name
                 raise InputError(name, f"{c}: fewer than 2 valid samples; cannot score this joint")
             results[c] = JointScore(None, None, w_j, _opt_float(ratio), _opt_float(s_range), None,
-                                    e["subject_missing"], e["subject_filled"], False)
+                                    e["subject_missing"], e["subject_filled"], False,
+                                    robot_variance=var_j)
             continue
         rn, sn = normalise(r, s, normalize, opt["min_std_deg"])
         d, path = dtw_path(rn, sn, window)
         results[c] = JointScore(float(d), float(d) / len(path), w_j, _opt_float(ratio),
                                 _opt_float(s_range), len(path), e["subject_missing"],
                                 e["subject_filled"], c in selected,
-                                max(float(np.std(r)), opt["min_std_deg"]))
+                                max(float(np.std(r)), opt["min_std_deg"]), var_j)
 
     try:
         weighted = weighted_score({c: results[c].dtw for c in selected},  # type: ignore[misc]

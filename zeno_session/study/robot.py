@@ -41,8 +41,14 @@ class RobotMotion:
 
 
 def robot_motion(session: Path, trial: int, score_take: int | None, robot_take: int | None,
-                 hand: str) -> RobotMotion:
-    """The robot series a score take was computed against; InputError naming what is missing."""
+                 hand: str, *, from_score: bool = True) -> RobotMotion:
+    """The robot series a score take was computed against; InputError naming what is missing.
+
+    A score.json written since the scorer records each joint's `robot_variance` with its
+    `range` (both over the robot series as scored) gives them directly (`from_score`);
+    otherwise — an older score, or `from_score=False` — the series is rebuilt from the robot
+    take's files and measured here (about 1 ms per take).
+    """
     from zeno_session.score import joint_range, robot_variances
     from zeno_session.trajectory import JOINTS, read_angles_csv
 
@@ -56,6 +62,9 @@ def robot_motion(session: Path, trial: int, score_take: int | None, robot_take: 
             raise InputError(doc_path, f"unreadable ({exc})") from None
         series = str(doc.get("robot_series") or "command")
         robot_take = int(doc.get("robot_take", robot_take or 0)) or robot_take
+        recorded = _recorded(doc, hand) if from_score else None
+        if recorded is not None:
+            return RobotMotion(*recorded, str(doc_path))
     if robot_take is None:
         raise InputError(trial_dir, "no robot take recorded for this score")
     name = SERIES_FILES.get(series)
@@ -82,3 +91,20 @@ def robot_motion(session: Path, trial: int, score_take: int | None, robot_take: 
     values = {c.split("_", 1)[1]: traj.column(c) for c in cols}
     return RobotMotion(robot_variances(values),
                        {j: joint_range(v) for j, v in values.items()}, str(path))
+
+
+def _recorded(doc: object, hand: str) -> tuple[dict[str, float], dict[str, float]] | None:
+    """(variances, ranges) per arm joint from a score.json's joints, or None if absent."""
+    from zeno_session.trajectory import JOINTS
+
+    joints = ((doc.get("score") or {}).get("joints") or {}) if isinstance(doc, dict) else {}
+    var, rng = {}, {}
+    for j in JOINTS:
+        entry = joints.get(f"{hand}_{j}")
+        if not isinstance(entry, dict):
+            return None
+        v, r = entry.get("robot_variance"), entry.get("range")
+        if not isinstance(v, (int, float)) or not isinstance(r, (int, float)):
+            return None
+        var[j], rng[j] = float(v), float(r)
+    return var, rng
