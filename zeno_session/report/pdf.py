@@ -341,7 +341,7 @@ def _trial_page(fig: Any, report: SessionReport, t: TrialReport, page: int, page
             ("Weighted score", f"A_w = {sc.weighted:.2f} ({unit}; robot-range weighted mean "
                                "of the joints marked 'in A_w')"),
             ("Compared with", {"feedback": "the robot's measured positions over the motion",
-                               "command": "the robot's command (no measured positions)"}.get(
+                               "command": "the robot's command"}.get(
                                    t.scored_against, t.scored_against or "the robot's command")),
             ("Timing", f"onset lag {_num(tm.get('lag_s'), '+.2f', ' s')} (subject − robot) · "
                        f"duration ratio {_num(tm.get('duration_ratio'))} (subject / robot) · "
