@@ -240,3 +240,25 @@ def test_a_long_proposals_table_continues_on_the_next_pages() -> None:
                          strict=False):
         used = sum(pdf._row_height(pdf._cells(r, pdf._PROPOSAL_W)) for r in page)
         assert top - 0.018 - used >= pdf._BOTTOM  # nothing runs into the footer
+
+
+def test_json_of_a_wrong_shape_leaves_that_part_out(session_dir: Path, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture) -> None:
+    import json
+
+    folder = shutil.copytree(session_dir, tmp_path / "s")
+    t1 = folder / "trial_001" / "trial.json"
+    t1.write_text(json.dumps({**json.loads(t1.read_text()), "used": [1, 2]}))
+    score = folder / "trial_002" / "score" / "take_01" / "score.json"
+    score.write_text(json.dumps({**json.loads(score.read_text()), "score": [1]}))
+    robot = folder / "trial_003" / "robot" / "take_01" / "take.json"
+    robot.write_text(json.dumps({**json.loads(robot.read_text()), "params": [2.0]}))
+    assert main(["report", str(folder)]) == 0
+    err = capsys.readouterr().err
+    assert "trial 1 cannot be read: its 'used' is not a mapping" in err
+    assert "trial 2: score (take 1) cannot be read" in err
+    assert "trial 3 cannot be read: a file has an unexpected shape" in err
+    assert err.count("\n") == 3 and "Traceback" not in err
+    pages = _pages(folder / "report.pdf")
+    assert len(pages) == 1 + 2  # trials 2 and 4 still have their pages
+    assert "Some files could not be read" in pages[0]

@@ -116,6 +116,8 @@ def read_trial(n: int, tdir: Path) -> TrialReport:
 
     trial = store.read_json(tdir / store.TRIAL_FILE)
     used = trial.get("used") or {}
+    if not isinstance(used, dict):
+        raise InputError(tdir / store.TRIAL_FILE, "its 'used' is not a mapping of step to take")
     problems: list[str] = []
     takes: dict[str, int | None] = {}
     counts: dict[str, int] = {}
@@ -177,6 +179,9 @@ def read_session(session_dir: str | os.PathLike[str]) -> SessionReport:
             trials.append(read_trial(n, tdir))
         except InputError as exc:
             problems.append(f"trial {n} cannot be read: {exc.message}")
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:  # JSON of a wrong shape
+            problems.append(f"trial {n} cannot be read: a file has an unexpected shape "
+                            f"({type(exc).__name__}: {exc})")
     return SessionReport(subject_code=str(info["subject_code"]),
                          created=str(info.get("created", "")),
                          normalize=str((info.get("score") or {}).get("normalize") or "robot"),

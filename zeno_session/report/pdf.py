@@ -218,7 +218,10 @@ def _score_chart(ax: Any, report: SessionReport) -> None:
     ax.set_title("Weighted score per trial (lower = closer imitation)", loc="left")
     ax.grid(axis="x", visible=False)
     ax.margins(y=0.15)
-    if len(groups) > 1 or groups:
+    if not report.scored:
+        ax.text(0.5, 0.5, "no trial has been scored yet", transform=ax.transAxes, ha="center",
+                color="#666666")
+    elif ax.get_legend_handles_labels()[0]:
         ax.legend(title="gesture (hand), load", loc="upper left", bbox_to_anchor=(1.0, 1.0),
                   frameon=False, fontsize=7.5, title_fontsize=7.5)
 
