@@ -102,6 +102,6 @@ def test_late_frames_are_dropped_not_burst_and_the_last_is_sent():
     # 0.1 s = 5 periods: frames 11..14 are > 1 period late (a loaded host may drop more)
     assert t.frames_skipped >= 3
     dropped = np.flatnonzero(np.isnan(res.command.values[:, 0]))
-    assert len(dropped) == t.frames_skipped and dropped[0] == 11
+    assert len(dropped) == t.frames_skipped and {11, 12, 13} <= set(dropped.tolist())
     assert not np.isnan(res.command.values[-1]).any()  # the last frame
     np.testing.assert_allclose(res.command.values[-1], traj.values[-1], atol=1e-9)
