@@ -97,7 +97,10 @@ def _sigint_after(proc: subprocess.Popen, ready: str) -> tuple[str, str]:
 def test_a_real_sigint_in_a_command_exits_130():
     """A real SIGINT (not a raised exception) reaches `main` as KeyboardInterrupt: exit 130,
     the one line, no traceback. The command is made slow by replacing its body."""
-    code = ("import time, zeno_session.cli.score as s\n"
+    # SIGINT's default handling, whatever this process passes on (an ignored SIGINT is
+    # inherited by children, and something in a full test run leaves it ignored)
+    code = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+            "import time, zeno_session.cli.score as s\n"
             "def slow(args):\n    print('working', flush=True)\n    time.sleep(30)\n"
             "s.run = slow\n"
             "from zeno_session.cli.main import main\n"
@@ -121,7 +124,8 @@ def test_sigint_during_a_real_time_replay_is_an_emergency_stop(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "ZENO_DEBUG"}
     proc = subprocess.Popen([sys.executable, "-u", "-m", "zeno_session", "replay", str(traj),
                              "-o", str(tmp_path / "out")], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(3.0)  # imports, then the 20 s playback is under way
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
