@@ -300,3 +300,18 @@ def test_replay_screen_draws_the_robot_arms_live_then_the_take(tmp_path, assets)
             assert view.frame_index() == 2
 
     asyncio.run(go())
+
+
+def test_a_take_without_a_readable_skeleton_is_drawn_from_its_angles(tmp_path, scored) -> None:
+    from zeno_session.session import Session
+    from zeno_session.tui.pose import take_pose
+
+    folder = copied(scored, tmp_path)
+    trial = Session.open(folder).trial(1)
+    pose, what = take_pose(trial, "subject")
+    assert what == "skeleton" and len(pose) == len(trial.subject_angles())
+    trial.used_take("subject").file("skeleton.csv").write_text("time_s,joint\n1,2,3\n")
+    pose, what = take_pose(trial, "subject")
+    assert what == "angles (forward kinematics)" and len(pose) == len(trial.subject_angles())
+    _, what = take_pose(trial, "trainer")  # the bundled gesture's own skeleton
+    assert what == "skeleton"

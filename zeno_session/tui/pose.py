@@ -36,8 +36,10 @@ _CAPTIONS = {"front": "front (facing)", "side": "side (→ forward)"}
 def take_pose(trial: Any, step: str) -> tuple[Pose, str] | None:
     """The figure of `trial`'s take in use of `step` ("trainer" or "subject") and what it
     was drawn from: the take's skeleton, the library gesture's skeleton (a bundled trainer),
-    the first trial's (a reused trainer), else its angles through forward kinematics."""
+    the first trial's (a reused trainer), else — none, or a damaged one — its angles through
+    forward kinematics."""
     from zeno_session.capture.readers import read_skeleton_file
+    from zeno_session.errors import InputError
 
     take = trial.used_take(step)
     if take is None:
@@ -45,7 +47,6 @@ def take_pose(trial: Any, step: str) -> tuple[Pose, str] | None:
     candidates = [take.file("skeleton.csv")]
     lib = take.manifest.get("library") or {}
     if take.manifest.get("kind") == "library" and lib.get("name"):
-        from zeno_session.errors import InputError
         from zeno_session.session.library import find_gesture
 
         with contextlib.suppress(InputError):  # the gesture is gone: draw from the angles
@@ -59,7 +60,10 @@ def take_pose(trial: Any, step: str) -> tuple[Pose, str] | None:
             candidates.append(found[0].file("skeleton.csv"))
     for path in candidates:
         if path.is_file():
-            return skeleton_pose(read_skeleton_file(path, "generic")), "skeleton"
+            try:
+                return skeleton_pose(read_skeleton_file(path, "generic")), "skeleton"
+            except InputError:  # a damaged skeleton: the angles still show the movement
+                continue
     angles = trial.trainer_angles() if step == "trainer" else trial.subject_angles()
     return angles_pose(angles, Body()), "angles (forward kinematics)"
 
