@@ -17,6 +17,10 @@ class InputError(Exception):
         self.message = message
         super().__init__(f"{self.source}: {message}")
 
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        # pickled as (source, message): it crosses process boundaries (Dask workers)
+        return (type(self), (self.source, self.message))
+
 
 class RobotError(Exception):
     """A robot/bus fault (servo alarm, lost port, timeout); the robot has been stopped."""

@@ -45,14 +45,9 @@ def _gap(text: str) -> float:
     return value
 
 
-def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser(
-        "angles", help="SOURCE -> arm joint angle CSV (SPEC §2-3)",
-        description="Read a skeleton source (Kinect v2/v1 file, MSR Action3D, UTKinect, generic "
-                    "skeleton CSV, video file or camera:N), clean it up and write the SPEC §3 "
-                    "arm joint angle CSV (degrees) plus OUT.meta.json.")
-    p.add_argument("source", metavar="SOURCE", help="skeleton file, video file, or camera:N")
-    p.add_argument("--format", choices=FORMAT_CHOICES, default="auto",
+def add_processing_options(p: argparse.ArgumentParser, formats: tuple[str, ...]) -> None:
+    """--format --side --rate --smooth --max-gap: declared once, for `angles` and `batch`."""
+    p.add_argument("--format", choices=formats, default="auto",
                    help="input format (default: detected from the content)")
     p.add_argument("--side", choices=("right", "left", "both"), default="both",
                    help="which arm(s) to write (default both)")
@@ -62,6 +57,16 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="position smoothing (default none)")
     p.add_argument("--max-gap", type=_gap, default=0.3, metavar="S",
                    help="interpolate tracking gaps up to S seconds; longer stay NaN (default 0.3)")
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "angles", help="SOURCE -> arm joint angle CSV (SPEC §2-3)",
+        description="Read a skeleton source (Kinect v2/v1 file, MSR Action3D, UTKinect, generic "
+                    "skeleton CSV, video file or camera:N), clean it up and write the SPEC §3 "
+                    "arm joint angle CSV (degrees) plus OUT.meta.json.")
+    p.add_argument("source", metavar="SOURCE", help="skeleton file, video file, or camera:N")
+    add_processing_options(p, FORMAT_CHOICES)
     p.add_argument("--duration", type=_gap, default=None, metavar="S",
                    help="cameras: record S seconds (default: until Ctrl-C, which keeps the "
                         "recording)")

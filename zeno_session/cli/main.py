@@ -18,7 +18,7 @@ from zeno_session.errors import InputError, RobotError
 
 #: subcommand name -> module under zeno_session.cli (each owns its parser and handler)
 COMMANDS: tuple[str, ...] = ("angles", "fit", "rollout", "score", "replay", "run", "export",
-                             "study", "report")
+                             "study", "report", "batch")
 
 
 class NotBuiltError(Exception):
