@@ -297,9 +297,10 @@ def dask_client(workers: int | None = None, scheduler: str | None = None
     n = workers or default_workers()
     if n < 1:
         raise ValueError("workers must be >= 1")
-    # one thread per process: MediaPipe is not shared between threads; no dashboard server
+    # one thread per process: MediaPipe is not shared between threads; the dashboard on any
+    # free port (its default 8787 may be taken by another batch)
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+                      dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
             Client(cluster) as client:
         yield client, "local"
 

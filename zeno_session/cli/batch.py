@@ -15,7 +15,7 @@ from typing import Any, TextIO
 from zeno_session.cli.angles import add_processing_options
 
 
-def _workers(text: str) -> int:
+def workers_arg(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     a.add_argument("-o", "--output", required=True, metavar="OUTDIR",
                    help="folder for the angle CSVs and batch.json")
     where = a.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_workers, metavar="N",
+    where.add_argument("--workers", type=workers_arg, metavar="N",
                        help="local worker processes, one thread each (default: the cores)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="an existing Dask scheduler, e.g. tcp://host:8786 (its workers "

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import math
 import sys
 from pathlib import Path
 
 from zeno_session.atomic import check_writable
+from zeno_session.cli.batch import workers_arg
 from zeno_session.errors import InputError
 
 
@@ -66,6 +69,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="thesis: its IQR rule, one-tailed test of eq. (17) at alpha 0.05 "
                         "decided by t > 1.645, beta+theta weighted scores; what it leaves "
                         "open is named in the output")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=workers_arg, metavar="N",
+                       help="read the session folders in parallel on N local Dask worker "
+                            "processes (same results as the serial read; docs/batch.md)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="read them on an existing Dask scheduler's workers instead")
     p.set_defaults(func=run)
     return p
 
@@ -95,8 +104,16 @@ def run(args: argparse.Namespace) -> int:
                      "selection is its future work, §6.2")
         critical_t = THESIS_CRITICAL_T
     alpha = 0.05 if args.alpha is None else args.alpha
-    result = run_study(args.inputs, alpha=alpha, select_by_variance=args.select_by_variance,
-                       keep_joints=args.keep_joints, loads=args.loads, critical_t=critical_t)
+    with contextlib.ExitStack() as stack:
+        mapper = None
+        if args.workers or args.scheduler:
+            from zeno_session.batch import dask_client, map_in_order
+
+            client, _ = stack.enter_context(dask_client(args.workers, args.scheduler))
+            mapper = functools.partial(map_in_order, client)
+        result = run_study(args.inputs, alpha=alpha, select_by_variance=args.select_by_variance,
+                           keep_joints=args.keep_joints, loads=args.loads,
+                           critical_t=critical_t, mapper=mapper)
     with output_set():  # the workbook, the CSV and the plots land together, or none of them
         write_xlsx(result, args.output)
         if args.csv:

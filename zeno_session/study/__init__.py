@@ -22,7 +22,14 @@ from zeno_session.study.analysis import (
     TestRow,
     analyse,
 )
-from zeno_session.study.inputs import JOINTS, Inputs, Observation, Problem, read_inputs
+from zeno_session.study.inputs import (
+    JOINTS,
+    Inputs,
+    Mapper,
+    Observation,
+    Problem,
+    read_inputs,
+)
 from zeno_session.study.report import summary_text, write_csv, write_plots, write_xlsx
 from zeno_session.study.stats import (
     Fences,
@@ -45,19 +52,20 @@ __all__ = [
 def run_study(paths: Iterable[str | os.PathLike[str]], *, alpha: float = 0.05,
               select_by_variance: bool = False, keep_joints: int = 2,
               loads: Sequence[float] | None = None,
-              critical_t: float | None = None) -> StudyResult:
+              critical_t: float | None = None, mapper: Mapper | None = None) -> StudyResult:
     """Read `paths` and run the whole study; InputError when nothing in them is usable.
 
     `select_by_variance` rebuilds each weighted score (eq. 10) from the `keep_joints` arm
     joints with the largest variance of the robot's joint angles, read from the session
     folders (see `analysis.select_by_variance`; a table input is refused); `loads`
     restricts the accepted loads (others are skipped as unknown); `critical_t` decides by
-    t > critical_t (the thesis' 1.645) instead of p < alpha.
+    t > critical_t (the thesis' 1.645) instead of p < alpha; `mapper` reads the session
+    folders in parallel (`read_inputs`; `study --workers` passes the Dask engine's).
     """
     paths = list(paths)
     if not paths:
         raise InputError("study", "no input given")
-    inputs = read_inputs(paths, loads=loads, robot=select_by_variance)
+    inputs = read_inputs(paths, loads=loads, robot=select_by_variance, mapper=mapper)
     if not inputs.observations:
         if not inputs.problems:
             raise InputError(paths[0] if len(paths) == 1 else "study",

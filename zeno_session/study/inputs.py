@@ -16,9 +16,10 @@ import csv
 import math
 import os
 import re
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from zeno_session.errors import InputError
 from zeno_session.study.robot import RobotMotion, robot_motion
@@ -93,31 +94,64 @@ class Inputs:
     robot_wanted: bool = False
 
 
+#: maps a function over session folders, results in order (`batch.map_in_order` on Dask)
+Mapper = Callable[..., list[Any]]
+
+
 def read_inputs(paths: Iterable[str | os.PathLike[str]],
-                loads: Sequence[float] | None = None, *, robot: bool = False) -> Inputs:
+                loads: Sequence[float] | None = None, *, robot: bool = False,
+                mapper: Mapper | None = None) -> Inputs:
     """Read every input path (session folder, sessions root, long table) into observations.
 
     `loads`, when given, is the set of known loads in lb; rows at any other load are
     skipped as unknown. `robot`: also read each scored take's robot series from the session
     folders (for selection by the robot's variance); a table given directly has none, which
-    is then an InputError. Raises InputError for a missing path or a folder with no sessions.
+    is then an InputError. `mapper(func, folders, *args)` reads the session folders (in
+    parallel, e.g. on Dask) with the results in folder order; each folder is read alone
+    and the parts are joined in the serial order, so the result is the serial one. Raises
+    InputError for a missing path or a folder with no sessions.
     """
     out = Inputs(robot_wanted=robot)
     known = None if loads is None else {float(v) for v in loads}
+    steps: list[Path | Inputs] = []  # a session folder still to read, or a part already read
     for raw in paths:
         path = Path(raw)
         if path.is_dir():
-            for folder in _session_folders(path, out):
-                _read_session(folder, out, known)
+            part = Inputs(robot_wanted=robot)
+            folders = _session_folders(path, part)
+            steps += [part, *folders]
         elif path.is_file() and robot:
             raise InputError(path, "--select-by-variance chooses the joints by the variance of "
                                    "the robot's joint angles, and a table holds no robot "
                                    "trajectories; give the session folders instead")
         elif path.is_file():
-            _read_table_file(path, out, known, session_code=None)
+            part = Inputs(robot_wanted=robot)
+            _read_table_file(path, part, known, session_code=None)
+            steps.append(part)
         else:
             raise InputError(path, "no such file or folder")
+    folders = [s for s in steps if isinstance(s, Path)]
+    if mapper is not None and folders:
+        parts = iter(mapper(read_session_folder, folders, known, robot))
+    else:
+        parts = (read_session_folder(f, known, robot) for f in folders)
+    for step in steps:
+        _join(out, next(parts) if isinstance(step, Path) else step)
     return out
+
+
+def read_session_folder(folder: Path, known: set[float] | None, robot: bool) -> Inputs:
+    """One session folder read on its own (a task of a parallel read)."""
+    part = Inputs(robot_wanted=robot)
+    _read_session(folder, part, known)
+    return part
+
+
+def _join(out: Inputs, part: Inputs) -> None:
+    out.observations.extend(part.observations)
+    out.problems.extend(part.problems)
+    out.files.extend(part.files)
+    out.robot.update(part.robot)
 
 
 def _session_folders(path: Path, out: Inputs) -> list[Path]:
