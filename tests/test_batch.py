@@ -49,12 +49,30 @@ def _tree(root: Path) -> Path:
     (root / "photo.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(200))
     lines = (kinect / "Ges03_drawlines.csv").read_text().splitlines()[:3]
     (root / "sub" / "broken.csv").write_text("\n".join([*lines, "1,2,x,,,"]) + "\n")
+    _untracked_left(root / "noleft.csv")
     (root / "angles.csv").write_text("time_s,right_alpha,right_beta,right_gamma,right_theta\n"
                                      "0,1,2,3,4\n")
     return root
 
 
-GOOD = ["msr.txt", "sub/chicken.csv", "sub/come.csv", "wave.csv"]
+def _untracked_left(path: Path) -> None:
+    """A generic skeleton CSV whose left elbow and wrist are never tracked (no sidecar)."""
+    import dataclasses
+
+    import numpy as np
+
+    from zeno_session.capture import load_skeleton, write_skeleton_csv
+
+    sk = load_skeleton(REC / "labanotation-kinect-v2" / "Ges01_wavehand.csv")
+    pos, conf = sk.positions.copy(), sk.confidence.copy()
+    for j in ("left_elbow", "left_wrist"):
+        pos[:, sk.joints.index(j)] = np.nan
+        conf[:, sk.joints.index(j)] = 0.0
+    write_skeleton_csv(dataclasses.replace(sk, positions=pos, confidence=conf, meta={}), path,
+                       write_meta=False)
+
+
+GOOD = ["msr.txt", "noleft.csv", "sub/chicken.csv", "sub/come.csv", "wave.csv"]
 
 
 def test_good_items_done_damaged_failed_unrecognised_ignored(tmp_path, client):
@@ -68,8 +86,11 @@ def test_good_items_done_damaged_failed_unrecognised_ignored(tmp_path, client):
     assert doc["ignored"] == ["README.md", "angles.csv", "photo.png"]
     assert doc["workers"] == 2 and doc["elapsed_s"] > 0 and doc["remaining"] == 0
     assert report.failed == doc["failed"]
+    assert doc["warnings"] == ["noleft.csv: the left arm is never tracked (its shoulder, elbow "
+                               "or wrist is missing in every frame); its columns are left out"]
     made = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
-    assert made == sorted(["batch.json", "msr.csv", "msr.meta.json", "sub/chicken.csv",
+    assert made == sorted(["batch.json", "msr.csv", "msr.meta.json", "noleft.csv",
+                           "noleft.meta.json", "sub/chicken.csv",
                            "sub/chicken.meta.json", "sub/come.csv", "sub/come.meta.json",
                            "wave.csv", "wave.meta.json"])  # nothing for the broken file
 
@@ -105,7 +126,7 @@ def test_resume_skips_only_outputs_of_the_same_bytes_and_settings(tmp_path, clie
     (out / "sub" / "come.meta.json").write_text("{ not json")
     third = run_batch(root, out, client=client)
     assert sorted(third.done) == ["msr.txt", "sub/come.csv", "wave.csv"]
-    assert third.skipped == ["sub/chicken.csv"]
+    assert sorted(third.skipped) == ["noleft.csv", "sub/chicken.csv"]
     # other settings: everything again
     fourth = run_batch(root, out, AngleSettings(rate_hz=20.0), client=client)
     assert sorted(fourth.done) == GOOD and fourth.skipped == []
@@ -192,13 +213,14 @@ def test_cli_exit_1_with_a_failed_item_then_0_without_it(tmp_path, capsys):
     root, out = _tree(tmp_path / "in"), tmp_path / "out"
     assert main(["batch", "angles", str(root), "-o", str(out), "--workers", "1"]) == 1
     err = capsys.readouterr().err
-    assert "failed: sub/broken.csv: " in err and "4 done" in err and "1 failed" in err
+    assert "failed: sub/broken.csv: " in err and "5 done" in err and "1 failed" in err
+    assert "warning: noleft.csv: the left arm is never tracked" in err
     assert "batch: " in err and "left" in err  # the progress lines (stderr is no terminal)
     (root / "sub" / "broken.csv").unlink()
     assert main(["batch", "angles", str(root), "-o", str(out), "--workers", "1",
                  "--quiet"]) == 0
     err = capsys.readouterr().err
-    assert "left |" not in err and "4 skipped" in err
+    assert "left |" not in err and "5 skipped" in err
 
 
 def test_progress_bar_redraws_in_place_on_a_terminal_only():

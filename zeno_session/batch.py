@@ -15,6 +15,7 @@ Dask and the capture modules are imported when used, not with this module.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import logging
@@ -73,6 +74,7 @@ class ItemResult:
     seconds: float = 0.0
     worker_pid: int = 0
     worker_imports: int = 0
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass
@@ -83,6 +85,7 @@ class BatchReport:
     skipped: list[str] = field(default_factory=list)
     failed: list[dict[str, str]] = field(default_factory=list)
     ignored: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
     workers: int = 0
     scheduler: str = ""
     elapsed_s: float = 0.0
@@ -91,6 +94,7 @@ class BatchReport:
 
     def add(self, result: ItemResult) -> None:
         self.results.append(result)
+        self.warnings.extend(result.warnings)
         if result.status == "done":
             self.done.append(result.source)
         elif result.status == "skipped":
@@ -105,7 +109,8 @@ class BatchReport:
     def to_json(self) -> dict[str, Any]:
         return {"done": sorted(self.done), "skipped": sorted(self.skipped),
                 "failed": sorted(self.failed, key=lambda f: f["source"]),
-                "ignored": sorted(self.ignored), "workers": self.workers,
+                "ignored": sorted(self.ignored), "warnings": sorted(self.warnings),
+                "workers": self.workers,
                 "scheduler": self.scheduler, "elapsed_s": round(self.elapsed_s, 3),
                 "remaining": self.remaining}
 
@@ -194,11 +199,17 @@ def _engine() -> dict[str, Any]:
     """The heavy modules a task needs, imported once per worker process."""
     if "angles_from_source" not in _WORKER_STATE:
         from zeno_session.atomic import output_set
-        from zeno_session.capture import angles_from_source
+        from zeno_session.capture import (
+            angles_from_source,
+            drop_untracked_arms,
+            untracked_arm_warning,
+        )
         from zeno_session.trajectory import write_angles_csv
 
         _WORKER_STATE.update(angles_from_source=angles_from_source, output_set=output_set,
-                             write_angles_csv=write_angles_csv)
+                             write_angles_csv=write_angles_csv,
+                             drop_untracked_arms=drop_untracked_arms,
+                             untracked_arm_warning=untracked_arm_warning)
         _WORKER_STATE["imports"] += 1
     return _WORKER_STATE
 
@@ -256,6 +267,8 @@ def run_item(item: Item, settings: AngleSettings) -> ItemResult:
         _, traj = state["angles_from_source"](
             item.path, settings.format, side=settings.side, rate_hz=settings.rate_hz,
             smooth=settings.smooth, max_gap_s=settings.max_gap_s)
+        traj, untracked = state["drop_untracked_arms"](traj)  # as `angles` does
+        warnings = tuple(f"{item.source}: {state['untracked_arm_warning'](a)}" for a in untracked)
         with state["output_set"]():  # the CSV and its sidecar land together or not at all
             state["write_angles_csv"](traj.with_meta(batch=record), item.output)
     except InputError as exc:
@@ -265,7 +278,7 @@ def run_item(item: Item, settings: AngleSettings) -> ItemResult:
         return result("failed", f"{exc.filename or item.source}: {exc.strerror or exc}")
     except Exception as exc:  # a bug or a dying MediaPipe child: this item fails, not the batch
         return result("failed", f"{item.source}: {type(exc).__name__}: {exc}")
-    return result("done")
+    return dataclasses.replace(result("done"), warnings=warnings)
 
 
 # -- the cluster ---------------------------------------------------------------------------------

@@ -27,8 +27,8 @@ from zeno_session.errors import InputError
 
 __all__ = [
     "FORMATS", "REQUIRED_JOINTS", "Skeleton", "angles_from_source", "camera_index",
-    "detect_format",
-    "load_skeleton", "preprocess", "write_skeleton_csv",
+    "detect_format", "drop_untracked_arms",
+    "load_skeleton", "preprocess", "untracked_arm_warning", "write_skeleton_csv",
 ]
 
 Progress = Callable[[int, int | None], Any] | None
@@ -96,3 +96,20 @@ def angles_from_source(source: str | os.PathLike[str] | int, format: str = "auto
     meta = {k: v for k, v in sk.meta.items() if k != "frame_numbers"}
     traj = traj.with_meta(skeleton=meta)
     return sk, traj
+
+
+def drop_untracked_arms(traj: Any) -> tuple[Any, list[str]]:
+    """(`traj` without an arm that is never tracked — all its angles NaN —, the arms left
+    out): a file listing such an arm with empty columns is one `fit` refuses. The arms left
+    out are recorded in meta (`untracked_arms`)."""
+    untracked = [a for a in traj.arms if np.isnan(traj.arm(a).values).all()]
+    if not untracked:
+        return traj, []  # (all arms untracked is refused by angles_from_source)
+    kept = tuple(c for c in traj.columns if c.split("_", 1)[0] not in untracked)
+    return traj.select(kept).with_meta(untracked_arms=untracked), untracked
+
+
+def untracked_arm_warning(arm: str) -> str:
+    """What `angles` and `batch` say about an arm `drop_untracked_arms` left out."""
+    return (f"the {arm} arm is never tracked (its shoulder, elbow or wrist is missing in every "
+            "frame); its columns are left out")

@@ -115,18 +115,14 @@ def _check_outputs(source: str, output: str, skeleton_out: str | None) -> None:
 
 
 def _drop_untracked_arms(source: str, traj: Any) -> Any:
-    """`traj` without an arm that is never tracked (all its angles NaN): the file would list
-    it among its arms with empty columns, which `fit` then refuses. Warned about."""
-    import numpy as np
+    """`traj` without an arm that is never tracked (`capture.drop_untracked_arms`), each
+    warned about."""
+    from zeno_session.capture import drop_untracked_arms, untracked_arm_warning
 
-    untracked = [a for a in traj.arms if np.isnan(traj.arm(a).values).all()]
-    if not untracked:
-        return traj  # (all arms untracked is refused by angles_from_source)
+    traj, untracked = drop_untracked_arms(traj)
     for arm in untracked:
-        print(f"warning: {source}: the {arm} arm is never tracked (its shoulder, elbow or "
-              f"wrist is missing in every frame); its columns are left out", file=sys.stderr)
-    kept = tuple(c for c in traj.columns if c.split("_", 1)[0] not in untracked)
-    return traj.select(kept).with_meta(untracked_arms=untracked)
+        print(f"warning: {source}: {untracked_arm_warning(arm)}", file=sys.stderr)
+    return traj
 
 
 def _write(path: str, writer: Callable[[Any, str], None], data: Any) -> None:

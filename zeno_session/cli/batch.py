@@ -107,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
+    for w in sorted(report.warnings):
+        print(f"warning: {w}", file=sys.stderr)
     for f in sorted(report.failed, key=lambda f: f["source"]):
         print(f"failed: {f['error']}", file=sys.stderr)
     print(f"batch: {report.total} item(s): {len(report.done)} done, {len(report.skipped)} "
