@@ -1,0 +1,254 @@
+"""Benchmark: `batch angles` on Dask over the shared KARD videos and Kinect files (issue 16).
+
+Targets: on 2 cores, 2 local workers take <= 0.6x the wall time of 1 worker; the engine's
+per-item overhead against a bare `angles` call; peak memory per worker (the worker process
+and its MediaPipe children); and a run against a `dask scheduler` + `dask worker
+--nworkers 2` started here on 127.0.0.1. Each run writes a fresh OUTDIR (nothing skipped);
+a last run on a finished OUTDIR measures the resume check (everything skipped). The load
+average is recorded with every figure: the machine is shared, so the times are noisy.
+
+    nice -n 10 /work/venv/bin/python benchmarks/bench_batch.py [--videos 8] [--repeat 1]
+
+Writes benchmarks/results/batch.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED = REPO.parent / "shared" / "data"
+RESULTS = REPO / "benchmarks" / "results" / "batch.md"
+KINECT = ("labanotation-kinect-v2", "msrc-12", "utkinect-action3d")
+ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(
+    p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p)}
+
+
+def uptime() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+def load1() -> float:
+    return os.getloadavg()[0]
+
+
+def build_tree(root: Path, videos: int) -> list[Path]:
+    files = []
+    for folder in KINECT:
+        for p in sorted((SHARED / folder).iterdir()):
+            if p.is_file() and not p.name.startswith(".") and p.suffix != ".md":
+                files.append(p)
+    files += sorted((SHARED / "kard-rgb-video").glob("*.mp4"))[:videos]
+    for p in files:
+        dest = root / p.parent.name / p.name
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(p, dest)
+    return files
+
+
+def worker_peaks(client) -> dict[str, dict[str, float]]:
+    """Each worker's peak RSS (MB) and its largest child's (the MediaPipe processes)."""
+    def peaks() -> dict[str, float]:
+        import resource
+
+        own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        return {"worker_mb": own, "largest_child_mb": kids}
+
+    return client.run(peaks)
+
+
+def timed_batch(client, root: Path, out: Path) -> dict:
+    from zeno_session.batch import run_batch
+
+    la = load1()
+    t0 = time.perf_counter()
+    report = run_batch(root, out, client=client)
+    wall = time.perf_counter() - t0
+    assert not report.failed, report.failed
+    items = report.results
+    return {"wall_s": wall, "load_before": la, "load_after": load1(), "items": len(items),
+            "done": len(report.done), "skipped": len(report.skipped),
+            "task_s": sum(r.seconds for r in items), "peaks": worker_peaks(client),
+            "by_source": {r.source: r.seconds for r in items}}
+
+
+def local_run(workers: int, root: Path, out: Path) -> dict:
+    from zeno_session.batch import dask_client
+
+    t0 = time.perf_counter()
+    with dask_client(workers=workers) as (client, _):
+        start = time.perf_counter() - t0
+        res = timed_batch(client, root, out)
+    res["cluster_start_s"] = start
+    res["total_s"] = time.perf_counter() - t0
+    return res
+
+
+def scheduler_run(root: Path, out: Path, tmp: Path) -> dict:
+    from distributed import Client
+
+    sched_file = tmp / "scheduler.json"
+    base = [sys.executable, "-m", "dask"]
+    procs = [subprocess.Popen([*base, "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(sched_file)],
+                              env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)]
+    try:
+        end = time.monotonic() + 60
+        while not (sched_file.is_file() and sched_file.stat().st_size):
+            if time.monotonic() > end:
+                raise RuntimeError("the scheduler did not start in 60 s")
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        procs.append(subprocess.Popen(
+            [*base, "worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard",
+             "--host", "127.0.0.1", "--local-directory", str(tmp / "w")],
+            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True))
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=120)
+            res = timed_batch(client, root, out)
+        res["address"] = address
+        return res
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+                try:
+                    p.wait(15)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    p.wait(15)
+
+
+def bare_calls(root: Path, tmp: Path, sources: list[str]) -> dict[str, float]:
+    """Seconds of `angles` on each item in this process (imports warmed first): the work a
+    batch item does, without the engine."""
+    from zeno_session.capture import angles_from_source, drop_untracked_arms
+    from zeno_session.trajectory import write_angles_csv
+
+    out = {}
+    for s in sources:
+        t0 = time.perf_counter()
+        _, traj = angles_from_source(root / s)
+        traj, _ = drop_untracked_arms(traj)
+        write_angles_csv(traj, tmp / "bare.csv")
+        out[s] = time.perf_counter() - t0
+    return out
+
+
+def cli_calls(root: Path, tmp: Path, sources: list[str]) -> float:
+    """Mean wall time of one `zeno-session angles FILE` process (the shell loop's cost)."""
+    total = 0.0
+    for s in sources:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "zeno_session", "angles", str(root / s), "-o",
+                        str(tmp / "cli.csv")], env=ENV, check=True, capture_output=True)
+        total += time.perf_counter() - t0
+    return total / len(sources)
+
+
+def row(name: str, r: dict) -> str:
+    start = f"{r['cluster_start_s']:.1f} s" if "cluster_start_s" in r else "–"
+    return (f"| {name} | {r['wall_s']:.1f} s | {start} | {r['load_before']:.1f} → "
+            f"{r['load_after']:.1f} | {fmt_peaks(r['peaks'])} |")
+
+
+def fmt_peaks(peaks: dict[str, dict[str, float]]) -> str:
+    return "; ".join(f"{v['worker_mb']:.0f} MB (MediaPipe child {v['largest_child_mb']:.0f} MB)"
+                     for v in peaks.values())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--videos", type=int, default=8, help="KARD videos in the tree (of 36)")
+    ap.add_argument("--skip-cli", action="store_true", help="no `angles` subprocess loop")
+    args = ap.parse_args(argv)
+    if not (SHARED / "README.md").is_file():
+        print(f"needs the shared recordings at {SHARED}", file=sys.stderr)
+        return 2
+    sys.path.insert(0, str(REPO))
+    with tempfile.TemporaryDirectory(prefix="bench_batch_") as t:
+        tmp = Path(t)
+        root = tmp / "root"
+        files = build_tree(root, args.videos)
+        n_video = sum(1 for f in files if f.suffix == ".mp4")
+        print(f"tree: {len(files)} files ({n_video} videos); {uptime()}", flush=True)
+        lines_uptime = [uptime()]
+        one = local_run(1, root, tmp / "out1")
+        print(f"1 worker: {one['wall_s']:.1f} s", flush=True)
+        two = local_run(2, root, tmp / "out2")
+        print(f"2 workers: {two['wall_s']:.1f} s", flush=True)
+        lines_uptime.append(uptime())
+        ext = scheduler_run(root, tmp / "out3", tmp)
+        print(f"scheduler + 2 workers: {ext['wall_s']:.1f} s", flush=True)
+        resume = local_run(2, root, tmp / "out2")
+        lines_uptime.append(uptime())
+        sources = sorted(one["by_source"])
+        bare = bare_calls(root, tmp, sources)
+        skel = [s for s in sources if not s.endswith(".mp4")]
+        vids = [s for s in sources if s.endswith(".mp4")]
+        cli = None if args.skip_cli else cli_calls(root, tmp, skel[:3] + vids[:1])
+        lines_uptime.append(uptime())
+        for a, b in ((tmp / "out1", tmp / "out2"), (tmp / "out1", tmp / "out3")):
+            for csv in a.rglob("*.csv"):
+                assert csv.read_bytes() == (b / csv.relative_to(a)).read_bytes(), csv
+    ratio = two["wall_s"] / one["wall_s"]
+    n = len(sources)
+    bare_total = sum(bare.values())
+    outside = (one["wall_s"] - one["task_s"]) / n  # scheduling, transfer, batch.json
+    inside = resume["task_s"] / n  # a skipped item's task: the hash and the meta check
+    cli_text = "–" if cli is None else f"{cli:.1f} s"
+    loaded = max(one["load_before"], two["load_before"], ext["load_before"]) > 2.5
+    verdict = ("not fairly measured: the machine was loaded (load average above 2.5 on 2 "
+               "cores), so a second worker competes with other engineers' processes"
+               if loaded else ("met" if ratio <= 0.6 else "missed"))
+    text = f"""# batch angles on Dask (benchmarks/bench_batch.py)
+
+Tree: {len(files)} files from ../shared/data: {len(files) - n_video} Kinect skeleton files
+({', '.join(KINECT)}) and {n_video} KARD RGB videos (640x480, ~6 s each). Fresh OUTDIR per run.
+Every output of the three runs is byte-identical (checked).
+
+| run | wall (engine) | cluster start | load 1-min before → after | peak RSS per worker |
+|---|---|---|---|---|
+{row("LocalCluster, 1 worker", one)}
+{row("LocalCluster, 2 workers", two)}
+{row("`dask scheduler` + `dask worker --nworkers 2` on 127.0.0.1", ext)}
+{row(f"resume, 2 workers (all {resume['skipped']} skipped: hash + meta check)", resume)}
+
+- 2 workers / 1 worker: **{ratio:.2f}** (target <= 0.60): {verdict}.
+- Per-item engine overhead, 1 worker: outside the tasks (scheduling, result transfer,
+  `batch.json`) (wall − Σ task time) / items = ({one['wall_s']:.1f} − {one['task_s']:.1f}) / {n}
+  = **{outside * 1000:.0f} ms**; inside a task (SHA-256 of the source, resume check; what a
+  skipped item costs in the resume run) **{inside * 1000:.0f} ms**. For scale: the work itself,
+  a bare in-process `angles` call, averages {bare_total / n * 1000:.0f} ms an item here
+  (Σ {bare_total:.1f} s, measured after the runs, under its own load), the batch's tasks
+  {one['task_s'] / n * 1000:.0f} ms. The cluster start ({one['cluster_start_s']:.1f} s) is
+  paid once per batch.
+- A bare `zeno-session angles FILE` process (the shell loop) costs
+  {cli_text} on average over 3 skeleton files and 1 video (interpreter start, imports, the work).
+- Peak memory: the worker processes' own peak RSS; the MediaPipe child of each video is a
+  separate process (its peak in parentheses) that lives for one video.
+
+Load (`uptime`) during the runs:
+
+{chr(10).join('    ' + u for u in lines_uptime)}
+"""
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
