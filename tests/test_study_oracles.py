@@ -209,3 +209,38 @@ def test_constant_groups_are_refused_with_the_reason():
     with pytest.raises(TooFewValues) as err:
         welch_greater([1.0, 1.0], [2.0, 2.0])
     assert str(err.value) == "both groups are constant; the t statistic is undefined"
+
+
+# -- the SPEC §10 `study --json` records, key by key ------------------------------------------
+def test_the_json_records_have_the_documented_keys_and_values(tmp_path):
+    from zeno_session.study.analysis import Refusal, Removed, Selection
+    from zeno_session.study.stats import Fences
+
+    ref = Refusal("wave", "right", "theta", 5.0, "only 3 values")
+    assert ref.to_json() == {"gesture": "wave", "hand": "right", "joint": "theta",
+                             "weight_lb": 5.0, "message": "only 3 values",
+                             "text": "wave (right) theta at 5 lb: only 3 values"}
+    assert Refusal("wave", "left", "beta", None, "no 0 lb").text() == "wave (left) beta: no 0 lb"
+    rem = Removed("wave", "right", "theta", 15.0, "S7", 455.9,
+                  Fences(n=10, q1=100.0, q3=140.0), ("a.csv:12",))
+    assert rem.to_json() == {"gesture": "wave", "hand": "right", "joint": "theta",
+                             "weight_lb": 15.0, "subject": "S7", "dtw": 455.9, "q1": 100.0,
+                             "q3": 140.0, "iqr": 40.0, "low": 40.0, "high": 200.0, "n": 10,
+                             "sources": ["a.csv:12"]}
+    sel = Selection("wave", "right", {"beta": 4.0, "theta": 9.0}, ("theta", "beta"))
+    assert sel.to_json() == {
+        "gesture": "wave", "hand": "right", "variances": {"beta": 4.0, "theta": 9.0},
+        "variance_of": "robot joint angles (deg²), mean over the scored takes",
+        "selected_joints": ["theta", "beta"],
+        "weights": "eq. (10): W_j = max - min of each take's robot series"}
+    result = run_study([_thesis_long_table(tmp_path / "thesis.csv")], alpha=0.05)
+    doc = result.to_json()
+    assert set(doc) == {"alpha", "tests", "removed", "skipped", "refused", "selection",
+                        "inputs"}
+    assert doc["alpha"] == 0.05 and doc["refused"] == [] and doc["selection"] == []
+    assert doc["inputs"] == [str(tmp_path / "thesis.csv")]
+    t = doc["tests"][0]
+    assert t["effect_size_kind"] == "hedges_g"
+    assert set(t) >= {"gesture", "hand", "joint", "weight_lb", "n", "n_0", "mean", "mean_0",
+                      "mean_diff", "t", "df", "p", "effect_size", "reject", "verdict",
+                      "p_holm", "reject_holm", "verdict_holm"}
