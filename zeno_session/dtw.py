@@ -175,15 +175,20 @@ def dtw_distance(a: Any, b: Any, window: int | None = None) -> float:
     return float(d)
 
 
-def dtw_cost_matrix(a: Any, b: Any, window: int | None = None) -> np.ndarray:
-    """The accumulated cost matrix D (n, m) of eq. (7); cells outside the window are inf."""
+def _by_rows(kernel: str, a: Any, b: Any, window: int | None) -> tuple[float, np.ndarray]:
+    """(distance, result) of the row kernel `kernel` ("cost" or "path") on (n, d) views."""
     x, y = _pair(a, b)
-    window = check_window(window)
-    lo, hi = _bounds(x.shape[0], y.shape[0], window)
-    d, out = _kernels().cost(x.reshape(x.shape[0], -1), y.reshape(y.shape[0], -1), lo, hi)
+    lo, hi = _bounds(x.shape[0], y.shape[0], check_window(window))
+    fn = getattr(_kernels(), kernel)
+    d, out = fn(x.reshape(x.shape[0], -1), y.reshape(y.shape[0], -1), lo, hi)
     if d != d:
         raise _non_finite((x, "a"), (y, "b"))
-    return out
+    return float(d), out
+
+
+def dtw_cost_matrix(a: Any, b: Any, window: int | None = None) -> np.ndarray:
+    """The accumulated cost matrix D (n, m) of eq. (7); cells outside the window are inf."""
+    return _by_rows("cost", a, b, window)[1]
 
 
 def dtw_path(a: Any, b: Any, window: int | None = None) -> tuple[float, np.ndarray]:
@@ -193,13 +198,7 @@ def dtw_path(a: Any, b: Any, window: int | None = None) -> tuple[float, np.ndarr
     cheap predecessors the backtrack prefers the diagonal, then (i-1, j). Memory: one n×m
     uint8 matrix of chosen steps plus two rows (no n×m float64 matrix).
     """
-    x, y = _pair(a, b)
-    window = check_window(window)
-    lo, hi = _bounds(x.shape[0], y.shape[0], window)
-    d, path = _kernels().path(x.reshape(x.shape[0], -1), y.reshape(y.shape[0], -1), lo, hi)
-    if d != d:
-        raise _non_finite((x, "a"), (y, "b"))
-    return float(d), path
+    return _by_rows("path", a, b, window)
 
 
 def dtw_normalized_distance(a: Any, b: Any, window: int | None = None) -> float:
