@@ -193,7 +193,7 @@ class ReplayScreen(StepScreen):
                                                                       "yellow")])
         # the arms now, from the same samples (UI thread, 5 a second: the loop is not touched)
         self._pose_tick = (getattr(self, "_pose_tick", 0) + 1) % POSE_EVERY
-        if self._pose_tick == 0:
+        if self._pose_tick == 0 and self.zapp.robot_moving:  # late samples keep the take
             self.query_one(PoseView).show_live(
                 robot_live(self._live.columns, self._live.cmd[-1], self._live.present[-1]),
                 note=f"live · {self._live.t[-1]:.1f} s")
