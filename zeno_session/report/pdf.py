@@ -214,7 +214,8 @@ def _score_chart(ax: Any, report: SessionReport) -> None:
         ax.set_xlim(min(xs) - 0.7, max(xs) + 0.7)
     ax.set_xlabel("trial")
     units = {t.score.params.get("normalize") or report.normalize for t in report.scored}
-    ax.set_ylabel(f"weighted score A_w\n(DTW, {style.dtw_unit(next(iter(units), None))})")
+    unit = style.dtw_unit(next(iter(units), None)) if len(units) <= 1 else "units differ"
+    ax.set_ylabel(f"weighted score A_w\n(DTW, {unit})")
     ax.set_title("Weighted score per trial (lower = closer imitation)", loc="left")
     ax.grid(axis="x", visible=False)
     ax.margins(y=0.15)
