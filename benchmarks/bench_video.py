@@ -56,10 +56,15 @@ def inference_only(path: Path) -> dict[str, float]:
     import mediapipe as mp
     from mediapipe.tasks.python import BaseOptions, vision
 
-    from zeno_session.capture.pose_model import build_bundle
+    from zeno_session.capture.pose_model import load_model
+    from zeno_session.capture.video import offline_env
+
+    env = offline_env(os.environ)  # MediaPipe runs in this process: no network (video.py)
+    os.environ.clear()
+    os.environ.update(env)
 
     opts = vision.PoseLandmarkerOptions(
-        base_options=BaseOptions(model_asset_buffer=build_bundle()),
+        base_options=BaseOptions(model_asset_buffer=load_model()),
         running_mode=vision.RunningMode.VIDEO, num_poses=1)
     t = time.perf_counter()
     lm = vision.PoseLandmarker.create_from_options(opts)

@@ -36,7 +36,6 @@ HIGH_WAVE = "a02_s01_e02.mp4"   # 81 frames, 25 fps
 FLAT_WAVE = "a01_s05_e01.mp4"   # 75 frames
 RAISED_M = 0.15  # wrist this far above the shoulder = above the head (the nose is ~0.15 m up)
 J = {name: i for i, name in enumerate(LANDMARK_NAMES)}
-BUNDLE_SHA256_0_10_21 = "fc859ac42e590294f0bdd9c695c949c4f83890a003ac0882116cb6ffed51af64"
 
 
 def _write_y4m_mono(path: Path, frames: list[np.ndarray], fps: int = 25) -> None:
@@ -172,21 +171,47 @@ def test_to_rgb_channel_orders_and_depths():
     assert odd.shape == (7, 5, 3) and odd.flags.c_contiguous
 
 
-# --- the offline model bundle -----------------------------------------------------------
+def test_missing_library_names_only_loader_failures():
+    m = _pose_worker.missing_library
+    assert m(ImportError("libGL.so.1: cannot open shared object file: No such file or "
+                         "directory")) == "libGL.so.1"
+    assert m(OSError("/lib/x86_64-linux-gnu/libEGL.so.1: file too short")) == "libEGL.so.1"
+    assert m(OSError("libGLESv2.so.2: cannot open shared object file")) == "libGLESv2.so.2"
+    for exc in (OSError("No space left on device"), ImportError("cannot import name 'x'"),
+                ValueError("libGL.so.1: cannot open shared object file")):
+        assert m(exc) is None
 
-def test_bundle_built_from_package_files():
+
+# --- the shipped model bundle -----------------------------------------------------------
+
+def test_shipped_model_sha256_matches(assets):
+    path = assets / "models" / pose_model.MODEL_NAME
+    data = path.read_bytes()
+    assert hashlib.sha256(data).hexdigest() == pose_model.MODEL_SHA256
+    assert 9_000_000 < len(data) < 10_000_000  # the one binary in the repo (full model only)
+    assert pose_model.shipped_model_path() == path
+    assert pose_model.load_model() == data
+    # the hash recorded beside the file and in NOTICE is the one checked at load
+    assert pose_model.MODEL_SHA256 in (assets / "models" / "README.md").read_text()
+    assert pose_model.MODEL_SHA256 in (assets.parent / "NOTICE").read_text()
+
+
+def test_shipped_model_is_the_0_10_21_models_plus_our_metadata(assets):
+    """Without the wheel: the detector is byte-identical to the 0.10.21 file, the landmark
+    model keeps its weights (same buffers) and carries our metadata, and the builder turns
+    the two back into exactly the shipped bytes (so a rebuild from the wheel reproduces it)."""
     from mediapipe.tasks.metadata import metadata_schema_py_generated as md
     from mediapipe.tasks.metadata import schema_py_generated as sf
 
-    data = pose_model.build_bundle()
-    base = pose_model.package_model_dir()
+    data = (assets / "models" / pose_model.MODEL_NAME).read_bytes()
     with zipfile.ZipFile(io.BytesIO(data)) as zf:
         assert sorted(zf.namelist()) == sorted([pose_model.DETECTOR_MEMBER,
                                                 pose_model.LANDMARKS_MEMBER])
-        assert zf.read(pose_model.DETECTOR_MEMBER) == (base / pose_model.DETECTOR_FILE).read_bytes()
-        lm = zf.read(pose_model.LANDMARKS_MEMBER)
-    model = sf.Model.GetRootAsModel(lm, 0)
-    orig = sf.Model.GetRootAsModel((base / pose_model.LANDMARKS_FILE).read_bytes(), 0)
+        detector, lm = zf.read(pose_model.DETECTOR_MEMBER), zf.read(pose_model.LANDMARKS_MEMBER)
+    assert hashlib.sha256(detector).hexdigest() == pose_model.DETECTOR_SHA256
+    plain = pose_model.strip_landmark_metadata(lm)
+    assert pose_model.weights_digest(plain) == pose_model.LANDMARKS_WEIGHTS_SHA256
+    model, orig = sf.Model.GetRootAsModel(lm, 0), sf.Model.GetRootAsModel(plain, 0)
     assert model.BuffersLength() == orig.BuffersLength() + 1  # weights kept, one buffer added
     names = {model.Metadata(i).Name(): model.Metadata(i).Buffer()
              for i in range(model.MetadataLength())}
@@ -196,17 +221,47 @@ def test_bundle_built_from_package_files():
     norm = meta.subgraphMetadata[0].inputTensorMetadata[0].processUnits[0].options
     assert list(norm.mean) == [0.0] and list(norm.std) == [255.0]
     assert len(meta.subgraphMetadata[0].outputTensorMetadata) == orig.Subgraphs(0).OutputsLength()
-    # reproducible: same bytes when rebuilt from scratch (cache cleared), and pinned for the
-    # mediapipe 0.10.21 model files (docs/video.md), so a change in the builder is noticed
-    pose_model.build_bundle.cache_clear()
-    assert hashlib.sha256(pose_model.build_bundle()).digest() == hashlib.sha256(data).digest()
-    import mediapipe
-
-    if mediapipe.__version__ == "0.10.21":
-        assert hashlib.sha256(data).hexdigest() == BUNDLE_SHA256_0_10_21
+    assert pose_model.build_bundle(detector, plain) == data
 
 
-def test_load_model_rejects_bad_task_files(tmp_path):
+def test_rebuild_from_the_wheel_gives_the_shipped_sha256(tmp_path):
+    """The full rebuild (scripts/build_pose_model.py) from a mediapipe 0.10.21 wheel; the wheel
+    (35 MB) is not downloaded by the tests: point ZENO_MEDIAPIPE_0_10_21_WHEEL at one."""
+    import subprocess
+    import sys
+
+    wheel = os.environ.get("ZENO_MEDIAPIPE_0_10_21_WHEEL")
+    if not wheel:
+        pytest.skip("ZENO_MEDIAPIPE_0_10_21_WHEEL not set (pip download --no-deps "
+                    "mediapipe==0.10.21 gives the wheel; docs/dependencies.md)")
+    script = Path(__file__).resolve().parents[1] / "scripts" / "build_pose_model.py"
+    out = tmp_path / "rebuilt.task"
+    res = subprocess.run([sys.executable, str(script), "--wheel", wheel, "-o", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert hashlib.sha256(out.read_bytes()).hexdigest() == pose_model.MODEL_SHA256
+
+
+def test_changed_or_missing_shipped_model_is_a_clear_error(tmp_path, monkeypatch, assets,
+                                                           shared_data):
+    models = tmp_path / "models"
+    models.mkdir()
+    data = bytearray((assets / "models" / pose_model.MODEL_NAME).read_bytes())
+    data[len(data) // 2] ^= 1  # one bit flipped in the weights
+    (models / pose_model.MODEL_NAME).write_bytes(bytes(data))
+    monkeypatch.setenv("ZENO_ASSETS", str(tmp_path))
+    with pytest.raises(InputError, match=r"SHA-256 .* does not match") as ei:
+        pose_model.load_model()
+    assert ei.value.source == str(models / pose_model.MODEL_NAME)
+    # through the public entry: refused before any child process starts
+    with pytest.raises(InputError, match="does not match"):
+        extract_skeleton(shared_data / KARD / HIGH_WAVE, max_frames=2)
+    (models / pose_model.MODEL_NAME).unlink()
+    with pytest.raises(InputError, match="shipped pose model is missing"):
+        pose_model.load_model()
+
+
+def test_load_model_rejects_bad_task_files(tmp_path, assets):
     bad = tmp_path / "model.task"
     bad.write_text("not a zip")
     with pytest.raises(InputError, match="not a zip"):
@@ -219,10 +274,25 @@ def test_load_model_rejects_bad_task_files(tmp_path):
         pose_model.load_model(bad)
     with pytest.raises(InputError, match="not found"):
         pose_model.load_model(tmp_path / "nope.task")
-    good = tmp_path / "pose.task"
-    sha = pose_model.write_bundle(good)
-    assert hashlib.sha256(good.read_bytes()).hexdigest() == sha
-    assert pose_model.load_model(good) == pose_model.build_bundle()
+    # a user's own bundle (lite, heavy: other bytes) is checked for its members, not a hash
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr(pose_model.DETECTOR_MEMBER, b"d")
+        zf.writestr(pose_model.LANDMARKS_MEMBER, b"l")
+    good = tmp_path / "pose_landmarker_heavy.task"
+    good.write_bytes(buf.getvalue())
+    assert pose_model.load_model(good) == buf.getvalue()
+
+
+def test_read_wheel_models_checks_the_source_files(tmp_path):
+    whl = tmp_path / "mediapipe-0.10.21-fake.whl"
+    with zipfile.ZipFile(whl, "w") as zf:
+        zf.writestr(pose_model.DETECTOR_FILE, b"not the model")
+        zf.writestr(pose_model.LANDMARKS_FILE, b"not the model either")
+    with pytest.raises(InputError, match=r"pose_detection\.tflite has SHA-256"):
+        pose_model.read_wheel_models(whl)
+    with pytest.raises(InputError, match="not a mediapipe wheel"):
+        pose_model.read_wheel_models(tmp_path / "missing.whl")
 
 
 # --- real videos through the child process ---------------------------------------------
@@ -380,8 +450,8 @@ def test_greyscale_odd_size_video(tmp_path, shared_data):
 
 @pytest.mark.slow
 def test_user_task_file_gives_same_landmarks(tmp_path, shared_data):
-    task = tmp_path / "pose_landmarker.task"
-    pose_model.write_bundle(task)
+    task = tmp_path / "pose_landmarker.task"  # a user's own file (here: a copy of ours)
+    task.write_bytes(pose_model.load_model())
     src = shared_data / KARD / HIGH_WAVE
     a = extract_skeleton(src, max_frames=8)
     b = extract_skeleton(src, max_frames=8, model_path=task)
@@ -410,6 +480,40 @@ def test_native_logs_stay_off_the_terminal(shared_data, tmp_path, capfd, monkeyp
     assert out == "" and err == ""
     text = log.read_text()
     assert "XNNPACK" in text and "pose worker" in text
+
+
+def test_offline_env_sends_every_request_to_a_closed_loopback_port():
+    env = video.offline_env({"PATH": "/bin", "NO_PROXY": "*", "no_proxy": "*",
+                             "https_proxy": "http://proxy.example:3128"})
+    assert env["PATH"] == "/bin" and "NO_PROXY" not in env and "no_proxy" not in env
+    for name in ("https_proxy", "HTTPS_PROXY", "http_proxy", "HTTP_PROXY", "all_proxy",
+                 "ALL_PROXY"):
+        assert env[name] == video.NO_NETWORK_PROXY == "http://127.0.0.1:9"
+
+
+@pytest.mark.slow
+def test_extraction_sends_nothing_to_the_network(shared_data, tmp_path):
+    """strace of an extraction (parent, worker and their children): no connect or send to
+    any address but loopback. mediapipe 1.x on its own looks up play.googleapis.com."""
+    import shutil
+    import subprocess
+    import sys
+
+    if shutil.which("strace") is None:
+        pytest.skip("strace is not installed")
+    trace = tmp_path / "trace.txt"
+    code = ("from zeno_session.capture.video import extract_skeleton as x; "
+            f"s = x({str(shared_data / KARD / HIGH_WAVE)!r}, max_frames=5); print(len(s))")
+    res = subprocess.run(["strace", "-f", "-qq", "-e", "trace=connect,sendto,sendmsg,sendmmsg",
+                          "-o", str(trace), sys.executable, "-c", code],
+                         capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    if res.returncode != 0 and "ptrace" in res.stderr:
+        pytest.skip(f"strace cannot trace here: {res.stderr.strip()[:200]}")
+    assert res.returncode == 0 and res.stdout.strip() == "5", res.stderr[-2000:]
+    calls = [ln for ln in trace.read_text().splitlines()
+             if "AF_INET" in ln and "127.0.0.1" not in ln and '"::1"' not in ln]
+    assert calls == []
 
 
 # --- video angles against the Kinect recordings; tracking loss end to end --------------

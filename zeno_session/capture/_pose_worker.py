@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import pickle
 import queue
+import re
 import struct
 import sys
 import threading
@@ -224,13 +225,13 @@ def _open(job: dict[str, Any]) -> tuple[Any, float | None, int | None]:
 def _landmarker(job: dict[str, Any]) -> Any:
     from mediapipe.tasks.python import BaseOptions, vision
 
-    from zeno_session.capture.pose_model import build_bundle
+    from zeno_session.capture.pose_model import load_model
+    from zeno_session.errors import InputError
 
-    if job["model_path"] is not None:
-        with open(job["model_path"], "rb") as fh:
-            base = BaseOptions(model_asset_buffer=fh.read())
-    else:
-        base = BaseOptions(model_asset_buffer=build_bundle())
+    try:
+        base = BaseOptions(model_asset_buffer=load_model(job["model_path"]))  # SHA-256 checked
+    except InputError as exc:  # the file changed since the parent checked it
+        raise WorkerError("model", exc.message) from exc
     opts = vision.PoseLandmarkerOptions(
         base_options=base, running_mode=vision.RunningMode.VIDEO, num_poses=1,
         min_pose_detection_confidence=0.5, min_pose_presence_confidence=0.5,
@@ -238,6 +239,8 @@ def _landmarker(job: dict[str, Any]) -> Any:
     try:
         return vision.PoseLandmarker.create_from_options(opts)
     except Exception as exc:  # a bad user model: MediaPipe raises RuntimeError/ValueError
+        if missing_library(exc):
+            raise  # libmediapipe.so without libEGL/libGLESv2: not the model's fault
         raise WorkerError("model", f"MediaPipe cannot load the pose model: {exc}") from exc
 
 
@@ -346,6 +349,21 @@ def _loop(lm: Any, stream: Iterator[tuple[float, Any]], out: int,
     return n
 
 
+_SHARED_LIB = re.compile(r"(lib[\w+-]+\.so(?:\.\d+)*)")
+_LOADER_WORDS = ("cannot open shared object file", "file too short", "invalid ELF header",
+                 "wrong ELF class")
+
+
+def missing_library(exc: BaseException) -> str | None:
+    """The shared library that the dynamic loader could not load, when `exc` is its
+    ImportError/OSError (e.g. 'libGL.so.1'); None for any other exception."""
+    text = str(exc)
+    if not isinstance(exc, (ImportError, OSError)) or not any(w in text for w in _LOADER_WORDS):
+        return None
+    m = _SHARED_LIB.search(text)
+    return m.group(1) if m else None
+
+
 def main(argv: list[str]) -> int:
     """Entry point: read the job from stdin, run it, report the outcome on fd argv[1]."""
     out = int(argv[1])
@@ -361,7 +379,11 @@ def main(argv: list[str]) -> int:
         send(out, ("error", exc.kind, exc.message))
     except Exception as exc:  # report anything else; the traceback goes to the log file
         traceback.print_exc()
-        send(out, ("error", "internal", f"{type(exc).__name__}: {exc}"))
+        lib = missing_library(exc)  # OpenCV / MediaPipe without their system libraries
+        if lib is not None:
+            send(out, ("error", "system", f"{lib}: {exc}"))
+        else:
+            send(out, ("error", "internal", f"{type(exc).__name__}: {exc}"))
     finally:
         sys.stdout.flush()
         sys.stderr.flush()

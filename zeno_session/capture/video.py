@@ -17,6 +17,7 @@ of every recorded skeleton here, so the subject's right shoulder has the larger 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import select
@@ -25,7 +26,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,11 @@ MIN_PERSON_FRACTION = 0.2
 FRAME_CONVENTION = ("MediaPipe world landmarks rotated 180 deg about the camera axis: "
                     "metres, origin at the hip midpoint, +x towards the image left, +y up, "
                     "+z away from the camera")
+# what opencv-contrib-python (libGL) and mediapipe 1.x (libEGL, libGLESv2) load from the system
+SYSTEM_LIBRARIES = "libGL.so.1, libEGL.so.1 and libGLESv2.so.2"
+SYSTEM_PACKAGES = "libgl1 libegl1 libgles2"
+# where MediaPipe's own HTTP(S) requests go: the discard port on loopback (see offline_env)
+NO_NETWORK_PROXY = "http://127.0.0.1:9"
 _CAMERA_RE = re.compile(r"camera:(\d+)")
 _STOP_WAIT_S = 3.0
 _LOG_MAX_BYTES = 4 << 20  # the log is rotated to <name>.1 past this size
@@ -129,6 +135,20 @@ def is_video_file(path: str | os.PathLike[str]) -> bool:
     return head[:16] == bytes.fromhex("3026b2758e66cf11a6d900aa0062ce6c")  # ASF / WMV
 
 
+def offline_env(environ: Mapping[str, str]) -> dict[str, str]:
+    """`environ` for a process that runs MediaPipe: every HTTP(S) request it makes is sent to a
+    closed loopback port (NO_NETWORK_PROXY), so it cannot look up or reach any host.
+
+    Why: mediapipe 1.x sends usage logs to play.googleapis.com through the libcurl inside
+    libmediapipe.so (google-ai-edge/mediapipe#6291; 0.10.21 did not) and has no switch to turn
+    that off; libcurl honours the proxy variables. The child needs no network at all.
+    """
+    env = {k: v for k, v in environ.items() if k.lower() != "no_proxy"}
+    for name in ("https_proxy", "http_proxy", "all_proxy"):
+        env[name] = env[name.upper()] = NO_NETWORK_PROXY
+    return env
+
+
 def default_log_path() -> Path:
     """Where the child's native log goes by default: a private folder in the temp dir."""
     folder = Path(tempfile.gettempdir()) / f"zeno_session-{os.getuid()}"
@@ -172,8 +192,8 @@ def run_capture(spec: CaptureSpec, *,
         raise ValueError("max_frames must be >= 1")
     if not 0.0 <= min_visibility <= 1.0:
         raise ValueError("min_visibility must be in [0, 1]")
+    pose_model.load_model(model_path)  # InputError now (bad file, wrong SHA-256), not in the child
     if model_path is not None:
-        pose_model.load_model(model_path)  # InputError now, not after the child started
         model_path = str(Path(model_path).resolve())
     log = Path(log_path) if log_path is not None else default_log_path()
     job = {"target": spec.target, "live": spec.live, "max_frames": max_frames,
@@ -188,7 +208,7 @@ def run_capture(spec: CaptureSpec, *,
     meta = {"source": spec.label, "format": kind, "source_kind": kind,
             "fps": info.get("fps"), "frame_size": list(info.get("frame_size", ())),
             "mediapipe_version": info.get("mediapipe_version"),
-            "model": model_path or "built-in (pose_landmark_full from the mediapipe package)",
+            "model": pose_model.describe(model_path),
             "log_path": str(log), "peak_rss_mb": done.get("peak_rss_mb"), "timings": timings,
             "stopped": bool(done.get("stopped"))}
     skel = landmarks_to_skeleton(data["time_s"], data["world"], data["image"], data["found"],
@@ -268,9 +288,16 @@ def _collect(worker: _Worker, spec: CaptureSpec, job: dict[str, Any],
         elif kind == "error":
             _, what, text = msg
             if what == "model":
-                raise InputError(job["model_path"] or "model", text)
+                from zeno_session.capture.pose_model import shipped_model_path
+
+                raise InputError(job["model_path"] or shipped_model_path(), text)
             if what in ("open", "decode"):
                 raise InputError(spec.label, text)
+            if what == "system":  # "<lib>: <loader message>": a missing system library
+                lib, _, why = text.partition(": ")
+                raise OSError(errno.ENOENT, f"cannot be loaded ({why}); MediaPipe 1.x and "
+                              f"OpenCV need {SYSTEM_LIBRARIES} (Debian/Ubuntu: apt-get "
+                              f"install {SYSTEM_PACKAGES}; docs/dependencies.md)", lib)
             raise RuntimeError(f"pose worker failed on {spec.label}: {text} "
                                f"(details in {worker.log})")
 
@@ -286,7 +313,7 @@ class _Worker:
             if log.stat().st_size > _LOG_MAX_BYTES:
                 os.replace(log, log.with_name(log.name + ".1"))
         r, w = os.pipe()
-        env = dict(os.environ)
+        env = offline_env(os.environ)
         root = str(Path(__file__).resolve().parents[2])  # the folder holding zeno_session/
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         try:
