@@ -244,3 +244,47 @@ def test_the_json_records_have_the_documented_keys_and_values(tmp_path):
     assert set(t) >= {"gesture", "hand", "joint", "weight_lb", "n", "n_0", "mean", "mean_0",
                       "mean_diff", "t", "df", "p", "effect_size", "reject", "verdict",
                       "p_holm", "reject_holm", "verdict_holm"}
+
+
+def test_refusals_name_the_table_load_and_reason(tmp_path):
+    """Hand-made long tables: a 3-value 5 lb column (not cleaned, not tested), a 3-value
+    0 lb column (every load refused for want of a baseline), a table without 0 lb, and
+    constant groups; every other test still runs."""
+    from test_study import write_long
+
+    rows = []
+    for i in range(1, 7):  # wave/right/theta: 0, 10 lb with 6 subjects, 5 lb with 3
+        rows += [(f"S{i}", "wave", "right", 0, "theta", 10.0 + i),
+                 (f"S{i}", "wave", "right", 10, "theta", 30.0 + 2 * i)]
+        if i <= 3:
+            rows.append((f"S{i}", "wave", "right", 5, "theta", 20.0 + i))
+    for i in range(1, 7):  # wave/left/beta: 0 lb with 3 subjects only
+        if i <= 3:
+            rows.append((f"S{i}", "wave", "left", 0, "beta", 5.0 + i))
+        rows.append((f"S{i}", "wave", "left", 5, "beta", 9.0 + i))
+    for i in range(1, 6):  # fist bump/right/alpha: no 0 lb at all
+        rows.append((f"S{i}", "fist bump", "right", 15, "alpha", 1.0 + i))
+    result = run_study([write_long(tmp_path / "t.csv", rows)])
+    got = {(r.gesture, r.hand, r.joint, r.weight_lb, r.message) for r in result.refused}
+    assert got == {
+        ("wave", "right", "theta", 5.0,
+         "not cleaned and not tested: only 3 values; the IQR rule needs at least 4"),
+        ("wave", "left", "beta", 0.0,
+         "not cleaned and not tested: only 3 values; the IQR rule needs at least 4"),
+        ("wave", "left", "beta", 5.0, "not tested: the 0 lb column could not be cleaned"),
+        ("fist bump", "right", "alpha", 15.0, "not tested: no 0 lb (baseline) column"),
+    }
+    assert [(t.gesture, t.hand, t.joint, t.weight_lb) for t in result.tests] == [
+        ("wave", "right", "theta", 10.0)]
+    # the one test equals scipy on the hand-made columns (nothing is outside the fences)
+    ref = sps.ttest_ind([30.0 + 2 * i for i in range(1, 7)], [10.0 + i for i in range(1, 7)],
+                        equal_var=False, alternative="greater")
+    assert result.tests[0].t == pytest.approx(ref.statistic, rel=1e-12)
+    assert result.tests[0].p_holm == pytest.approx(ref.pvalue, rel=1e-10)  # a family of one
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0, -0.1, 1.5])
+def test_alpha_outside_0_1_is_refused(tmp_path, alpha):
+    with pytest.raises(ValueError) as err:
+        run_study([_thesis_long_table(tmp_path / "t.csv")], alpha=alpha)
+    assert str(err.value) == f"alpha must lie in (0, 1), not {alpha}"
