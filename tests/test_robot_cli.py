@@ -155,7 +155,7 @@ def test_serial_fault_keeps_logs_and_exits_2(tmp_path, capsys):
     assert (tmp_path / "o" / "feedback.csv").is_file()
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGHUP"])
 def test_ctrl_c_is_an_emergency_stop_that_keeps_the_logs(tmp_path, sig):
     import signal
     import time
@@ -173,7 +173,7 @@ def test_ctrl_c_is_an_emergency_stop_that_keeps_the_logs(tmp_path, sig):
         proc.send_signal(getattr(signal, sig))
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 1, (out, err)
-        assert "stopped: emergency stop: torque switched off" in out
+        assert f"stopped: emergency stop: torque switched off ({sig})" in out
         assert "Traceback" not in err
         n_frames = len(emu.frames)
         time.sleep(0.1)

@@ -8,9 +8,7 @@ status and timing figures. `--dry-run` only checks limits, speeds and the bus ra
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 from pathlib import Path
 
 
@@ -67,16 +65,13 @@ def _log_paths(args: argparse.Namespace) -> tuple[Path, Path]:
 
 def run(args: argparse.Namespace) -> int:
     """Plan or play the trajectory and write the logs; 0 completed, 1 stopped, 2 errors."""
-    from zeno_session.atomic import check_outputs, output_set
+    from zeno_session.atomic import check_outputs
     from zeno_session.capture.readers import meta_path
     from zeno_session.errors import InputError, RobotError
     from zeno_session.robot.config import baud_problem, load_robot_config
-    from zeno_session.robot.player import (
-        DEFAULT_START_SPEED_DPS,
-        plan_playback,
-        play_trajectory,
-    )
-    from zeno_session.trajectory import read_angles_csv, write_angles_csv
+    from zeno_session.robot.loop import ReplayLogs, RobotProcess, stop_on_signals
+    from zeno_session.robot.player import DEFAULT_START_SPEED_DPS, plan_playback
+    from zeno_session.trajectory import read_angles_csv
 
     config = load_robot_config(args.config)
     traj = read_angles_csv(args.trajectory)
@@ -110,52 +105,32 @@ def run(args: argparse.Namespace) -> int:
               f"{plan.reads_per_frame} position read(s) per frame")
         return 0
 
-    if args.robot == "sim":
-        from zeno_session.robot.sim import SimulatedRobot
-
-        robot = SimulatedRobot(config)
-    else:
-        from zeno_session.robot.serial_robot import SerialRobot
-
-        robot = SerialRobot(config, args.port or config.bus.port, baud)
+    # the control loop runs in its own process; it writes the logs as soon as the replay
+    # ends, so they are kept even if this process is killed (it then also stops the robot)
+    robot = RobotProcess(config, args.robot, args.port or config.bus.port, baud)
     robot.connect()
     for w in robot.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    previous: dict[int, object] = {}
-    stoppers: list[threading.Thread] = []
-
-    def on_sigint(signum: int, frame: object) -> None:
-        # the stop runs on its own thread: the handler may have interrupted this (main) thread
-        # in the middle of a bus transaction, and the bus lock is re-entrant, so a torque-off
-        # sent from here could collide with a status reply on the half-duplex line; the
-        # thread flags the stop at once and sends it as soon as the transaction ends
-        t = threading.Thread(target=robot.emergency_stop, name="replay-estop")
-        stoppers.append(t)
-        t.start()
-
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):  # Ctrl-C, or `kill` from a supervisor
-            previous[sig] = signal.signal(sig, on_sigint)
+    logs = ReplayLogs(cmd_path, fb_path)
     try:
-        result = play_trajectory(robot, traj, config, rate_hz=args.rate,
-                                 realtime=not args.fast, stretch=args.stretch,
-                                 start_speed_dps=start_speed, rt_priority=args.rt_priority)
+        # Ctrl-C, `kill` from a supervisor, a closed terminal: an emergency stop (one byte
+        # to the loop, sent from the handler itself); the replay then ends `stopped`
+        with stop_on_signals() as signals:
+            result = robot.play(traj, rate_hz=args.rate, realtime=not args.fast,
+                                stretch=args.stretch, start_speed_dps=start_speed,
+                                rt_priority=args.rt_priority, logs=logs)
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)  # type: ignore[arg-type]
-        for t in stoppers:  # the torque-off must be sent before the port is closed
-            t.join(2.0)
         robot.close()
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
     if result.status == "refused":
         raise InputError(args.trajectory, f"refused: {result.message}")
-    extra = {"timing": result.timing.to_dict(), "warnings": list(result.warnings)}
-    with output_set():  # both logs (and their sidecars) land, or neither does
-        write_angles_csv(result.command.with_meta(log="command", **extra), cmd_path)
-        write_angles_csv(result.feedback.with_meta(log="feedback", **extra), fb_path)
     if result.status == "fault":
         raise RobotError(f"{result.message} (logs so far: {cmd_path}, {fb_path})")
+    if signals and result.status == "stopped":
+        import signal as _signal
+
+        result.message += f" ({_signal.Signals(signals[0]).name})"
     t = result.timing
     print(f"{result.status}: {result.message}")
     if not args.fast:

@@ -423,13 +423,13 @@ class Session:
     # robot ----------------------------------------------------------------------------
     def make_robot(self) -> Any:
         """The robot this session was created for (simulated, or serial on its port/baud)."""
-        from zeno_session.robot import SerialRobot, SimulatedRobot
+        from zeno_session.robot.loop import RobotProcess
 
         r = self.info["robot"]
-        if r.get("kind") == "serial":
+        if r.get("kind") == "serial":  # the control loop runs in its own process
             port = self._port or store.port_path(r.get("port"))  # reopened: found by name
-            return SerialRobot(self.robot_config, port, int(r.get("baud")))
-        return SimulatedRobot(self.robot_config)
+            return RobotProcess(self.robot_config, "serial", port, int(r.get("baud")))
+        return RobotProcess(self.robot_config, "sim")
 
     # outputs --------------------------------------------------------------------------
     def write_scores_csv(self) -> Path:
@@ -778,13 +778,14 @@ class Trial:
                rate_hz: float | None = None) -> TakeRecord:
         """Play the robot take in use on `robot` (a connected robot; default: the session's).
 
-        `progress`, `stop_event` and `realtime` are passed to `robot.play_trajectory`
-        (progress(frame, frames, commanded, present)). Writes sent.csv (frames streamed),
+        `progress`, `stop_event` and `realtime` are passed to `robot.loop.play` (the loop
+        process of the session's robot, or a given robot in this process; progress(frame,
+        frames, commanded, present)). Writes sent.csv (frames streamed),
         feedback.csv (present positions) and playback.json into the take; a take that was
         already played is replayed as a new robot take with the same command. A playback
         the player refuses raises `InputError` (logged); a stop or fault is recorded.
         """
-        from zeno_session.robot import play_trajectory
+        from zeno_session.robot.loop import ReplayLogs, play
 
         take = self._need("robot")
         if take.manifest.get("status") != "planned":
@@ -804,9 +805,16 @@ class Trial:
             robot.connect()
         self.session.log("replay_started", trial=self.number, take=take.number,
                          realtime=realtime)
+        robot_name = getattr(robot, "robot_name", type(robot).__name__)
+        # the loop writes sent.csv, feedback.csv and playback.json as soon as the replay ends,
+        # even if this process is gone by then
+        logs = ReplayLogs(take.folder / "sent.csv", take.folder / "feedback.csv",
+                          take.folder / "playback.json",
+                          {"realtime": realtime, "robot": robot_name}, skip_empty=True)
         try:
-            result = play_trajectory(robot, command, self.session.robot_config, rate_hz=rate_hz,
-                                     realtime=realtime, progress=progress, stop_event=stop_event)
+            result = play(robot, command, self.session.robot_config, rate_hz=rate_hz,
+                          realtime=realtime, progress=progress, stop_event=stop_event,
+                          logs=logs)
             # connect-time notes and alarms of servos the gesture does not move stay with the take
             warnings = [*result.warnings, *robot.warnings,
                         *(rt.outside_alarms(robot, command.columns)
@@ -817,15 +825,11 @@ class Trial:
         playback = {"status": result.status, "message": result.message, "realtime": realtime,
                     "rate_hz": result.rate_hz, "warnings": warnings,
                     "stretch_factor": result.stretch_factor, "timing": result.timing.to_dict(),
-                    "robot": type(robot).__name__, "time": store.now_iso()}
+                    "robot": robot_name, "time": store.now_iso()}
         if result.status == "refused":
             self.session.log("replay_refused", trial=self.number, take=take.number,
                              message=result.message)
             raise InputError(f"trial {self.number} replay", f"refused: {result.message}")
-        if len(result.command):
-            write_angles_csv(result.command, take.folder / "sent.csv")
-        if len(result.feedback):
-            write_angles_csv(result.feedback, take.folder / "feedback.csv")
         atomic_write_json(take.folder / "playback.json", playback)
         manifest = {**take.manifest, "status": rt.take_status(result.status),
                     "playback_status": result.status, "playback_message": result.message,

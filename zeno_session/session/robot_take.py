@@ -22,12 +22,13 @@ PLAYED, STOPPED, FAULT = "played", "stopped", "fault"
 
 def robot_label(robot: Any) -> str:
     """How an error names the robot: its serial port, or "simulated robot"."""
-    port = getattr(getattr(robot, "bus", None), "port", None)
+    # a robot in this process has a bus; the loop process (`RobotProcess`) its kind and port
+    port = getattr(getattr(robot, "bus", None), "port", None) or getattr(robot, "port", None)
     if port:
         return str(port)
     from zeno_session.robot.sim import SimulatedRobot
 
-    if isinstance(robot, SimulatedRobot):
+    if isinstance(robot, SimulatedRobot) or getattr(robot, "kind", None) == "sim":
         return "simulated robot"
     return type(robot).__name__
 

@@ -13,7 +13,9 @@ quick keys do; each screen's banner line names the app and the session instead.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -37,6 +39,10 @@ Job = Callable[[Callable[[float, float, str], None], threading.Event], Any]
 
 #: seconds between two progress messages of one job (the last one always goes out)
 PROGRESS_INTERVAL = 0.05
+#: on quit, how long to wait for an e-stopped replay to record its take
+QUIT_WAIT_S = 3.0
+#: after a SIGTERM/SIGHUP/SIGINT, the process ends by this time even if the app does not
+SIGNAL_EXIT_S = 5.0
 
 
 @dataclass
@@ -86,6 +92,8 @@ class ZenoApp(App[int]):
                 tooltip="Emergency stop: torque off at once (works on every screen)"),
         Binding("x", "estop_key", "E-STOP", priority=True, show=False, id="estop-x",
                 tooltip="Emergency stop (when no text field has focus, or the robot moves)"),
+        Binding("ctrl+c", "estop_ctrl_c", "E-STOP", priority=True, show=False,
+                tooltip="Ctrl+C is an emergency stop here, as in the CLI (Ctrl+Q quits)"),
         Binding("f2", "history", "History", tooltip="All trials of this session"),
         Binding("ctrl+q", "quit", "Quit", tooltip="Leave the app (the session is saved)"),
     ]
@@ -326,6 +334,10 @@ class ZenoApp(App[int]):
         """Leave the app: a moving robot is stopped first, running jobs are cancelled."""
         if self.robot_moving:
             self.action_estop()
+            replay = self._jobs.get("replay")
+            if replay is not None:  # the loop ends the replay at once; let its take be written
+                with contextlib.suppress(Exception):
+                    await asyncio.wait_for(replay[0].wait(), QUIT_WAIT_S)
         for worker, cancel, _owner in self._jobs.values():
             if worker.state in (WorkerState.PENDING, WorkerState.RUNNING):
                 cancel.set()
@@ -336,6 +348,10 @@ class ZenoApp(App[int]):
 
     def action_estop_key(self) -> None:
         self.action_estop()
+
+    def action_estop_ctrl_c(self) -> None:
+        self.action_estop()
+        self.notify("Ctrl+C is an emergency stop; Ctrl+Q leaves the app", timeout=4)
 
     async def on_event(self, event: events.Event) -> None:
         """`x` stops a moving robot whatever has focus.
@@ -398,7 +414,37 @@ class ZenoApp(App[int]):
 
 
 def run_app(config: AppConfig | None = None) -> int:
-    """Run the app in this terminal; returns the exit status."""
+    """Run the app in this terminal; returns the exit status.
+
+    SIGTERM, SIGHUP (a closed terminal) and SIGINT e-stop every robot loop from the signal
+    handler itself (one byte to each loop process: the app's event loop is not involved, so
+    it works while the UI is busy), then end the app; if the app has not ended 5 s later the
+    process exits anyway (the loop has already switched torque off).
+    """
+    import signal
+
+    from zeno_session.robot.loop import estop_all
+
     app = ZenoApp(config)
-    result = app.run()
+
+    def leave(code: int) -> None:
+        timer = threading.Timer(SIGNAL_EXIT_S, os._exit, args=(code,))
+        timer.daemon = True
+        timer.start()
+        with contextlib.suppress(Exception):
+            app.call_from_thread(app.exit, code)
+
+    def on_signal(signum: int, frame: Any) -> None:
+        estop_all()
+        threading.Thread(target=leave, args=(128 + signum,), daemon=True).start()
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
+            previous[sig] = signal.signal(sig, on_signal)
+    try:
+        result = app.run()
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
     return int(result or 0)
