@@ -29,7 +29,9 @@ def centred_emulator(cfg: RobotConfig) -> ServoEmulator:
 def emulated_serial_robot(cfg: RobotConfig) -> Iterator[tuple[SerialRobot, ServoEmulator]]:
     """Yield a connected SerialRobot and its emulator, every servo at centre (tick 512)."""
     with centred_emulator(cfg) as emu:
-        robot = SerialRobot(cfg, emu.port, 1_000_000, timeout_s=0.05)
+        # reply timeouts adapt to the measured round trips (a fixed long one would leave no
+        # room for reads in a 20 ms frame: a read starts only if its whole timeout fits)
+        robot = SerialRobot(cfg, emu.port, 1_000_000)
         robot.connect()
         try:
             yield robot, emu

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -18,7 +19,9 @@ from zeno_session.errors import RobotError
 from zeno_session.robot import protocol as p
 from zeno_session.robot.bus import DynamixelBus
 from zeno_session.robot.config import load_robot_config
+from zeno_session.robot.player import play_trajectory
 from zeno_session.robot.serial_robot import SerialRobot
+from zeno_session.trajectory import AngleTrajectory, arm_columns
 
 FAST = 0.03  # reply timeout in the fault tests (s)
 
@@ -268,34 +271,77 @@ def test_serial_robot_reports_missing_servos_and_eeprom_mismatches(zeno_emu):
         robot.close()
 
 
-@pytest.mark.parametrize("override", [None, FAST])
-def test_slow_replies_at_connect_warn_about_the_latency_timer(zeno_emu, override):
+@pytest.mark.parametrize("late", [0.005, 0.010, 0.020, 0.025])
+def test_late_replies_still_connect_and_play_with_a_warning_naming_the_latency(zeno_emu, late):
+    """What an FTDI adapter at its factory 16 ms latency timer does: every status reply comes
+    `late` seconds late. Connect measures it, warns, widens the timeouts; a replay completes
+    and no read fails (a read is started only when its whole timeout fits in the frame)."""
     cfg, emu = zeno_emu
-    robot = SerialRobot(cfg, emu.port, 1_000_000, timeout_s=override)
-    real_ping = robot.bus.ping
-
-    def slow_ping(servo_id):  # what a 16 ms USB latency timer does to every round trip
-        reply = real_ping(servo_id)
-        time.sleep(0.016)
-        return reply
-
-    robot.bus.ping = slow_ping
+    for s in emu.servos.values():
+        emu.delay_replies[s.sid] = late
+    robot = SerialRobot(cfg, emu.port, 1_000_000)
     robot.connect()
     try:
         slow = [w for w in robot.warnings if "latency timer" in w]
         assert len(slow) == 1 and "Set it to 1 ms" in slow[0], robot.warnings
-        if override is None:  # the model now allows for it: timeouts longer than 16 ms
-            assert "now allow for it" in slow[0]
-            assert robot.bus.latency_ms >= 15.0 and robot.bus.reply_timeout_s(2) > 0.016
-            assert robot.read_time_s() > 0.016  # the player budgets fewer reads per frame
-        else:  # a timeout fixed by the config is left alone, only the warning
-            assert "now allow" not in slow[0] and robot.bus.reply_timeout_s(2) == FAST
-        robot.bus.ping = real_ping
+        said = float(slow[0].split("servo replies come ")[1].split(" ms")[0])
+        assert said == pytest.approx(late * 1e3, abs=4.0)  # it names what it measured
+        assert "now allow for it" in slow[0]
+        assert robot.bus.reply_timeout_s(2) > late and robot.read_time_s() > late
+        t = np.arange(16) / 50.0
+        traj = AngleTrajectory(t, arm_columns("right"),
+                               np.tile([10.0, 5.0, 0.0, 20.0], (16, 1)) + t[:, None])
+        res = play_trajectory(robot, traj, cfg, start_speed_dps=150.0)
+        assert res.status == "completed" and res.rate_hz == 50.0, res.message
+        # (this emulator shares the test's interpreter: its replies jitter by milliseconds, and
+        # one beyond the timeout is a failed read, not a fault)
+        assert res.timing.reads_failed <= 2
+        if late <= 0.005:  # reads still fit in a 20 ms frame: feedback while streaming
+            assert res.timing.reads_ok > 0
+        elif late >= 0.015:  # a read takes most of a frame: none during the stream, said so
+            assert any("no position read fits" in w for w in res.warnings)
+        for s in emu.servos.values():
+            emu.delay_replies[s.sid] = 0.0
         robot.connect()  # a healthy adapter: no warning, the configured latency again
         assert not any("latency timer" in w for w in robot.warnings)
         assert robot.bus.latency_ms == cfg.bus.latency_ms
     finally:
         robot.close()
+
+
+def test_a_fixed_timeout_is_kept_and_a_timeout_names_what_it_measured(zeno_emu):
+    cfg, emu = zeno_emu
+    robot = SerialRobot(cfg, emu.port, 1_000_000, timeout_s=FAST)
+    robot.connect()
+    try:
+        assert robot.bus.reply_timeout_s(2) == FAST
+        emu.drop_replies[3] = 10
+        with pytest.raises(p.BusTimeout) as err:
+            robot.bus.read(3, 36, 2)
+        msg = str(err.value)
+        assert f"no reply within {FAST * 1e3:.1f} ms" in msg
+        assert "replies so far took" in msg and "ms median" in msg
+    finally:
+        robot.close()
+
+
+def test_servos_slower_than_the_configured_baud_are_refused_at_connect():
+    """The servos at their factory 57,600 while the bus is set to 1 Mbps: a clear error, not a
+    replay with most reads failing (the emulator's wire model runs at the servos' rate)."""
+    cfg = load_robot_config()
+    servos = [EmulatedServo(j.id, position=512) for j in cfg.joints.values()]
+    with ServoEmulator(servos, baud=57600, wire_model=True) as emu:
+        robot = SerialRobot(cfg, emu.port, 1_000_000)
+        with pytest.raises(RobotError) as err:
+            robot.connect()
+        msg = str(err.value)
+        assert "answer at about" in msg and "set to 1,000,000 bps" in msg and "--baud" in msg
+        bps = float(msg.split("answer at about ")[1].split(" bps")[0].replace(",", ""))
+        assert 35_000 < bps < 90_000
+        assert not robot.bus.is_open
+        ok = SerialRobot(cfg, emu.port, 57600)  # the right baud connects
+        ok.connect()
+        ok.close()
 
 
 def test_serial_robot_alarm_bits_raise_servo_alarm(zeno_emu):
@@ -314,6 +360,9 @@ def test_serial_robot_status_return_level_one_and_emergency_stop(zeno_emu):
         s.table[16] = 1  # answer PING and READ only
     with SerialRobot(cfg, emu.port, 1_000_000, timeout_s=FAST) as robot:
         robot.torque(True)  # writes must not wait for replies that never come
+        deadline = time.monotonic() + 1.0  # (the emulator takes the bytes off its own thread)
+        while not all(s.torque_on for s in emu.servos.values()) and time.monotonic() < deadline:
+            time.sleep(0.005)
         assert all(s.torque_on for s in emu.servos.values())
         robot.emergency_stop()
         robot.ping()

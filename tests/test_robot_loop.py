@@ -205,3 +205,27 @@ def test_ending_a_headless_run_mid_replay_stops_the_robot_and_keeps_the_takes_lo
     assert playback["status"] == "stopped" and "ended" in playback["message"]
     sent = read_angles_csv(take / "sent.csv")
     assert len(sent) >= 10 and read_angles_csv(take / "feedback.csv").time_s.size == len(sent)
+
+
+def test_a_clean_bus_at_50_hz_reads_every_servo_and_loses_no_read():
+    """Wire model on (1 Mbps, 500 us return delay), 9 servos, through the loop process: a read
+    starts only when its whole timeout fits before the next frame (half duplex), so none is
+    cut short by the next frame and (nearly) none fails."""
+    from servo_emulator import EmulatedServo, ServoEmulator
+
+    joints = (*RIGHT, *arm_columns("left"), "torso")
+    t = np.arange(101) / 50.0
+    traj = AngleTrajectory(t, joints, np.tile([10.0, 5.0, 0.0, 20.0] * 2 + [0.0], (101, 1))
+                           + 2 * np.sin(np.pi * t)[:, None])
+    servos = [EmulatedServo(j.id, position=512, return_delay=250) for j in CFG.joints.values()]
+    with ServoEmulator(servos, wire_model=True) as emu, \
+            RobotProcess(CFG, "serial", emu.port) as robot:
+        res = robot.play(traj, start_speed_dps=150.0)
+    t = res.timing
+    assert res.status == "completed" and t.frames_sent == 101 and t.reads_per_frame == 9
+    # (a loaded test machine can stall the emulator's thread past a timeout now and then;
+    # benchmarks/bench_robot.py measures the clean figure: 0 failed)
+    assert t.reads_failed <= 0.03 * t.frames_sent * 9
+    # idle, all nine reads fit in every frame (the benchmark); a loaded machine delays replies,
+    # which widens the timeouts and leaves room for fewer
+    assert t.reads_ok >= 2 * t.frames_sent

@@ -170,6 +170,11 @@ class Robot(ABC):
         """Expected time of one present-position READ round trip."""
         return self.config.bus.read_time_s()
 
+    def read_timeout_s(self) -> float:
+        """The longest one present-position READ may take before it counts as failed (the
+        player starts a read only when this fits before the next frame: half duplex)."""
+        return 2 * self.read_time_s()
+
     def _joints(self, joints: Iterable[str] | None) -> list[str]:
         names = list(self.config.joints) if joints is None else list(joints)
         unknown = [n for n in names if n not in self.config.joints]

@@ -9,11 +9,13 @@ buffers never hold a backlog: a frame is written only when the previous one has 
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import select
+import statistics
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -66,6 +68,59 @@ class BusStats:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+class ReplyTimer:
+    """How late status replies come, measured on every reply (SPEC §7 "slow adapters").
+
+    A reply's *lateness* is its round trip minus what the wire and the servo's return delay
+    explain: the USB adapter's latency timer, the OS. The reply timeout allows for the recent
+    replies' 90th-percentile lateness (plus the bus's fixed margin), never less than the
+    configured latency; so an FTDI adapter left at its 16 ms default still works, only slower.
+    """
+
+    def __init__(self, floor_ms: float, ceiling_s: float = 0.1) -> None:
+        self.floor_s = max(0.0, floor_ms) * 1e-3
+        self.ceiling_s = ceiling_s
+        self.mean_s: float | None = None
+        self.dev_s = 0.0
+        self.count = 0
+        self._recent: collections.deque[float] = collections.deque(maxlen=64)
+        self._recent_rtt: collections.deque[float] = collections.deque(maxlen=64)
+
+    def add(self, late_s: float, rtt_s: float) -> None:
+        """One reply came `late_s` after the modelled wire + delay (round trip `rtt_s`)."""
+        late_s = max(0.0, late_s)
+        self.count += 1
+        self._recent.append(late_s)
+        self._recent_rtt.append(rtt_s)
+        if self.mean_s is None:
+            self.mean_s, self.dev_s = late_s, late_s / 2
+        else:
+            self.dev_s = 0.75 * self.dev_s + 0.25 * abs(late_s - self.mean_s)
+            self.mean_s = 0.875 * self.mean_s + 0.125 * late_s
+
+    def allowance_s(self) -> float:
+        """What a reply timeout allows for lateness now: the 90th percentile of the recent
+        replies' lateness (robust to the odd stall of a loaded computer, which a deviation
+        estimate is not), never less than the configured latency."""
+        if self.mean_s is None:
+            return self.floor_s
+        recent = sorted(self._recent)
+        q90 = recent[min(len(recent) - 1, int(0.9 * len(recent)))]
+        return min(self.ceiling_s, max(self.floor_s, q90))
+
+    def median_late_s(self) -> float | None:
+        """Median lateness of the recent replies (None before the first)."""
+        return statistics.median(self._recent) if self._recent else None
+
+    def describe(self) -> str:
+        """The measured round trips, for a timeout message."""
+        if not self._recent_rtt:
+            return "no reply measured on this bus yet"
+        rtt = sorted(self._recent_rtt)
+        return (f"replies so far took {statistics.median(rtt) * 1e3:.1f} ms median, "
+                f"{rtt[-1] * 1e3:.1f} ms max, over the last {len(rtt)} of {self.count}")
+
+
 class DynamixelBus:
     """One RS-485 bus behind a serial port (or a pty in the tests)."""
 
@@ -86,6 +141,7 @@ class DynamixelBus:
         self._parser = p.StatusParser()
         self._busy_until = 0.0
         self.stats = BusStats()
+        self.replies = ReplyTimer(self.latency_ms)
 
     # -- port lifecycle --------------------------------------------------------------
     @property
@@ -138,11 +194,39 @@ class DynamixelBus:
 
     # -- timing ----------------------------------------------------------------------
     def reply_timeout_s(self, reply_params: int) -> float:
-        """How long to wait for a status packet once the instruction is on the wire."""
+        """How long to wait for a status packet once the instruction is on the wire: the
+        reply's wire time, the return delay, the measured lateness (`replies`) and a margin."""
         if self._timeout_override is not None:
             return self._timeout_override
+        # a fixed margin on top: 4 ms before any reply was measured, 3 ms once they are
+        margin = 0.004 if self.replies.count < 8 else 0.003
+        return self._reply_model_s(reply_params) + self.replies.allowance_s() + margin
+
+    def _reply_model_s(self, reply_params: int) -> float:
         return (p.wire_time_s(p.STATUS_OVERHEAD + reply_params, self.baud)
-                + self.return_delay_us * 1e-6 + self.latency_ms * 1e-3 + 0.004)
+                + self.return_delay_us * 1e-6)
+
+    def read_timeout_s(self, nbytes: int = 2) -> float:
+        """The longest a single-attempt READ of `nbytes` can take: its instruction's wire time
+        and its reply timeout (a frame must not start while its reply may still come)."""
+        return p.wire_time_s(8, self.baud) + self.reply_timeout_s(nbytes)
+
+    def relearn(self) -> None:
+        """Forget the measured reply lateness (at connect: the adapter may be another one)."""
+        self.replies = ReplyTimer(self.latency_ms)
+
+    @contextlib.contextmanager
+    def patient(self, timeout_s: float) -> Iterator[None]:
+        """Wait up to `timeout_s` for each reply inside the block (connect: replies may be
+        late before any was measured); a timeout fixed at construction is kept."""
+        if self._timeout_override is not None:
+            yield
+            return
+        self._timeout_override = timeout_s
+        try:
+            yield
+        finally:
+            self._timeout_override = None
 
     @property
     def timeout_override_s(self) -> float | None:
@@ -209,7 +293,8 @@ class DynamixelBus:
                                           f"({parser.bad_checksums} bad checksum(s), "
                                           f"{parser.discarded} stray byte(s))")
                 raise p.BusTimeout(f"servo {servo_id}: no reply within "
-                                   f"{self.reply_timeout_s(expect_params or 0) * 1e3:.1f} ms")
+                                   f"{self.reply_timeout_s(expect_params or 0) * 1e3:.1f} ms "
+                                   f"({self.replies.describe()})")
             try:
                 if fd is not None:
                     ready, _, _ = select.select([fd], [], [], remaining)
@@ -257,6 +342,9 @@ class DynamixelBus:
                         p.STATUS_OVERHEAD + (expect_params or 0), self.baud)))
                 try:
                     pkt = self._receive(servo_id, expect_params, until)
+                    got = time.monotonic()
+                    self.replies.add(got - done - self._reply_model_s(len(pkt.params)),
+                                     got - done + p.wire_time_s(len(packet), self.baud))
                 except p.BusTimeout as exc:
                     self.stats.timeouts += 1
                     last = exc

@@ -32,8 +32,9 @@ from zeno_session.trajectory import AngleTrajectory, interp_nan_aware
 
 #: fraction of each frame the plan fills with bus traffic (the rest absorbs jitter)
 BUS_SHARE = 0.8
-#: reads may go on until this fraction of the frame (measured times, not the plan's)
-READ_UNTIL = 0.9
+#: a read is started only if its whole timeout ends this long before the next frame is due
+#: (half duplex: a frame never starts while a status packet may still come)
+READ_GUARD_S = 0.001
 MAX_RATE_HZ = 500.0
 DEFAULT_START_SPEED_DPS = 30.0
 #: a joint counts as at the start pose within this many degrees
@@ -218,7 +219,9 @@ def plan_playback(traj: AngleTrajectory, config: RobotConfig, *, rate_hz: float 
     joints = tuple(traj.columns)
     baud = float(baud or config.bus.baud)
     rt = config.bus.read_time_s(baud) if read_time_s is None else read_time_s
-    _, limit = bus_budget(baud, max(1, len(joints)), rt)
+    # the rate limit is the baud's (wire + return delay + configured latency); a slow adapter
+    # measured at connect (`read_time_s`) leaves fewer reads per frame, not a lower rate
+    _, limit = bus_budget(baud, max(1, len(joints)), min(rt, config.bus.read_time_s(baud)))
     warnings: list[str] = []
     empty = PlaybackPlan(joints, np.zeros(0), np.zeros((0, len(joints))),
                          np.zeros((0, len(joints))), 0.0, limit, 0)
@@ -283,6 +286,10 @@ def plan_playback(traj: AngleTrajectory, config: RobotConfig, *, rate_hz: float 
         speeds[0] = speeds[1]
     speeds = np.clip(speeds, DPS_PER_SPEED_UNIT, [config.joints[n].max_speed_dps for n in joints])
     rpf = reads_per_frame(rate, baud, len(joints), rt)
+    if rpf == 0 and joints:
+        warnings.append(f"no position read fits in a {1e3 / rate:.0f} ms frame next to the "
+                        f"command (a read takes {rt * 1e3:.1f} ms here): the feedback log stays "
+                        "empty during the stream; a slow USB adapter? see the connect warning")
     return PlaybackPlan(joints, times, goals, speeds, rate, limit, rpf, factor, warnings)
 
 
@@ -526,7 +533,7 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
         stats.approach_s = time.monotonic() - t_a
         missed = dict.fromkeys(joints, 0)
         last_ok = dict.fromkeys(joints, clock.now())
-        nominal_read = est_read = robot.read_time_s()
+        read_timeout = robot.read_timeout_s()
         rr = 0
         wd_timeout = watchdog_s if watchdog_s is not None else max(0.25, 10 * period)
         watchdog = Watchdog(wd_timeout, robot.emergency_stop).start()
@@ -552,20 +559,15 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
             present: dict[str, float] | None = None
             if plan.reads_per_frame:
                 present = {}
-                # read round-robin as the frame's bus budget allows (real time: measured)
-                frame_end = target + READ_UNTIL * period
+                # read round-robin while a read's whole timeout fits before the next frame
+                frame_end = target + period - READ_GUARD_S
                 for _ in range(plan.reads_per_frame):
                     t_read = max(time.monotonic(), robot.bus_free_at())
-                    if not clock.virtual and t_read + est_read > frame_end:
-                        # no room this frame; let the estimate relax toward the nominal time
-                        est_read = nominal_read + 0.8 * (est_read - nominal_read)
+                    if not clock.virtual and t_read + read_timeout > frame_end:
                         break
                     j = joints[rr]
                     rr = (rr + 1) % len(joints)
                     got = robot.read_present([j], deadline=None if clock.virtual else frame_end)
-                    if not clock.virtual:
-                        took = min(3 * nominal_read, time.monotonic() - t_read)
-                        est_read = 0.8 * est_read + 0.2 * took
                     if j in got:
                         present[j] = got[j]
                         missed[j] = 0

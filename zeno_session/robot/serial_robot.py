@@ -26,8 +26,12 @@ from zeno_session.robot.control_table import (
     ticks_to_deg,
 )
 
-#: a ping answered this much later than the bus model says means a slow USB adapter
-LATE_REPLY_S = 0.005
+#: replies this much later than the bus model says mean a slow USB adapter (a warning)
+LATE_REPLY_S = 0.003
+#: how long connect waits for each reply (before anything is measured; ~25 ms late works)
+CONNECT_REPLY_S = 0.1
+#: a READ of the EEPROM block taking this much longer than a PING means a slower bus
+SLOW_BUS_MIN_S = 0.0015
 _EEPROM_BLOCK = 19  # addresses 0..18: model .. alarm shutdown
 _RAM_START = REG["torque_enable"].address
 _RAM_SIZE = REG["moving"].address + 1 - _RAM_START  # 24..46
@@ -57,61 +61,93 @@ class SerialRobot(Robot):
     def read_time_s(self) -> float:
         return self.bus.read_time_s(2)
 
+    def read_timeout_s(self) -> float:
+        return self.bus.read_timeout_s(2)
+
     def bus_free_at(self) -> float:
         return self.bus.busy_until
 
     # -- lifecycle ------------------------------------------------------------------
     def connect(self) -> None:
-        """Open the port, ping every servo, read its EEPROM settings, warn on mismatches."""
+        """Open the port, ping every servo, read its EEPROM settings, warn on mismatches.
+
+        Replies are waited for patiently here (`CONNECT_REPLY_S` each): a slow USB adapter
+        is measured, warned about and allowed for, not taken for a missing servo. A bus
+        whose replies come at a much lower baud than configured is refused.
+        """
         self.bus.open()
         self.bus.latency_ms = self._latency_ms  # as configured; re-measured below
+        self.bus.relearn()
         missing: list[str] = []
         self.warnings.clear()
         delays: list[float] = []
-        rtts: list[float] = []
-        for name, j in self.config.joints.items():
-            t = time.monotonic()
-            try:
-                reply = self.bus.ping(j.id)
-            except (p.BusTimeout, p.CorruptPacket):
-                missing.append(f"{j.id} ({name})")
-                continue
-            rtts.append(time.monotonic() - t)
-            if reply.errors:
-                self.warnings.append(f"{name}: servo id {j.id} reports "
-                                     f"{p.describe_errors(reply.errors)}")
-            try:
-                pkt = self.bus.read(j.id, 0, _EEPROM_BLOCK)
-            except (p.BusTimeout, p.CorruptPacket) as exc:
-                self.warnings.append(f"{name}: could not read its settings: {exc}")
-                continue
-            self._inspect(name, pkt.params)
-            delays.append(REG["return_delay_time"].to_unit(pkt.params[5]))
+        ping_rtts: list[float] = []
+        read_rtts: list[float] = []
+        with self.bus.patient(CONNECT_REPLY_S):
+            for name, j in self.config.joints.items():
+                t = time.monotonic()
+                try:
+                    reply = self.bus.ping(j.id)
+                except (p.BusTimeout, p.CorruptPacket):
+                    missing.append(f"{j.id} ({name})")
+                    continue
+                ping_rtts.append(time.monotonic() - t)
+                if reply.errors:
+                    self.warnings.append(f"{name}: servo id {j.id} reports "
+                                         f"{p.describe_errors(reply.errors)}")
+                t = time.monotonic()
+                try:
+                    pkt = self.bus.read(j.id, 0, _EEPROM_BLOCK)
+                except (p.BusTimeout, p.CorruptPacket) as exc:
+                    self.warnings.append(f"{name}: could not read its settings: {exc}")
+                    continue
+                read_rtts.append(time.monotonic() - t)
+                self._inspect(name, pkt.params)
+                delays.append(REG["return_delay_time"].to_unit(pkt.params[5]))
         if missing:
             self.bus.close()
             raise RobotError(f"no answer from servo id(s) {', '.join(missing)} on "
-                             f"{self.bus.port} at {self.bus.baud} bps (wiring, power, baud "
-                             "or id?)")
+                             f"{self.bus.port} at {self.bus.baud} bps within "
+                             f"{CONNECT_REPLY_S * 1e3:.0f} ms (wiring, power, baud or id?)")
         if delays:
             self.bus.return_delay_us = max(delays)
-        if rtts:
-            self._check_round_trip(min(rtts))
+        self._check_baud(ping_rtts, read_rtts)
+        self._check_lateness()
 
-    def _check_round_trip(self, rtt: float) -> None:
-        """Warn (and widen the read budget and timeouts) when replies come much later than
-        the bus model expects: typically the FTDI latency timer left at its 16 ms default."""
-        expected = self.bus.read_time_s(0)
-        if rtt <= expected + LATE_REPLY_S:
+    def _check_baud(self, ping_rtts: list[float], read_rtts: list[float]) -> None:
+        """Refuse a bus whose replies take far longer per byte than the configured baud: the
+        servos run slower than configured (e.g. at the factory 57,600 while 1 Mbps is set),
+        which would make every later frame and read time out or pile up."""
+        if not ping_rtts or not read_rtts:
             return
-        measured_ms = self.bus.latency_ms + (rtt - expected) * 1e3
+        extra_bytes = (8 - 6) + (_EEPROM_BLOCK - 0)  # a READ of the block vs a PING, both ways
+        slope = (min(read_rtts) - min(ping_rtts)) / extra_bytes  # seconds per byte
+        expected = p.wire_time_s(1, self.bus.baud)
+        if slope > max(4 * expected, SLOW_BUS_MIN_S / extra_bytes):
+            measured = p.BITS_PER_BYTE / slope
+            self.bus.close()
+            raise RobotError(
+                f"the servos on {self.bus.port} answer at about {measured:,.0f} bps, but the "
+                f"bus is set to {self.bus.baud:,} bps: set --baud (or [bus] baud in the robot "
+                "config) to the servos' Baud Rate (the factory rate is 57,600)")
+
+    def _check_lateness(self) -> None:
+        """Warn (the timeouts already allow for it) when replies come much later than the bus
+        model expects: typically the FTDI latency timer left at its 16 ms default."""
+        late = self.bus.replies.median_late_s()
+        if late is None or late <= LATE_REPLY_S:
+            return
+        expected = self.bus.read_time_s(0) - self.bus.latency_ms * 1e-3
         note = ""
         if self.bus.timeout_override_s is None:
-            self.bus.latency_ms = measured_ms
-            note = "; reply timeouts and the read budget now allow for it"
+            self.bus.latency_ms = self._latency_ms + late * 1e3
+            note = (f"; reply timeouts and the read budget now allow for it (a read may take "
+                    f"up to {self.bus.read_timeout_s() * 1e3:.0f} ms)")
         self.warnings.append(
-            f"servo replies take {rtt * 1e3:.1f} ms, {expected * 1e3:.1f} ms expected at "
-            f"{self.bus.baud} bps: is the USB adapter's latency timer at its 16 ms default? "
-            f"Set it to 1 ms (docs/robot.md, calibration step 1){note}")
+            f"servo replies come {late * 1e3:.1f} ms later than the {expected * 1e3:.1f} ms the "
+            f"wire takes at {self.bus.baud} bps (median of {self.bus.replies.count} replies): "
+            f"is the USB adapter's latency timer at its 16 ms default? Set it to 1 ms "
+            f"(docs/robot.md, calibration step 1){note}")
 
     def _inspect(self, name: str, eeprom: bytes) -> None:
         j = self.config.joints[name]
