@@ -24,7 +24,7 @@ import pytest
 from robot_helpers import centred_emulator
 
 from zeno_session.robot.config import load_robot_config
-from zeno_session.robot.loop import ReplayLogs, RobotProcess
+from zeno_session.robot.loop import ReplayLogs, RobotProcess, play
 from zeno_session.trajectory import AngleTrajectory, arm_columns, read_angles_csv, write_angles_csv
 
 CFG = load_robot_config()
@@ -73,22 +73,22 @@ def test_a_simulated_replay_in_the_loop_process_streams_feedback_and_writes_its_
     samples = []
     with RobotProcess(CFG, "sim") as robot:
         assert robot.pid and robot.pid != os.getpid()
-        res = robot.play(_ramp(0.5), realtime=False, logs=_logs(tmp_path),
-                         progress=lambda k, n, goals, present: samples.append((k, n, present)))
+        res = play(robot, _ramp(0.5), CFG, realtime=False, logs=_logs(tmp_path),
+                   progress=lambda k, n, goals, present: samples.append((k, n, present)))
     assert res.status == "completed" and res.rate_hz == 50.0
     assert [k for k, _, _ in samples] == list(range(26)) and samples[-1][1] == 26
     assert all(p for _, _, p in samples)  # the simulated robot reads every joint back
     fb = read_angles_csv(tmp_path / "feedback.csv")
     assert len(fb) == 26 and np.isfinite(fb.values).all()
     assert fb.meta["status"] == "completed"
-    assert json.loads((tmp_path / "playback.json").read_text())["status"] == "completed"
+    assert not (tmp_path / "playback.json").exists()  # the loop writes it only when orphaned
 
 
 def test_an_estop_byte_switches_torque_off_at_once_and_keeps_the_logs(tmp_path):
     with centred_emulator(CFG) as emu, RobotProcess(CFG, "serial", emu.port) as robot:
         box: dict = {}
         t = threading.Thread(target=lambda: box.update(
-            res=robot.play(_ramp(3.0), start_speed_dps=150.0, logs=_logs(tmp_path))))
+            res=play(robot, _ramp(3.0), CFG, start_speed_dps=150.0, logs=_logs(tmp_path))))
         t.start()
         _streaming(emu)
         robot.emergency_stop()
@@ -121,7 +121,7 @@ def test_a_servo_alarm_mid_replay_is_a_fault_with_torque_off_and_logs(tmp_path):
             emu.servo(3).set_alarm(0x20)  # overload on right_gamma
 
         threading.Thread(target=alarm).start()
-        res = robot.play(_ramp(3.0), start_speed_dps=150.0, logs=_logs(tmp_path))
+        res = play(robot, _ramp(3.0), CFG, start_speed_dps=150.0, logs=_logs(tmp_path))
         assert res.status == "fault"
         assert "servo 3 (right_gamma) reports overload" in res.message
         assert "robot stopped (torque off)" in res.message and _limp(emu)
@@ -135,7 +135,7 @@ def test_a_lost_port_mid_replay_is_a_fault_and_the_logs_are_kept(tmp_path):
             emu.close_port()
 
         threading.Thread(target=unplug).start()
-        res = robot.play(_ramp(3.0), start_speed_dps=150.0, logs=_logs(tmp_path))
+        res = play(robot, _ramp(3.0), CFG, start_speed_dps=150.0, logs=_logs(tmp_path))
         assert res.status == "fault"
         assert emu.port in res.message and "could not be sent" in res.message
     cmd = read_angles_csv(tmp_path / "command.csv")

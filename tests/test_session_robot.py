@@ -222,7 +222,7 @@ def test_a_serial_replay_on_the_pty_emulator_is_scored_on_its_feedback(tmp_path,
              if c.startswith("right_")}
     beta = s.robot_config.joints["right_beta"].id
     with emulator_at_pose(s.robot_config, first) as emu:
-        robot = SerialRobot(s.robot_config, emu.port, 1_000_000, timeout_s=0.05)
+        robot = SerialRobot(s.robot_config, emu.port, 1_000_000)  # adaptive timeouts
         robot.connect()
         try:
             torso = s.robot_config.joints["torso"].id

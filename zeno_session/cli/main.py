@@ -17,8 +17,8 @@ from zeno_session import __version__
 from zeno_session.errors import InputError, RobotError
 
 #: subcommand name -> module under zeno_session.cli (each owns its parser and handler)
-COMMANDS: tuple[str, ...] = ("angles", "fit", "rollout", "score", "replay", "run", "export",
-                             "study", "report", "batch")
+COMMANDS: tuple[str, ...] = ("app", "angles", "fit", "rollout", "score", "replay", "run",
+                             "export", "study", "report", "batch")
 
 
 class NotBuiltError(Exception):

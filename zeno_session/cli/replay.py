@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.capture.readers import meta_path
     from zeno_session.errors import InputError, RobotError
     from zeno_session.robot.config import baud_problem, load_robot_config
-    from zeno_session.robot.loop import ReplayLogs, RobotProcess, stop_on_signals
+    from zeno_session.robot.loop import ReplayLogs, RobotProcess, play, stop_on_signals
     from zeno_session.robot.player import DEFAULT_START_SPEED_DPS, plan_playback
     from zeno_session.trajectory import read_angles_csv
 
@@ -105,8 +105,8 @@ def run(args: argparse.Namespace) -> int:
               f"{plan.reads_per_frame} position read(s) per frame")
         return 0
 
-    # the control loop runs in its own process; it writes the logs as soon as the replay
-    # ends, so they are kept even if this process is killed (it then also stops the robot)
+    # the control loop runs in its own process: if this process is killed it stops the robot
+    # and writes the logs itself
     robot = RobotProcess(config, args.robot, args.port or config.bus.port, baud)
     robot.connect()
     for w in robot.warnings:
@@ -116,9 +116,9 @@ def run(args: argparse.Namespace) -> int:
         # Ctrl-C, `kill` from a supervisor, a closed terminal: an emergency stop (one byte
         # to the loop, sent from the handler itself); the replay then ends `stopped`
         with stop_on_signals() as signals:
-            result = robot.play(traj, rate_hz=args.rate, realtime=not args.fast,
-                                stretch=args.stretch, start_speed_dps=start_speed,
-                                rt_priority=args.rt_priority, logs=logs)
+            result = play(robot, traj, config, rate_hz=args.rate, realtime=not args.fast,
+                          stretch=args.stretch, start_speed_dps=start_speed,
+                          rt_priority=args.rt_priority, logs=logs)
     finally:
         robot.close()
     for w in result.warnings:

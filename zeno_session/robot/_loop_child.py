@@ -36,6 +36,9 @@ ORPHAN_EXIT_S = 3.0
 FEEDBACK_BUFFER = 5000
 #: feedback batches go out at most this often
 FEEDBACK_INTERVAL_S = 0.02
+#: after a replay, how long the parent may take to say it writes the logs; if it dies or
+#: does not say so by then, the loop writes them itself
+LOGS_WAIT_S = 20.0
 
 
 class Outbox:
@@ -120,6 +123,8 @@ class Child:
         self.stop_event = threading.Event()
         self.parent_gone = threading.Event()
         self.closing = threading.Event()  # a Close arrived: the pipes' end is no death
+        self.logs_kept = threading.Event()  # the parent writes the last logs (or it died)
+        self.logs_orphaned = False  # ... it died before saying so
         self.gone_reason = ""
         self._estop_lock = threading.Lock()
         self._estop_fd = estop_fd
@@ -147,6 +152,9 @@ class Child:
             return
         self.gone_reason = reason
         self.parent_gone.set()
+        if not self.logs_kept.is_set():  # a replay's result the parent never took up
+            self.logs_orphaned = True
+            self.logs_kept.set()  # wake the wait: the logs are written here, now
         self.estop(f"the process that started the robot loop is gone ({reason})")
         self.requests.put(None)
         timer = threading.Timer(ORPHAN_EXIT_S, os._exit, args=(3,))
@@ -192,6 +200,10 @@ class Child:
                     self.closing.set()
                 elif isinstance(msg, m.Play):  # a Stop sent after this Play must count
                     self.stop_event.clear()
+                    self.logs_kept.clear()
+                elif isinstance(msg, m.LogsKept):
+                    self.logs_kept.set()  # (before any end-of-file: the parent writes them)
+                    continue
                 self.requests.put(msg)
 
     def watch_parent(self) -> None:
@@ -228,13 +240,17 @@ class Child:
         if self.parent_gone.is_set() and result.status == "stopped":
             result.message = (f"{result.message}; the process that started the replay ended "
                               f"({self.gone_reason}): emergency stop, torque off")
-        logs_error = None
-        if req.logs is not None and result.status != "refused":
-            try:
-                write_replay_logs(result, req.logs)
-            except OSError as exc:
-                logs_error = f"{exc.filename or '?'}: {exc.strerror or exc}"
-        self.out.put(m.Finished(result, logs_error))
+        self.out.put(m.Finished(result))
+        if req.logs is None or result.status == "refused":
+            return
+        # the parent says it writes the logs; if it dies (or hangs) first, write them here
+        self.logs_kept.wait(LOGS_WAIT_S)
+        if self.logs_kept.is_set() and not self.logs_orphaned:
+            return
+        try:
+            write_replay_logs(result, req.logs, summary=True)
+        except OSError as exc:
+            print(f"the replay's logs could not be written: {exc}", file=sys.stderr)
 
     def torque(self, req: m.Torque) -> None:
         try:

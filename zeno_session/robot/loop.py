@@ -61,8 +61,9 @@ def make_robot(config: RobotConfig, kind: str = "sim", port: str | None = None,
     return SimulatedRobot(config)
 
 
-def write_replay_logs(result: Any, logs: ReplayLogs) -> None:
-    """Write a replay's command and feedback logs (SPEC §3 CSVs, atomic) and its summary."""
+def write_replay_logs(result: Any, logs: ReplayLogs, *, summary: bool = False) -> None:
+    """Write a replay's command and feedback logs (SPEC §3 CSVs, both or neither) and, with
+    `summary` (the loop process, when its parent is gone), the playback summary too."""
     from zeno_session.atomic import atomic_write_json, output_set
     from zeno_session.trajectory import write_angles_csv
 
@@ -74,7 +75,7 @@ def write_replay_logs(result: Any, logs: ReplayLogs) -> None:
             if logs.skip_empty and len(traj) == 0:
                 continue
             write_angles_csv(traj.with_meta(log=name, **extra), path)
-    if logs.playback is not None:
+    if summary and logs.playback is not None:
         atomic_write_json(logs.playback, {
             "status": result.status, "message": result.message, "rate_hz": result.rate_hz,
             "warnings": list(result.warnings), "stretch_factor": result.stretch_factor,
@@ -84,12 +85,17 @@ def write_replay_logs(result: Any, logs: ReplayLogs) -> None:
 def play(robot: Any, traj: AngleTrajectory, config: RobotConfig, *,
          logs: ReplayLogs | None = None, progress: Progress | None = None, **options: Any,
          ) -> Any:
-    """Play `traj` on `robot` (a `RobotProcess`: in its loop process; a `Robot`: here)."""
+    """Play `traj` on `robot` (a `RobotProcess`: in its loop process; a `Robot`: here), then
+    write its `logs` here; the loop process writes them itself only if this process dies
+    (or hangs) before it could."""
     if isinstance(robot, RobotProcess):
-        return robot.play(traj, logs=logs, progress=progress, **options)
-    from zeno_session.robot.player import play_trajectory
+        result = robot.play(traj, logs=logs, progress=progress, **options)
+    else:
+        from zeno_session.robot.player import play_trajectory
 
-    result = play_trajectory(robot, traj, config, progress=progress, **options)
+        result = play_trajectory(robot, traj, config, progress=progress, **options)
+    if isinstance(robot, RobotProcess):
+        robot.logs_kept()  # from here the logs are ours to write
     if logs is not None and result.status != "refused":
         write_replay_logs(result, logs)
     return result
@@ -289,7 +295,9 @@ class RobotProcess:
              rt_priority: bool = False, progress: Progress | None = None,
              stop_event: threading.Event | None = None, logs: ReplayLogs | None = None,
              watchdog_s: float | None = None) -> Any:
-        """Play `traj` in the loop process; returns its `PlaybackResult`.
+        """Play `traj` in the loop process; returns its `PlaybackResult`. The caller calls
+        `logs_kept()` and writes the `logs` (`play()` does both); until then the loop holds
+        the result and writes the logs itself if the caller dies.
 
         `progress(frame, frames, commanded, present)` is called on a reader thread with the
         live feedback; `stop_event` is a soft stop. An interruption here (Ctrl-C) e-stops
@@ -328,12 +336,15 @@ class RobotProcess:
         finally:
             self._progress = None
 
+    def logs_kept(self) -> None:
+        """Tell the loop the last replay's logs are written here (it need not write them)."""
+        with contextlib.suppress(RobotError):
+            self._send(m.LogsKept())
+
     def _outcome(self, got: Any, traj: AngleTrajectory) -> Any:
         if isinstance(got, m.Failed):
             raise RobotError(f"robot loop: {got.message} (details in {self.log})")
         result = got.result
-        if got.logs_error:
-            result.warnings.append(f"the replay's logs could not be written: {got.logs_error}")
         if result.status == "stopped" and "emergency stop" in result.message:
             self._estopped = True
         return result

@@ -2,7 +2,8 @@
 
 Three pipes join the two processes; only the parent holds the write ends of the first two,
 so end-of-file on either means the parent is gone:
-- commands (the child's stdin): `Open`, then `Play`, `Stop`, `Torque`, `Status`, `Close`;
+- commands (the child's stdin): `Open`, then `Play` (answered by `Finished`, confirmed by
+  `LogsKept`), `Stop`, `Torque`, `Status`, `Close`;
 - e-stop: any byte is an emergency stop. A one-byte write is atomic and takes no lock, so a
   key handler, a signal handler or any thread can send it while another thread is in the
   middle of writing a command;
@@ -30,9 +31,10 @@ ESTOP_BYTE = b"E"
 # -- parent -> child --------------------------------------------------------------------
 @dataclass(frozen=True)
 class ReplayLogs:
-    """Where the loop writes a replay's logs (the command sent, the feedback read back, a
-    playback summary) as soon as the replay ends, whoever started it and whether or not that
-    process is still alive. `skip_empty`: write no CSV for a log without rows."""
+    """Where a replay's logs go (the command sent, the feedback read back, a playback
+    summary). The process that started the replay writes them when it gets the result,
+    saying so first (`LogsKept`); if it is gone before that (killed during the replay, hung),
+    the loop process writes them itself. `skip_empty`: write no CSV for a log without rows."""
 
     command: Path
     feedback: Path
@@ -85,6 +87,12 @@ class Status:
 
 
 @dataclass(frozen=True)
+class LogsKept:
+    """The parent got the result of the replay that just ended and writes its logs itself
+    (from here on a crash of the parent is the parent's own: its files are atomic)."""
+
+
+@dataclass(frozen=True)
 class Close:
     """Release the robot and end the process (torque is left as it is)."""
 
@@ -109,10 +117,9 @@ class Feedback:
 
 @dataclass(frozen=True)
 class Finished:
-    """A replay ended; `result` is its `PlaybackResult` (logs already written)."""
+    """A replay ended; `result` is its `PlaybackResult`."""
 
     result: Any
-    logs_error: str | None = None
 
 
 @dataclass(frozen=True)

@@ -534,6 +534,10 @@ def _play(robot: Robot, plan: PlaybackPlan, config: RobotConfig, clock: Clock,
         missed = dict.fromkeys(joints, 0)
         last_ok = dict.fromkeys(joints, clock.now())
         read_timeout = robot.read_timeout_s()
+        if plan.reads_per_frame and read_timeout > period - READ_GUARD_S:
+            plan.warnings.append(f"a position read may take up to {read_timeout * 1e3:.0f} ms "
+                                 f"(its reply timeout), more than a {period * 1e3:.0f} ms "
+                                 "frame: nothing is read back during the stream")
         rr = 0
         wd_timeout = watchdog_s if watchdog_s is not None else max(0.25, 10 * period)
         watchdog = Watchdog(wd_timeout, robot.emergency_stop).start()

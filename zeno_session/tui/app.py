@@ -55,6 +55,11 @@ class AppConfig:
     robot_factory: Callable[..., Any] | None = None
     #: play the robot trajectory in real time (False = as fast as the simulator allows)
     realtime: bool = True
+    #: what the setup screen starts with (`zeno-session app --robot --port --baud --config`)
+    robot: str = "sim"
+    port: str | None = None
+    baud: int | None = None
+    robot_config: Path | None = None
 
     def resolved_sessions_root(self) -> Path:
         from zeno_session.paths import sessions_dir
@@ -102,7 +107,8 @@ class ZenoApp(App[int]):
         super().__init__()
         self.config = config or AppConfig()
         self.driver = Driver(self.config.resolved_sessions_root(), self.config.resolved_assets(),
-                             self.config.robot_factory, self.config.realtime)
+                             self.config.robot_factory, self.config.realtime,
+                             self.config.robot_config)
         self.session: Any = None  # the engine's open Session
         self.trial: Any = None  # the engine's current Trial
         self.trainer_source: tuple[str, str] = self.driver.default_trainer("wave")
@@ -128,7 +134,8 @@ class ZenoApp(App[int]):
 
         kind, source = self.trainer_source
         return {"subject_code": DEFAULT_SUBJECT, "operator": "", "source_kind": kind,
-                "source": source}
+                "source": source, "robot": self.config.robot, "port": self.config.port or "",
+                "baud": str(self.config.baud or "")}
 
     def recordings_dir(self) -> Path:
         return self.driver.recordings_dir()

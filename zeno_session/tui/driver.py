@@ -27,11 +27,13 @@ class Driver:
     """Engine calls for one app: where sessions and assets are, and how robots are made."""
 
     def __init__(self, sessions_root: Path, assets: Path,
-                 robot_factory: Callable[..., Any] | None = None, realtime: bool = True) -> None:
+                 robot_factory: Callable[..., Any] | None = None, realtime: bool = True,
+                 robot_config: Path | None = None) -> None:
         self.sessions_root = sessions_root
         self.assets = assets
         self.robot_factory = robot_factory
         self.realtime = realtime
+        self.robot_config = robot_config  # None: the default (assets/zeno.toml)
 
     # -- what is bundled ---------------------------------------------------------------
     def recordings_dir(self) -> Path:
@@ -102,7 +104,7 @@ class Driver:
         from zeno_session.session.engine import Session
 
         return Session.create(self.sessions_root, subject_code, operator=operator, robot=robot,
-                              port=port, baud=baud)
+                              port=port, baud=baud, robot_config=self.robot_config)
 
     def open_session(self, folder: Path) -> Any:
         from zeno_session.session.engine import Session

@@ -16,6 +16,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
+from textual.suggester import SuggestFromList
 from textual.widget import Widget
 from textual.widgets import DataTable, Footer, Input, Label, Select, Static
 
@@ -80,7 +81,9 @@ class SetupScreen(Screen[None]):
         "- **Subject code**: a pseudonym such as `S01` (letters, digits, `-`, `_`; at least one "
         "digit; never the subject's name).\n"
         "- **Gesture / hand / load**: what the trial is about (load is the weight lifted).\n"
-        "- **Robot**: simulated (no hardware) or a serial port that exists now, with its baud.\n"
+        "- **Robot**: simulated (no hardware) or a serial port, with its baud. The port field "
+        "suggests the ports found now; any path can be typed (a `/dev/serial/by-id/...` link, "
+        "a pty).\n"
         "- **Trainer source**: a bundled gesture, a recorded skeleton file (F3 opens a file "
         "picker), a video file, or a camera index.\n\n"
         "The table on the right lists earlier sessions: move to one and press **F4** to reopen it."
@@ -95,6 +98,12 @@ class SetupScreen(Screen[None]):
         app: Any = self.app
         defaults = app.defaults()
         ports = serial_ports()
+        robot = defaults.get("robot") or "sim"
+        port = defaults.get("port") or (ports[0][1] if ports else "")
+        bauds = list(BAUDS)
+        baud = int(defaults.get("baud") or BAUDS[0])
+        if baud not in bauds:
+            bauds.insert(0, baud)
         with Horizontal(id="banner-row"):
             yield Static("[reverse] Session setup [/]  [b]zeno-session[/] — robot-assisted "
                          "imitation sessions", id="banner")
@@ -118,11 +127,14 @@ class SetupScreen(Screen[None]):
                 yield _row("", Input(placeholder="weight in lb", id="load-custom", compact=True),
                            classes="custom-load")
                 yield _row("Robot", Select((("Simulated (no hardware)", "sim"),
-                                            ("Serial port", "serial")), value="sim",
+                                            ("Serial port", "serial")), value=robot,
                                            allow_blank=False, id="robot", compact=True))
-                yield _row("Port", Select(ports, prompt="no serial port found" if not ports
-                                          else "port", id="port", compact=True), classes="serial")
-                yield _row("Baud", Select([(f"{b} baud", b) for b in BAUDS], value=BAUDS[0],
+                found = ", ".join(d for _, d in ports) or "none found"
+                yield _row("Port", Input(port, id="port", compact=True,
+                                         placeholder=f"a device path (found: {found})",
+                                         suggester=SuggestFromList([d for _, d in ports])),
+                           classes="serial")
+                yield _row("Baud", Select([(f"{b} baud", b) for b in bauds], value=baud,
                                           allow_blank=False, id="baud", compact=True),
                            classes="serial")
                 yield _row("Trainer source", Select(SOURCES, value=defaults["source_kind"],
@@ -231,10 +243,13 @@ class SetupScreen(Screen[None]):
         robot = str(self._val("#robot"))
         port = None
         if robot == "serial":
-            port_val = self._val("#port")
-            if port_val is Select.BLANK or port_val is None:
-                raise InputError("robot", "no serial port chosen (none found? use Simulated)")
-            port = str(port_val)
+            port = self.query_one("#port", Input).value.strip() or None
+            if port is None:
+                raise InputError("port", "type the serial port's path (none found? use "
+                                         "Simulated)")
+            if not Path(port).expanduser().exists():
+                raise InputError(port, "no such serial port (is the adapter plugged in?)")
+            port = str(Path(port).expanduser())
         kind = str(self._val("#source-kind"))
         source = self.query_one("#source", Input).value.strip()
         if kind == "camera":

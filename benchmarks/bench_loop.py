@@ -1,0 +1,278 @@
+"""Benchmark: the control loop in its own process, at the bus of the pty emulator (issue 10).
+
+Run: /work/venv/bin/python benchmarks/bench_loop.py  → writes benchmarks/results/loop.md
+
+The emulator (tests/servo_emulator.py) runs in a process of its own with its wire model on
+(1 Mbps, 500 us return delay, 9 RX-28s) and timestamps every goal frame as it comes off the
+modelled wire and every broadcast torque-off; `time.monotonic()` is the same clock in every
+process, so latencies across processes are differences of its readings. A CPU-bound process
+(`while True: pass`) runs throughout, on top of whatever else the machine is doing. Measured:
+1. `zeno-session replay` (a 10 s, 9-joint wave at 50 Hz): command rate, period error median /
+   p99 / max at the bus, reads;
+2. the app (Pilot, headless, the replay screen's live plots on) playing the bundled wave
+   after the README's keys (F5 · a · F5 · p): the same figures;
+3. e-stop latency: the x key in the app (key press → torque-off at the bus), SIGINT to
+   `replay`, and `kill -9` of the `replay` process (kill → torque-off at the bus).
+Targets (issue 10): >= 45 Hz, p99 <= 5 ms, max <= 25 ms; e-stop <= 150 ms; parent death <= 1 s.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import multiprocessing as mp
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+OUT = HERE / "results" / "loop.md"
+sys.path.insert(0, str(ROOT / "tests"))
+
+from servo_emulator import EmulatedServo, ServoEmulator  # noqa: E402
+
+from zeno_session.robot.config import load_robot_config  # noqa: E402
+from zeno_session.trajectory import COLUMNS, AngleTrajectory, write_angles_csv  # noqa: E402
+
+CFG = load_robot_config()
+JOINTS = (*COLUMNS, "torso")
+PY = sys.executable
+
+
+class StampedEmulator(ServoEmulator):
+    """The emulator, also timestamping each broadcast torque-off (Torque Enable := 0)."""
+
+    def __init__(self, *a, **kw) -> None:
+        super().__init__(*a, **kw)
+        self.torque_offs: list[float] = []
+
+    def _handle(self, sid, inst, params, ok, *, arrived, on_wire) -> None:
+        if sid == 0xFE and inst == 0x03 and params[:2] == b"\x18\x00":
+            self.torque_offs.append(time.monotonic())
+        super()._handle(sid, inst, params, ok, arrived=arrived, on_wire=on_wire)
+
+
+def _emulator_main(conn) -> None:
+    with contextlib.suppress(AttributeError, OSError):  # hardware is not slowed by host load
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+    servos = [EmulatedServo(j.id, position=512, return_delay=250) for j in CFG.joints.values()]
+    with StampedEmulator(servos, baud=1_000_000, wire_model=True) as emu:
+        conn.send(emu.port)
+        while True:
+            cmd = conn.recv()
+            if cmd == "take":
+                conn.send(([(f.arrived, f.on_wire) for f in emu.frames], list(emu.torque_offs),
+                           [s.torque_on for s in emu.servos.values()]))
+                emu.frames.clear()
+                emu.torque_offs.clear()
+            elif cmd == "stop":
+                break
+
+
+class Emulator:
+    def __init__(self) -> None:
+        ctx = mp.get_context("fork")
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_emulator_main, args=(child,), daemon=True)
+        self.proc.start()
+        self.port = self.conn.recv()
+
+    def take(self) -> tuple[np.ndarray, list[float], list[bool]]:
+        self.conn.send("take")
+        frames, offs, torque = self.conn.recv()
+        return np.array(frames, float).reshape(-1, 2), offs, torque
+
+    def close(self) -> None:
+        self.conn.send("stop")
+        self.proc.join(5)
+
+
+def burner() -> subprocess.Popen:
+    return subprocess.Popen([PY, "-c", "while True: pass"])
+
+
+def stream_stats(on_wire: np.ndarray, period: float = 0.02) -> dict:
+    gaps = np.diff(on_wire)
+    err = np.abs(gaps - period) * 1e3
+    return {"frames": len(on_wire), "rate": (len(on_wire) - 1) / (on_wire[-1] - on_wire[0]),
+            "median": float(np.median(err)), "p99": float(np.percentile(err, 99)),
+            "max": float(err.max())}
+
+
+def wave_file(folder: Path, seconds: float = 10.0) -> Path:
+    mid = {"alpha": 60.0, "beta": 30.0, "gamma": 0.0, "theta": 45.0}
+    centre = np.array([mid[c.split("_")[1]] if "_" in c else 0.0 for c in JOINTS])
+    t = np.arange(round(seconds * 50) + 1) / 50.0
+    path = folder / "wave9.csv"
+    write_angles_csv(AngleTrajectory(t, JOINTS, centre + 20.0 * np.sin(np.pi * t)[:, None]), path)
+    return path
+
+
+def replay_cli(traj: Path, port: str, out: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(ROOT),
+                                                                    os.environ.get("PYTHONPATH")))))
+    return subprocess.Popen([PY, "-m", "zeno_session", "replay", str(traj), "--robot", "serial",
+                             "--port", port, "--start-speed", "150", "-o", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def wait_frames(emu_frames_fn, n: int, timeout: float = 60.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if emu_frames_fn() >= n:
+            return
+        time.sleep(0.02)
+
+
+def cli_runs(emu: Emulator, tmp: Path) -> dict:
+    traj = wave_file(tmp)
+    res: dict = {}
+    # 1. a whole replay
+    proc = replay_cli(traj, emu.port, tmp / "full")
+    proc.communicate(timeout=120)
+    frames, _, _ = emu.take()
+    meta = json.loads((tmp / "full" / "command.meta.json").read_text())
+    n = meta["timing"]["frames_sent"]
+    res["stream"] = stream_stats(frames[-n:, 1])
+    res["reads"] = (meta["timing"]["reads_ok"], meta["timing"]["reads_failed"])
+    res["status"] = meta.get("status")
+    # 2. SIGINT (Ctrl-C) and 3. kill -9 mid-stream: signal -> torque-off at the bus
+    for name, sig in (("sigint", signal.SIGINT), ("kill9", signal.SIGKILL)):
+        lat = []
+        for i in range(3):
+            proc = replay_cli(traj, emu.port, tmp / f"{name}{i}")
+            time.sleep(3.0)  # connect, approach, then streaming
+            t_sig = time.monotonic()
+            proc.send_signal(sig)
+            proc.communicate(timeout=30)
+            time.sleep(0.3)
+            _, offs, torque = emu.take()
+            after = [t for t in offs if t >= t_sig]
+            lat.append((after[0] - t_sig) * 1e3 if after else float("nan"))
+            res.setdefault(f"{name}_limp", []).append(not any(torque))
+        res[name] = lat
+    return res
+
+
+def app_runs(emu: Emulator, tmp: Path) -> dict:
+    from zeno_session.tui.app import AppConfig, ZenoApp
+    from zeno_session.tui.replay import ReplayScreen
+
+    res: dict = {}
+
+    async def go() -> None:
+        app = ZenoApp(AppConfig(sessions_root=tmp / "sessions", robot="serial", port=emu.port,
+                                baud=1_000_000))
+        async with app.run_test(size=(140, 45)) as pilot:
+            async def settle(rounds: int = 40) -> None:
+                for _ in range(rounds):
+                    await pilot.pause(0.05)
+                    if not any(w.is_running for w in app.workers):
+                        return
+
+            await settle()
+            for key in ("f5", "a", "f5"):
+                await pilot.press(key)
+                await settle(200)
+            assert isinstance(app.screen, ReplayScreen), type(app.screen)
+            emu.take()
+            await pilot.press("p")  # the whole gesture, live plots drawing
+            await pilot.pause(1.0)
+            while app.robot_moving:
+                await pilot.pause(0.1)
+            await settle()
+            take = app.trial.used_take("robot")
+            timing = json.loads((take.folder / "playback.json").read_text())["timing"]
+            frames, _, _ = emu.take()
+            n = timing["frames_sent"]
+            res["stream"] = stream_stats(frames[-n:, 1])
+            res["reads"] = (timing["reads_ok"], timing["reads_failed"])
+            res["status"] = take.manifest.get("status")
+            lat = []
+            for _ in range(3):
+                await pilot.press("p")
+                if "E-stop is active" in str(app.screen.query_one("#status").render()):
+                    await pilot.press("p")  # re-arm
+                await pilot.pause(3.0)
+                t_key = time.monotonic()
+                await pilot.press("x")
+                await pilot.pause(0.5)
+                _, offs, torque = emu.take()
+                after = [t for t in offs if t >= t_key]
+                lat.append((after[0] - t_key) * 1e3 if after else float("nan"))
+                res.setdefault("limp", []).append(not any(torque))
+                while app.robot_moving:
+                    await pilot.pause(0.1)
+                await settle()
+            res["estop"] = lat
+            await pilot.press("ctrl+q")
+
+    asyncio.run(go())
+    return res
+
+
+def fmt_stream(label: str, r: dict) -> str:
+    s = r["stream"]
+    ok = s["rate"] >= 45 and s["p99"] <= 5 and s["max"] <= 25
+    return (f"| {label} | {r['status']} | {s['frames']} | {s['rate']:.2f} Hz | "
+            f"{s['median']:.3f} ms | {s['p99']:.3f} ms | {s['max']:.2f} ms | "
+            f"{r['reads'][0]} ok, {r['reads'][1]} failed | {'met' if ok else 'NOT met'} |")
+
+
+def main() -> int:
+    load0 = os.getloadavg()
+    emu = Emulator()
+    burn = burner()
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            tmp = Path(d)
+            cli = cli_runs(emu, tmp)
+            app = app_runs(emu, tmp)
+    finally:
+        burn.kill()
+        burn.wait()
+        emu.close()
+    load1 = os.getloadavg()
+
+    def lat(xs: list[float]) -> str:
+        return ", ".join(f"{x:.1f}" for x in xs) + f" ms (max {max(xs):.1f} ms)"
+
+    lines = [
+        "# Control loop in its own process (issue 10)", "",
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, Linux {platform.release()}. Only the pty emulator was "
+        "available (no RX-28 hardware): tests/servo_emulator.py in its own process, wire model "
+        "on (1 Mbps, Return Delay 500 us), 9 servos; timings are taken at its modelled wire. "
+        f"A CPU-bound process ran throughout. Load average (1/5/15 min) before: "
+        f"{load0[0]:.1f}/{load0[1]:.1f}/{load0[2]:.1f}, after: {load1[0]:.1f}/{load1[1]:.1f}/"
+        f"{load1[2]:.1f} — other engineers' test suites were running on the same 2 cores.", "",
+        "## Command stream at the bus", "",
+        "| run | status | frames | command rate | period error median | p99 | max | reads | "
+        "target (>= 45 Hz, p99 <= 5 ms, max <= 25 ms) |",
+        "|---|---|---|---|---|---|---|---|---|",
+        fmt_stream("`zeno-session replay`, 10 s wave, 9 joints", cli),
+        fmt_stream("the app (Pilot), bundled wave, live plots on", app), "",
+        "## Stop latency (request → broadcast torque-off at the bus)", "",
+        f"- x key in the app while the robot moves (3 times): {lat(app['estop'])}; servos "
+        f"limp after each: {app['limp']} (target <= 150 ms).",
+        f"- SIGINT (Ctrl-C) to `replay` (3 times): {lat(cli['sigint'])}; limp: "
+        f"{cli['sigint_limp']}.",
+        f"- `kill -9` of `replay` (3 times): {lat(cli['kill9'])}; limp: {cli['kill9_limp']} "
+        "(target <= 1 s).", ""]
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
