@@ -7,7 +7,7 @@ The emulator (tests/servo_emulator.py) runs in a process of its own with its wir
 modelled wire and every broadcast torque-off; `time.monotonic()` is the same clock in every
 process, so latencies across processes are differences of its readings. A CPU-bound process
 (`while True: pass`) runs throughout, on top of whatever else the machine is doing. Measured:
-1. `zeno-session replay` (a 10 s, 9-joint wave at 50 Hz): command rate, period error median /
+1. `zeno-session replay` (a 10 s wave of both arms at 50 Hz): command rate, period error median /
    p99 / max at the bus, reads;
 2. the app (Pilot, headless, the replay screen's live plots on) playing the bundled wave
    after the README's keys (F5 · a · F5 · p): the same figures;
@@ -44,7 +44,6 @@ from zeno_session.robot.config import load_robot_config  # noqa: E402
 from zeno_session.trajectory import COLUMNS, AngleTrajectory, write_angles_csv  # noqa: E402
 
 CFG = load_robot_config()
-JOINTS = (*COLUMNS, "torso")
 PY = sys.executable
 
 
@@ -110,10 +109,11 @@ def stream_stats(on_wire: np.ndarray, period: float = 0.02) -> dict:
 
 def wave_file(folder: Path, seconds: float = 10.0) -> Path:
     mid = {"alpha": 60.0, "beta": 30.0, "gamma": 0.0, "theta": 45.0}
-    centre = np.array([mid[c.split("_")[1]] if "_" in c else 0.0 for c in JOINTS])
+    centre = np.array([mid[c.split("_")[1]] for c in COLUMNS])  # both arms (a CSV has no torso)
     t = np.arange(round(seconds * 50) + 1) / 50.0
-    path = folder / "wave9.csv"
-    write_angles_csv(AngleTrajectory(t, JOINTS, centre + 20.0 * np.sin(np.pi * t)[:, None]), path)
+    path = folder / "wave8.csv"
+    write_angles_csv(AngleTrajectory(t, COLUMNS, centre + 20.0 * np.sin(np.pi * t)[:, None]),
+                     path)
     return path
 
 
@@ -220,6 +220,69 @@ def app_runs(emu: Emulator, tmp: Path) -> dict:
     return res
 
 
+def tmux_runs(emu: Emulator, tmp: Path) -> dict | None:
+    """The real `zeno-session app` in a 140x45 tmux pane: the README's keys, then x while the
+    robot moves (key sent → torque-off at the bus), then `kill -9` of the app mid-replay."""
+    import shutil
+
+    if shutil.which("tmux") is None:
+        return None
+    name = f"zeno-bench-{os.getpid()}"
+    env = f"PYTHONPATH={ROOT} ZENO_SESSIONS={tmp / 'tmux-sessions'}"
+    cmd = (f"cd {ROOT} && {env} {PY} -m zeno_session app --robot serial --port {emu.port} "
+           "--baud 1000000")
+
+    def keys(*k: str) -> None:
+        subprocess.run(["tmux", "send-keys", "-t", name, *k], check=True)
+
+    res: dict = {"estop": [], "limp": []}
+    subprocess.run(["tmux", "new-session", "-d", "-s", name, "-x", "140", "-y", "45", cmd],
+                   check=True)
+    try:
+        time.sleep(6)
+        for k, wait in (("F5", 6), ("a", 4), ("F5", 6)):
+            keys(k)
+            time.sleep(wait)
+        emu.take()
+        for i in range(3):
+            keys("p")
+            time.sleep(0.5)
+            if i:
+                keys("p")  # re-arm after the e-stop: pressed twice
+            time.sleep(4.0)
+            t_key = time.monotonic()
+            keys("x")
+            time.sleep(0.6)
+            frames, offs, torque = emu.take()
+            after = [t for t in offs if t >= t_key]
+            res["estop"].append((after[0] - t_key) * 1e3 if after else float("nan"))
+            res["limp"].append(not any(torque))
+            if i == 0 and len(frames) > 50:
+                res["stream"] = stream_stats(frames[1:, 1])  # the frames before the stop
+            time.sleep(1.0)
+        # kill -9 of the app while the robot moves
+        keys("p")
+        time.sleep(0.5)
+        keys("p")
+        time.sleep(4.0)
+        pid = int(subprocess.run(["tmux", "list-panes", "-t", name, "-F", "#{pane_pid}"],
+                                 capture_output=True, text=True, check=True).stdout.split()[0])
+        app_pid = int(subprocess.run(["pgrep", "-P", str(pid), "-f", "zeno_session app"],
+                                     capture_output=True, text=True).stdout.split()[0]) \
+            if subprocess.run(["pgrep", "-P", str(pid)], capture_output=True).returncode == 0 \
+            else pid
+        t_kill = time.monotonic()
+        os.kill(app_pid, signal.SIGKILL)
+        time.sleep(1.5)
+        _, offs, torque = emu.take()
+        after = [t for t in offs if t >= t_kill]
+        res["kill9"] = (after[0] - t_kill) * 1e3 if after else float("nan")
+        res["kill9_limp"] = not any(torque)
+    finally:
+        subprocess.run(["tmux", "kill-session", "-t", name], capture_output=True)
+    return res
+
+
 def fmt_stream(label: str, r: dict) -> str:
     s = r["stream"]
     ok = s["rate"] >= 45 and s["p99"] <= 5 and s["max"] <= 25
@@ -237,6 +300,7 @@ def main() -> int:
             tmp = Path(d)
             cli = cli_runs(emu, tmp)
             app = app_runs(emu, tmp)
+            tm = tmux_runs(emu, tmp)
     finally:
         burn.kill()
         burn.wait()
@@ -259,15 +323,26 @@ def main() -> int:
         "| run | status | frames | command rate | period error median | p99 | max | reads | "
         "target (>= 45 Hz, p99 <= 5 ms, max <= 25 ms) |",
         "|---|---|---|---|---|---|---|---|---|",
-        fmt_stream("`zeno-session replay`, 10 s wave, 9 joints", cli),
-        fmt_stream("the app (Pilot), bundled wave, live plots on", app), "",
+        fmt_stream("`zeno-session replay`, 10 s wave, both arms (8 joints)", cli),
+        fmt_stream("the app (Pilot), bundled wave, live plots on", app),
+        *([fmt_stream("the app in a tmux pane (real terminal), live plots on, until the "
+                      "first x", {"status": "stopped by x", "reads": ("-", "-"), **tm})]
+          if tm and "stream" in tm else []), "",
         "## Stop latency (request → broadcast torque-off at the bus)", "",
         f"- x key in the app while the robot moves (3 times): {lat(app['estop'])}; servos "
         f"limp after each: {app['limp']} (target <= 150 ms).",
         f"- SIGINT (Ctrl-C) to `replay` (3 times): {lat(cli['sigint'])}; limp: "
         f"{cli['sigint_limp']}.",
         f"- `kill -9` of `replay` (3 times): {lat(cli['kill9'])}; limp: {cli['kill9_limp']} "
-        "(target <= 1 s).", ""]
+        "(target <= 1 s).",
+        *([f"- x key sent to the app in a tmux pane (3 times; the key is acted on in the "
+           f"terminal driver's input thread): {lat(tm['estop'])}; limp: {tm['limp']}.",
+           f"- `kill -9` of the app in the tmux pane mid-replay: {tm['kill9']:.1f} ms; limp: "
+           f"{tm['kill9_limp']}."] if tm else ["- tmux not available: no real-terminal run."]),
+        "",
+        "Pilot posts keys straight to the app's event loop, so its x latency includes the "
+        "time the loaded UI takes to get to the key; in a real terminal the driver's input "
+        "thread sends the e-stop byte before the key reaches the event loop.", ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))

@@ -94,7 +94,40 @@ def test_a_serial_app_on_the_emulator_plays_and_its_estop_key_limps_the_servos(t
     assert limp is not None and limp < 1.0, limp  # the benchmark times it properly
     assert robot.estopped
     info = json.loads((folder / "session.json").read_text())
-    assert info["robot"]["kind"] == "serial" and info["robot"]["port"] == emu.port
+    # (session.json names the port without /dev/: the session folder holds no paths)
+    assert info["robot"]["kind"] == "serial"
+    assert info["robot"]["port"] == emu.port.removeprefix("/dev/")
     take = json.loads((folder / "trial_001/robot/take_01/take.json").read_text())
     assert take["status"] == "stopped" and "emergency stop" in take["playback_message"]
     assert (folder / "trial_001/robot/take_01/feedback.csv").is_file()
+
+
+def test_the_terminal_drivers_input_thread_sends_the_estop_before_the_event_loop():
+    """F9 always, x and ctrl+c while the robot moves: the e-stop byte goes to every robot loop
+    from the driver's input thread, before the key is handed to the app."""
+    from textual import events
+
+    from zeno_session.tui.app import estop_driver
+
+    class Base:
+        def __init__(self) -> None:
+            self.passed: list[Any] = []
+
+        def process_message(self, message: Any) -> None:
+            self.passed.append(message)
+
+    class AppState:
+        robot_moving = False
+
+    state = AppState()
+    driver = estop_driver(Base, state)()  # type: ignore[arg-type]
+    with RobotProcess(CFG, "sim") as robot:
+        driver.process_message(events.Key("x", "x"))  # idle: x is just a key
+        assert not robot.estopped
+        driver.process_message(events.Key("f9", None))
+        assert robot.estopped and robot.estop_sent_at is not None
+        robot.torque(True)
+        state.robot_moving = True
+        driver.process_message(events.Key("x", "x"))
+        assert robot.estopped
+    assert [m.key for m in driver.passed] == ["x", "f9", "x"]  # the app still gets every key

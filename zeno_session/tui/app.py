@@ -103,6 +103,10 @@ class ZenoApp(App[int]):
         Binding("ctrl+q", "quit", "Quit", tooltip="Leave the app (the session is saved)"),
     ]
 
+    def get_driver_class(self) -> Any:
+        """Textual's terminal driver, with the e-stop keys acted on in its input thread."""
+        return estop_driver(super().get_driver_class(), self)
+
     def __init__(self, config: AppConfig | None = None) -> None:
         super().__init__()
         self.config = config or AppConfig()
@@ -418,6 +422,25 @@ class ZenoApp(App[int]):
         for cmd in super().get_system_commands(screen):
             if cmd.title not in seen and cmd.title != "Quit":
                 yield cmd
+
+
+def estop_driver(base: Any, app: ZenoApp) -> Any:
+    """`base` (the terminal driver) whose input thread sends the e-stop byte to every robot
+    loop the moment it parses F9 (or x / ctrl+c while the robot moves), before the key goes
+    to the app's event loop: a busy or stalled UI cannot delay the stop. The app then handles
+    the key as usual (notice, log, stop event); a second torque-off is harmless."""
+    from zeno_session.robot.loop import estop_all
+
+    class EstopDriver(base):  # type: ignore[misc, valid-type]
+        def process_message(self, message: Any) -> None:
+            if isinstance(message, events.Key) and (
+                    message.key == "f9" or (message.key in ("x", "ctrl+c") and app.robot_moving)):
+                with contextlib.suppress(Exception):
+                    estop_all()
+            super().process_message(message)
+
+    EstopDriver.__name__ = f"Estop{base.__name__}"
+    return EstopDriver
 
 
 def run_app(config: AppConfig | None = None) -> int:
