@@ -37,3 +37,41 @@ def emulated_serial_robot(cfg: RobotConfig) -> Iterator[tuple[SerialRobot, Servo
             yield robot, emu
         finally:
             robot.close()
+
+
+def _emulator_process_main(conn, ids: list[int]) -> None:
+    with ServoEmulator([EmulatedServo(i, position=512) for i in ids]) as emu:
+        conn.send(emu.port)
+        while True:
+            cmd = conn.recv()
+            if cmd == "state":
+                conn.send((len(emu.frames), [s.torque_on for s in emu.servos.values()]))
+            elif cmd == "stop":
+                return
+
+
+class EmulatorProcess:
+    """The emulator in a forked process of its own: a test that also runs the app in this
+    interpreter must not slow the emulated servos' replies down (they stand for hardware)."""
+
+    def __init__(self, cfg: RobotConfig) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_emulator_process_main,
+                                 args=(child, [j.id for j in cfg.joints.values()]), daemon=True)
+        self._proc.start()
+        self.port: str = self._conn.recv()
+
+    def state(self) -> tuple[int, list[bool]]:
+        """(goal frames received so far, each servo's torque)."""
+        self._conn.send("state")
+        return self._conn.recv()
+
+    def __enter__(self) -> EmulatorProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._conn.send("stop")
+        self._proc.join(5)

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from robot_helpers import centred_emulator
+from robot_helpers import EmulatorProcess
 from textual.worker import WorkerFailed
 
 from zeno_session.cli.main import main
@@ -52,7 +52,7 @@ def test_a_serial_app_on_the_emulator_plays_and_its_estop_key_limps_the_servos(t
 
         pytest.skip("the bundled wave gesture is not in this checkout")
 
-    with centred_emulator(CFG) as emu:
+    with EmulatorProcess(CFG) as emu:
         async def go() -> tuple[Any, float | None, Path]:
             app = ZenoApp(AppConfig(sessions_root=tmp_path / "sessions", robot="serial",
                                     port=emu.port, baud=1_000_000))
@@ -69,14 +69,15 @@ def test_a_serial_app_on_the_emulator_plays_and_its_estop_key_limps_the_servos(t
                 assert isinstance(app.robot, RobotProcess) and app.robot.kind == "serial"
                 await pilot.press("p")
                 t0 = time.monotonic()
-                while len(emu.frames) < 25 and time.monotonic() - t0 < 60:
+                while emu.state()[0] < 25 and time.monotonic() - t0 < 60:
                     await pilot.pause(0.05)
-                assert app.robot_moving
+                assert app.robot_moving, (app.errors_shown,
+                                          str(app.screen.query_one("#status").render()))
                 await pilot.press("x")
                 t_key = time.monotonic()
                 limp = None
                 while time.monotonic() - t_key < 2.0:
-                    if not any(s.torque_on for s in emu.servos.values()):
+                    if not any(emu.state()[1]):
                         limp = time.monotonic() - t_key
                         break
                     await asyncio.sleep(0.002)
