@@ -265,12 +265,16 @@ def tmux_runs(emu: Emulator, tmp: Path) -> dict | None:
         time.sleep(0.5)
         keys("p")
         time.sleep(4.0)
-        pid = int(subprocess.run(["tmux", "list-panes", "-t", name, "-F", "#{pane_pid}"],
-                                 capture_output=True, text=True, check=True).stdout.split()[0])
-        app_pid = int(subprocess.run(["pgrep", "-P", str(pid), "-f", "zeno_session app"],
-                                     capture_output=True, text=True).stdout.split()[0]) \
-            if subprocess.run(["pgrep", "-P", str(pid)], capture_output=True).returncode == 0 \
-            else pid
+        app_pid = None
+        found = subprocess.run(["pgrep", "-f", "--", f"--port {emu.port}"], capture_output=True,
+                               text=True).stdout.split()
+        for cand in found:  # the app's interpreter, not the shell tmux started it from
+            with contextlib.suppress(OSError):
+                argv = Path(f"/proc/{cand}/cmdline").read_bytes().split(b"\0")
+                if argv[0].decode() == PY and b"app" in argv:
+                    app_pid = int(cand)
+        if app_pid is None:
+            raise RuntimeError(f"the app's process was not found among {found}")
         t_kill = time.monotonic()
         os.kill(app_pid, signal.SIGKILL)
         time.sleep(1.5)
