@@ -33,8 +33,7 @@ from zeno_session.dmp import DMP  # noqa: E402
 from zeno_session.robot import SimulatedRobot, play_trajectory  # noqa: E402
 from zeno_session.robot.config import load_robot_config  # noqa: E402
 from zeno_session.robot.series import scored_series  # noqa: E402
-from zeno_session.score import score_trial  # noqa: E402
-from zeno_session.session.engine import ScoreParams  # noqa: E402
+from zeno_session.score import ScoreParams, score_trial  # noqa: E402
 from zeno_session.session.library import find_gesture  # noqa: E402
 from zeno_session.trajectory import AngleTrajectory, read_angles_csv  # noqa: E402
 

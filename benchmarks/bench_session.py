@@ -53,7 +53,7 @@ def bench_cli(runs: int = 5) -> dict[str, float]:
     for _ in range(3):
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c",
-                        "import zeno_session.cli.main, zeno_session.session.engine, "
+                        "import zeno_session.cli.main, zeno_session.session, "
                         "zeno_session.capture, zeno_session.dmp, zeno_session.score, "
                         "zeno_session.robot, scipy.signal, pandas, openpyxl, numba"], check=True)
         imports.append(time.perf_counter() - t0)

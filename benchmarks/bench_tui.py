@@ -101,7 +101,7 @@ def tmux_start_times(n: int = 3) -> list[float]:
 def prepared_session(root: Path) -> Path:
     """A session whose trial 1 has trainer, DMP and a played robot take (engine calls)."""
     from zeno_session.adapt import stretch_for_speed
-    from zeno_session.session.engine import Session
+    from zeno_session.session import Session
 
     s = Session.create(root, "BENCH01")
     t = s.new_trial("wave")

@@ -420,8 +420,7 @@ def test_folder_never_holds_a_name_beyond_the_note(tmp_path, recs):
 
 
 def test_engine_score_default_is_the_scorer_default_beta_theta():
-    from zeno_session.score import DEFAULT_JOINTS
-    from zeno_session.session import ScoreParams
+    from zeno_session.score import DEFAULT_JOINTS, ScoreParams
 
     assert ScoreParams().joints == DEFAULT_JOINTS == ("beta", "theta")
 

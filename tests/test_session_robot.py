@@ -149,7 +149,7 @@ def _independent_aw(robot_t, robot_v, subject_t, subject_v, joints, rate=30.0) -
 def test_the_feedback_over_the_motion_is_the_series_scored(tmp_path, recs):
     import numpy as np
 
-    from zeno_session.session import ScoreParams
+    from zeno_session.score import ScoreParams
     from zeno_session.trajectory import read_angles_csv, write_angles_csv
 
     s, t = _trial(tmp_path, recs)
@@ -187,7 +187,7 @@ def test_the_feedback_over_the_motion_is_the_series_scored(tmp_path, recs):
 
 
 def test_a_take_never_played_scores_the_command_over_the_motion_and_says_so(tmp_path, recs):
-    from zeno_session.session import ScoreParams
+    from zeno_session.score import ScoreParams
     from zeno_session.trajectory import read_angles_csv
 
     _s, t = _trial(tmp_path, recs)  # rolled out, not replayed: a dry run

@@ -20,11 +20,12 @@ the parameters and the limit checks live in `zeno_session.rollout_params`.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from zeno_session.dictfields import DictFields  # re-exported (older imports)
 from zeno_session.rollout_params import (  # re-exported: the adaptation's rollout checks
     SPEED_MARGIN,
     RolloutParams,
@@ -45,22 +46,6 @@ __all__ = ["SPEED_MARGIN", "AdaptConfig", "DictFields", "Proposal", "RolloutPara
 
 
 # -- parameters ---------------------------------------------------------------------------
-class DictFields:
-    """Mixin for a flat settings dataclass: `to_dict` / `from_dict` (unknown keys ignored).
-
-    Shared by `AdaptConfig` and the engine's capture/fit/score settings so a session file
-    written by an older or newer version still loads.
-    """
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)  # type: ignore[call-overload]
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> Any:
-        names = {f.name for f in fields(cls)}  # type: ignore[arg-type]
-        return cls(**{k: v for k, v in (d or {}).items() if k in names})
-
-
 #: the rules and thresholds are this tool's; every proposal says so in its first reason
 OWN_RULES = ("Rule of this tool, not of the thesis (which only says the DMP is adapted from the "
              "DTW error and that time, speed and amplitude can change); thresholds in "

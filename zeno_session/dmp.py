@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from zeno_session.atomic import atomic_write_json
+from zeno_session.dictfields import DictFields
 from zeno_session.errors import InputError
 from zeno_session.inputfile import decode_input_text, parse_json, read_input_bytes
 from zeno_session.trajectory import MAX_ABS_DEG, AngleTrajectory, unwrap_degrees
@@ -325,6 +326,23 @@ def _check_params(n_basis: int, alpha: float, K: float, D: float, phase_kind: st
 
 
 # -- the model -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FitParams(DictFields):
+    """The `DMP.fit` keyword arguments a session records (SPEC §4, thesis Table 3.1 defaults).
+
+    `alpha=None` lets `DMP.fit` pick the phase's default (1 for the thesis' linear phase,
+    ln 100 for the exponential one); `method` is the closed-form fit (`forcing` = thesis eq. 6).
+    """
+
+    n_basis: int = 25
+    alpha: float | None = None
+    K: float = 100.0
+    D: float | None = None
+    phase: str = "linear"
+    width: float | None = None
+    method: str = "forcing"
+
+
 @dataclass(frozen=True)
 class Rollout:
     """A rollout: the angle trajectory (same columns, t = 0 at the start), when it settled

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from zeno_session import __version__
+from zeno_session.dictfields import DictFields
 from zeno_session.dtw import check_window, dtw_path
 from zeno_session.errors import InputError
 from zeno_session.trajectory import ARMS, JOINTS, AngleTrajectory, arm_columns, unwrap_degrees
@@ -73,6 +74,39 @@ DEFAULTS: dict[str, float] = {
 
 DTW_DEFINITION = ("thesis eq. (7)-(8): D(i,j) = |a_i - b_j| + min(D(i-1,j-1), D(i-1,j), "
                   "D(i,j-1)); distance = D(n,m), sum along the optimal path (symmetric1)")
+
+
+@dataclass(frozen=True)
+class ScoreParams(DictFields):
+    """The `score_trial` options a session records (SPEC §5); None means the scorer's
+    documented default. `joints` defaults to beta and theta (thesis §4.2.2, `DEFAULT_JOINTS`).
+    """
+
+    joints: str | tuple[str, ...] = DEFAULT_JOINTS
+    normalize: str | None = None
+    window: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = super().to_dict()
+        if isinstance(self.joints, tuple):
+            d["joints"] = list(self.joints)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> ScoreParams:
+        d = dict(d or {})
+        if isinstance(d.get("joints"), list):
+            d["joints"] = tuple(d["joints"])
+        return super().from_dict(d)
+
+    def kwargs(self) -> dict[str, Any]:
+        """`score_trial` keyword arguments: `joints`, and the others unless None (default)."""
+        kw: dict[str, Any] = {"joints": self.joints}
+        if self.normalize is not None:
+            kw["normalize"] = self.normalize
+        if self.window is not None:
+            kw["window"] = self.window
+        return kw
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,15 +24,43 @@ from zeno_session.capture.readers import (
 )
 from zeno_session.capture.skeleton import REQUIRED_JOINTS, Skeleton
 from zeno_session.capture.video import camera_index
+from zeno_session.dictfields import DictFields
 from zeno_session.errors import InputError
 
 __all__ = [
-    "FORMATS", "REQUIRED_JOINTS", "Skeleton", "angles_from_source", "camera_index",
-    "detect_format", "drop_untracked_arms",
-    "load_skeleton", "preprocess", "untracked_arm_warning", "write_skeleton_csv",
+    "FORMATS",
+    "REQUIRED_JOINTS",
+    "CaptureSettings",
+    "Skeleton",
+    "angles_from_source",
+    "camera_index",
+    "detect_format",
+    "drop_untracked_arms",
+    "load_skeleton",
+    "preprocess",
+    "untracked_arm_warning",
+    "write_skeleton_csv",
 ]
 
 Progress = Callable[[int, int | None], Any] | None
+
+
+@dataclass(frozen=True)
+class CaptureSettings(DictFields):
+    """How a recording becomes angles (SPEC §2): the keyword arguments of
+    `angles_from_source` that a session records (`kwargs()` passes them on)."""
+
+    format: str = "auto"
+    side: str = "both"
+    rate_hz: float = 30.0
+    smooth: str = "none"
+    max_gap_s: float = 0.3
+
+    def kwargs(self) -> dict[str, Any]:
+        """`angles_from_source` keyword arguments (all but `format`, its second argument)."""
+        return {"side": self.side, "rate_hz": self.rate_hz, "smooth": self.smooth,
+                "max_gap_s": self.max_gap_s}
+
 
 def load_skeleton(source: str | os.PathLike[str] | int, format: str = "auto", *,
                   progress: Progress = None, cancel: Any = None,

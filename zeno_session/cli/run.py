@@ -112,7 +112,7 @@ def _check_sources(args: argparse.Namespace) -> None:
 def _check_options(args: argparse.Namespace) -> None:
     """Refuse bad option values before any folder is made (same rules as the engine)."""
     from zeno_session.score import parse_joints
-    from zeno_session.session.engine import validate_gesture, validate_weight_lb
+    from zeno_session.session.codes import validate_gesture, validate_weight_lb
 
     validate_gesture(_default_gesture(args), source="--gesture")
     validate_weight_lb("--weight-lb", args.weight_lb)
@@ -189,7 +189,9 @@ def _say(args: argparse.Namespace, text: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from zeno_session.session import CaptureSettings, ScoreParams, Session, validate_subject_code
+    from zeno_session.capture import CaptureSettings
+    from zeno_session.score import ScoreParams
+    from zeno_session.session import Session, validate_subject_code
     from zeno_session.session.codes import validate_operator
 
     validate_subject_code(args.subject_id, source="--subject-id")

@@ -1,4 +1,6 @@
-"""Subject codes are pseudonyms: validated so a code is a safe folder name and never a name.
+"""What an operator types for a session or trial, checked: subject code, operator, gesture, weights.
+
+Subject codes are pseudonyms: validated so a code is a safe folder name and never a name.
 
 Pattern (documented in docs/session.md): 1–32 characters from `A–Z a–z 0–9 - _`, starting
 with a letter or digit, containing at least one digit (so a plain first name such as
@@ -9,6 +11,7 @@ path separators are never allowed, so `..`, `a/b` and `C:\\x` cannot reach the f
 from __future__ import annotations
 
 import re
+from typing import Any
 
 from zeno_session.errors import InputError
 
@@ -50,3 +53,27 @@ def validate_operator(name: str, *, source: str = "operator") -> str:
     if len(name) > MAX_OPERATOR_LENGTH:
         raise InputError(source, f"longer than {MAX_OPERATOR_LENGTH} characters")
     return name.strip()
+
+
+def validate_gesture(gesture: str, *, source: str = "gesture") -> str:
+    """A trial's gesture name, stripped: one line, 1-64 characters, no slashes."""
+    gesture = str(gesture).strip()
+    if not gesture or len(gesture) > 64 or any(ch in gesture for ch in "\r\n\t/\\"):
+        raise InputError(source, f"{gesture!r}: give a one-line name (at most 64 "
+                                 "characters, no slashes)")
+    return gesture
+
+
+def validate_weight_lb(name: str, value: Any, *, body: bool = False) -> float:
+    """A weight in lb: a load lifted from 0 up to 10000, or (`body`) a body weight above 0;
+    `name` is the option or field named in the error."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(name, f"not a number: {value!r}") from None
+    if body and not (v > 0 and v < 1e4):
+        raise InputError(name, f"a body weight must be above 0 and below 10000 lb, not "
+                               f"{value!r}")
+    if not (v >= 0 and v < 1e4):
+        raise InputError(name, f"must be between 0 and 10000 lb, not {value!r}")
+    return v

@@ -259,10 +259,9 @@ def build_bundled_gestures(recordings: str | os.PathLike[str] | None = None,
     `recordings` defaults to `assets/recordings`, `out` to `assets/gestures`; each gesture
     is written as a new version (so rebuild into an empty folder to replace the shipped set).
     """
-    from zeno_session.capture import angles_from_source
-    from zeno_session.dmp import DMP
+    from zeno_session.capture import CaptureSettings, angles_from_source
+    from zeno_session.dmp import DMP, FitParams
     from zeno_session.paths import assets_dir
-    from zeno_session.session.engine import CaptureSettings, FitParams
 
     rec = Path(recordings) if recordings is not None else assets_dir() / "recordings"
     dest = Path(out) if out is not None else bundled_library_dir()

@@ -239,8 +239,8 @@ class DmpScreen(StepScreen):
     # -- actions -------------------------------------------------------------------------
     @guarded
     def action_accept(self) -> None:
+        from zeno_session.dmp import FitParams
         from zeno_session.errors import InputError
-        from zeno_session.session.engine import FitParams
 
         app = self.zapp
         try:
