@@ -13,7 +13,7 @@ import pytest
 
 from zeno_session.cli.main import main
 from zeno_session.session import Session
-from zeno_session.session.export import SCORE_COLUMNS
+from zeno_session.session.summary import SCORE_COLUMNS
 from zeno_session.trajectory import read_angles_csv
 
 

@@ -21,7 +21,7 @@ from zeno_session.capture.readers import write_skeleton_csv
 from zeno_session.capture.skeleton import REQUIRED_JOINTS, Skeleton
 from zeno_session.errors import InputError
 from zeno_session.session import Session, store
-from zeno_session.session.export import COLUMNS, SCORE_COLUMNS
+from zeno_session.session.summary import COLUMNS, SCORE_COLUMNS
 from zeno_session.trajectory import read_angles_csv
 
 

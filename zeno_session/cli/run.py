@@ -193,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.score import ScoreParams
     from zeno_session.session import Session, validate_subject_code
     from zeno_session.session.codes import validate_operator
+    from zeno_session.session.summary import trial_summary
 
     validate_subject_code(args.subject_id, source="--subject-id")
     validate_operator(args.operator, source="--operator")
@@ -245,17 +246,17 @@ def run(args: argparse.Namespace) -> int:
                 first = trial
             else:
                 trial.reuse_trainer(first)
-            robot_take = trial.rollout(time_stretch=not args.no_stretch)
+            trial.rollout(time_stretch=not args.no_stretch)
             played = trial.replay(realtime=not args.fast)
-            for w in played.manifest.get("warnings") or ():
+            for w in trial.robot_take().warning_list:
                 print(f"warning: trial {i}: {w}", file=sys.stderr, flush=True)
             if (fault := trial.robot_fault()) is not None:
                 _stop_on_fault(session, trial, played.number, fault)
             trial.capture_subject(subject)
             trial.score()
             sc = trial.score_result()
-            tau = robot_take.manifest["params"]["tau"]
-            amp = robot_take.manifest["params"]["amplitude"]
+            ran = trial_summary(trial, sc).params
+            tau, amp = ran.tau, ran.amplitude
             per = " ".join(f"{c.split('_', 1)[1]}={j.dtw:.1f}" for c, j in sc.joints.items()
                            if j.dtw is not None)
             _say(args, f"trial {i}: {Path(subject).name}: weighted {sc.weighted:.2f} "

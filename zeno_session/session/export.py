@@ -1,7 +1,7 @@
 """scores.csv and session.xlsx, rebuilt from what is on disk in a session folder (SPEC §8).
 
 scores.csv has one row per scored subject take; its leading columns are fixed (the study
-reads them): `SCORE_COLUMNS`, i.e. the thesis Table 5.1 set (Type of Motion, Human Weight,
+reads them): `summary.SCORE_COLUMNS`, i.e. the thesis Table 5.1 set (Type of Motion, Human Weight,
 Weight Lifted, Speed, Theta, Gamma, Beta, Alpha) framed by session/subject/trial/take/used
 and followed by the weighted score and timing; more columns follow. session.xlsx holds a
 "Trials" sheet (the same rows), a "Summary" sheet (the weighted score per trial, as a
@@ -26,21 +26,9 @@ from typing import Any
 from zeno_session.atomic import atomic_write_bytes, atomic_write_text
 from zeno_session.errors import InputError
 from zeno_session.session import store
+from zeno_session.session.summary import COLUMNS, type_of_motion  # the scores.csv contract
 from zeno_session.trajectory import JOINTS, read_angles_csv
 
-#: the contract with the study (SPEC §9): these columns, in this order, lead scores.csv
-SCORE_COLUMNS: tuple[str, ...] = (
-    "session", "subject", "trial", "take", "used", "gesture", "hand", "Type of Motion",
-    "Human Weight", "Weight Lifted", "Speed", "Theta", "Gamma", "Beta", "Alpha", "Weighted",
-    "lag_s", "duration_ratio",
-)
-EXTRA_COLUMNS: tuple[str, ...] = (
-    "amplitude", "goal", "range_scale", "robot_take", "trainer_take", "dmp_take", "score_take",
-    "library_gesture", "library_version", "trainer_source", "subject_source", "normalize",
-    "robot_series", "selected_joints", "alpha_per_step", "beta_per_step", "gamma_per_step",
-    "theta_per_step", "scored", "app_version",
-)
-COLUMNS: tuple[str, ...] = SCORE_COLUMNS + EXTRA_COLUMNS
 Progress = Callable[[float, float], None]
 
 
@@ -134,11 +122,6 @@ def _fmt(v: Any) -> Any:
     if isinstance(v, float):
         return "" if not math.isfinite(v) else float(f"{v:.6g}")
     return v
-
-
-def type_of_motion(gesture: str, hand: str) -> str:
-    """Thesis Table 5.1's "Type of Motion": the hand's initial and the gesture ("R wave")."""
-    return f"{'L' if hand == 'left' else 'R'} {gesture}".strip()
 
 
 def score_rows(session_dir: str | os.PathLike[str], *,

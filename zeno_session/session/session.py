@@ -37,6 +37,7 @@ from zeno_session.session.codes import (
     validate_subject_code,
     validate_weight_lb,
 )
+from zeno_session.session.records import Decision
 from zeno_session.session.trial import Trial
 from zeno_session.trajectory import ARMS
 
@@ -297,16 +298,12 @@ class Session:
             planned = t.played_params() or RolloutParams.from_dict(data.get("planned_params"))
             events = [(str(data.get("created", "")), 0, planned,
                        {"kind": "carried", "trial": t.number})]
-            for k, d in enumerate(t.decisions(), start=1):
-                if d.get("decision") in ("accept", "edit") and d.get("params"):
-                    events.append((str(d.get("time", "")), k, RolloutParams.from_dict(d["params"]),
+            for k, d in enumerate(t.decision_records(), start=1):
+                ran = d.rollout_params() if d.decision in ("accept", "edit") else None
+                if ran is not None or d.decision == "reject":
+                    events.append((str(d.time or ""), k, ran or planned,
                                    {"kind": "decision", "trial": t.number,
-                                    "proposal": d.get("proposal_id"),
-                                    "decision": d["decision"]}))
-                elif d.get("decision") == "reject":
-                    events.append((str(d.get("time", "")), k, planned,
-                                   {"kind": "decision", "trial": t.number,
-                                    "proposal": d.get("proposal_id"), "decision": "reject"}))
+                                    "proposal": d.proposal_id, "decision": d.decision}))
             for ev in events:
                 if best is None or (ev[0], ev[1]) >= (best[0], best[1]):
                     best = ev
@@ -350,12 +347,9 @@ class Session:
                 raise InputError("edited parameters", "break the robot limits: "
                                  + "; ".join(violations))
             params = edited
-        record = {"proposal_id": proposal.id, "trial": trial.number, "decision": decision,
-                  "params": params.to_dict() if params else None,
-                  "proposed": proposal.params.to_dict(), "proposal_status": proposal.status,
-                  "time": store.now_iso(), "note": note}
-        if check is not None:
-            record["check"] = check
+        record = Decision(proposal.id, trial.number, decision,
+                          params.to_dict() if params else None, proposal.params.to_dict(),
+                          proposal.status, store.now_iso(), note, check).to_manifest()
         with self._lock:
             trial._write_decision(record)
         self.log("decision", trial=trial.number, proposal_id=proposal.id, decision=decision,

@@ -19,6 +19,15 @@ from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
 from zeno_session.session import robot_take as rt
 from zeno_session.session import steps, store
+from zeno_session.session.records import (
+    Decision,
+    DmpTake,
+    RobotTake,
+    ScoreTake,
+    SubjectTake,
+    TrainerTake,
+    typed_take,
+)
 from zeno_session.session.store import TakeRecord
 from zeno_session.trajectory import AngleTrajectory, read_angles_csv
 
@@ -107,6 +116,11 @@ class Trial:
             out.append("score")
         return out
 
+    def score_is_current(self) -> bool:
+        """True when a score take is in use and it compares the subject and robot takes
+        now in use (else the score step is due again: `stale_steps`)."""
+        return self.used_take("score") is not None and "score" not in self.stale_steps()
+
     def next_step(self) -> str | None:
         """What to do next: trainer, dmp, robot (rollout), replay, subject, score or None.
 
@@ -141,6 +155,34 @@ class Trial:
             raise InputError(self.folder / step, f"no complete take {number}")
         self._set_used(step, number)
         self.session.log("take_selected", trial=self.number, step=step, take=number)
+
+    # typed takes in use (None = that step not done yet) ---------------------------------
+    def trainer_take(self) -> TrainerTake | None:
+        return typed_take(self.used_take("trainer"))
+
+    def dmp_take(self) -> DmpTake | None:
+        return typed_take(self.used_take("dmp"))
+
+    def robot_take(self) -> RobotTake | None:
+        return typed_take(self.used_take("robot"))
+
+    def subject_take(self) -> SubjectTake | None:
+        return typed_take(self.used_take("subject"))
+
+    def score_take(self) -> ScoreTake | None:
+        return typed_take(self.used_take("score"))
+
+    def typed_takes(self, step: str) -> list[Any]:
+        """Complete takes of `step` as typed records, oldest first."""
+        return [typed_take(t) for t in self.takes(step)]
+
+    def decision_records(self) -> list[Decision]:
+        """This trial's decisions as typed records, oldest first."""
+        return [Decision.from_record(d) for d in self.decisions()]
+
+    def last_decision(self) -> Decision | None:
+        records = self.decision_records()
+        return records[-1] if records else None
 
     def decisions(self) -> list[dict[str, Any]]:
         """Decision records of this trial, oldest first."""
@@ -197,9 +239,7 @@ class Trial:
 
     def score_result(self) -> Any:
         """The `Score` in use (`zeno_session.score.Score`)."""
-        from zeno_session.score import Score
-
-        return Score.from_dict(store.read_json(self._need("score").file("score.json"))["score"])
+        return ScoreTake.from_record(self._need("score")).score()
 
     def preview(self, params: RolloutParams | None = None) -> tuple[AngleTrajectory, list[str]]:
         """Roll out the DMP in use with `params` (nothing saved) and list limit violations."""
@@ -212,10 +252,8 @@ class Trial:
 
     def played_params(self) -> RolloutParams | None:
         """The params of the robot take in use (what the robot ran or will run), if any."""
-        take = self.used_take("robot")
-        if take is None or not take.manifest.get("params"):
-            return None
-        return RolloutParams.from_dict(take.manifest["params"])
+        take = self.robot_take()
+        return take.rollout_params() if take is not None else None
 
     # steps (zeno_session.session.steps does the work) ---------------------------------
     def capture_trainer(self, source: str | os.PathLike[str] | int | None = None, *,

@@ -107,12 +107,12 @@ class DemoScreen(StepScreen):
     @guarded
     def show_take(self) -> None:
         trial = self.zapp.trial
-        take = trial.used_take("trainer")
+        take = trial.trainer_take()
         if take is None:
             self.status("no trainer take yet: press [b]r[/] to capture")
             return
         angles = trial.trainer_angles()
-        arm = take.manifest.get("arm") or trial.hand
+        arm = take.arm or trial.hand
         if arm not in angles.arms and angles.arms:
             arm = angles.arms[0]
         self.query_one(JointPlots).show([(angles, "trainer", "cyan")], arm=arm)
@@ -120,8 +120,8 @@ class DemoScreen(StepScreen):
         if found is not None:
             self.query_one(PoseView).show_take([(found[0], "trainer", "cyan")],
                                                note=f"from the {found[1]}")
-        src = take.manifest.get("source_name") or (take.manifest.get("library") or {}).get("name")
-        nan = take.manifest.get("nan_fraction")
+        src = take.source_label
+        nan = take.nan_fraction
         extra = f", {100 * nan:.0f}% untracked" if isinstance(nan, float) else ""
         self.status(f"trainer take {take.number} from [b]{escape(str(src))}[/]: "
                     f"{len(angles)} samples, {angles.duration:.1f} s{extra}.  "
@@ -140,8 +140,7 @@ class DemoScreen(StepScreen):
             self.status("nothing to accept yet: capture first ([b]r[/])")
             return
         trial.session.log("trainer_accepted", trial=trial.number, take=take.number)
-        dmp = trial.used_take("dmp")
-        if dmp is None or dmp.manifest.get("trainer_take") not in (None, take.number):
+        if trial.used_take("dmp") is None or "dmp" in trial.stale_steps():
             app.run_job("fit", lambda progress, cancel: trial.fit(cancel=cancel),
                         self)
             self.status("learning the DMP …")

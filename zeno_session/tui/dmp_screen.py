@@ -7,6 +7,7 @@ robot replay (a new basis width is then learned as a new DMP take).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, ClassVar
 
@@ -239,7 +240,6 @@ class DmpScreen(StepScreen):
     # -- actions -------------------------------------------------------------------------
     @guarded
     def action_accept(self) -> None:
-        from zeno_session.dmp import FitParams
         from zeno_session.errors import InputError
 
         app = self.zapp
@@ -262,8 +262,7 @@ class DmpScreen(StepScreen):
             app.pending_edit = None
         app.rollout_params = params
         if self._learned_width is not None and abs(width - self._learned_width) > 1e-12:
-            fit = FitParams.from_dict({**(trial.used_take("dmp").manifest.get("params") or {}),
-                                       "width": width})
+            fit = dataclasses.replace(trial.dmp_take().fit_params(), width=width)
             self.status(f"learning the DMP again with width {width:g} …")
             app.run_job("refit", lambda p, c: trial.fit(fit, cancel=c), self)
             return

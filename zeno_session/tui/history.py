@@ -18,26 +18,18 @@ from zeno_session.tui.step import guarded
 
 def trial_rows(session: Any) -> list[dict[str, Any]]:
     """One dict per trial: number, gesture, hand, load, takes in use, score, last decision."""
-    from zeno_session.session.store import read_json
+    from zeno_session.session.summary import trial_summary
 
     rows = []
     for t in session.trials:
-        status = t.status()
-        weighted = None
-        take = t.used_take("score")
-        if take is not None:
-            try:
-                weighted = float(read_json(take.file("score.json"))["score"]["weighted"])
-            except Exception:
-                weighted = None
-        decisions = t.decisions()
-        params = t.used_take("robot").manifest.get("params") if t.used_take("robot") else None
-        rows.append({"trial": t.number, "gesture": t.gesture, "hand": t.hand,
-                     "weight_lb": t.weight_lb, "status": status, "weighted": weighted,
-                     "decision": decisions[-1].get("decision") if decisions else None,
-                     "tau": (params or {}).get("tau"),
-                     "amplitude": (params or {}).get("amplitude"),
-                     "range_scale": dict((params or {}).get("range_scale") or {})})
+        sm = trial_summary(t)
+        params = sm.params
+        rows.append({"trial": sm.trial, "gesture": sm.gesture, "hand": sm.hand,
+                     "weight_lb": sm.weight_lb, "status": sm.status, "weighted": sm.weighted,
+                     "decision": sm.decision,
+                     "tau": params.tau if params else None,
+                     "amplitude": params.amplitude if params else None,
+                     "range_scale": dict(params.range_scale) if params else {}})
     return rows
 
 

@@ -17,6 +17,7 @@ from rich.text import Text
 from textual.binding import Binding, BindingType
 from textual.widget import Widget
 
+from zeno_session.session.records import SKELETON_FILE, TrainerTake, typed_take
 from zeno_session.tui.pose_draw import (
     ROBOT_BODY,
     Body,
@@ -41,23 +42,22 @@ def take_pose(trial: Any, step: str) -> tuple[Pose, str] | None:
     from zeno_session.capture.readers import read_skeleton_file
     from zeno_session.errors import InputError
 
-    take = trial.used_take(step)
+    take = typed_take(trial.used_take(step))
     if take is None:
         return None
-    candidates = [take.file("skeleton.csv")]
-    lib = take.manifest.get("library") or {}
-    if take.manifest.get("kind") == "library" and lib.get("name"):
+    candidates = [take.skeleton_file]
+    lib = take.library_gesture() if isinstance(take, TrainerTake) else None
+    if lib is not None:
         from zeno_session.session.library import find_gesture
 
         with contextlib.suppress(InputError):  # the gesture is gone: draw from the angles
-            candidates.append(find_gesture(lib["name"], version=lib.get("version")).folder
-                              / "skeleton.csv")
-    src = take.manifest.get("from") or {}
-    if take.manifest.get("kind") == "reused" and src.get("trial"):
-        other = trial.session.trial(int(src["trial"]))
-        found = [t for t in other.takes(step) if t.number == src.get("take")]
+            candidates.append(find_gesture(lib[0], version=lib[1]).folder / SKELETON_FILE)
+    src = take.reused_from if isinstance(take, TrainerTake) else None
+    if src is not None:
+        other = trial.session.trial(src[0])
+        found = [t for t in other.typed_takes(step) if t.number == src[1]]
         if found:
-            candidates.append(found[0].file("skeleton.csv"))
+            candidates.append(found[0].skeleton_file)
     for path in candidates:
         if path.is_file():
             try:

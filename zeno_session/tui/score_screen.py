@@ -137,7 +137,6 @@ class ScoreScreen(StepScreen):
         self.proposal: Any = None
         self.decided: str | None = None
         trial = self.zapp.trial
-        score = trial.used_take("score")
         subject = trial.used_take("subject")
         fault = trial.robot_fault()
         if fault is not None:  # a faulted take is never scored: offer the robot retake
@@ -149,17 +148,15 @@ class ScoreScreen(StepScreen):
         if subject is None:
             self.status("no subject take yet: press [b]s[/] to capture the subject")
             return
-        if score is None or score.manifest.get("subject_take") != subject.number or \
-                score.manifest.get("robot_take") != trial.used_take("robot").number:
+        if not trial.score_is_current():  # the engine decides what is stale
             self.status("scoring …")
             self.zapp.run_job(self.JOB, self.zapp.driver.score_job(trial), self)
         else:
             proposals = trial.proposals()
             self.proposal = proposals[-1] if proposals else None
-            decisions = trial.decisions()
-            if decisions and self.proposal and decisions[-1].get("proposal_id") == \
-                    self.proposal.id:
-                self.decided = decisions[-1].get("decision")
+            last = trial.last_decision()
+            if last is not None and self.proposal and last.proposal_id == self.proposal.id:
+                self.decided = last.decision
             self.show()
 
     @guarded
@@ -180,13 +177,13 @@ class ScoreScreen(StepScreen):
     def show(self) -> None:
         """Fill the table, summary, proposal and plots from the score take in use."""
         trial = self.zapp.trial
-        take = trial.used_take("score")
+        from zeno_session.session.summary import trial_summary
+
+        take = trial.score_take()
         if take is None:
             return
-        from zeno_session.session.store import read_json
-
         try:
-            doc = read_json(take.file("score.json"))["score"]
+            sc = take.score()
         except Exception:
             # the modal (guarded) says what is wrong; the screen says what can be done
             self.status(f"[b red]score take {take.number} cannot be read[/] — [b]s[/] captures "
@@ -195,17 +192,16 @@ class ScoreScreen(StepScreen):
         table = self.query_one("#score-table", DataTable)
         table.clear(columns=True)
         table.add_columns("joint", "DTW", "per step", "robot range", "amp. ratio", "used")
-        for col, j in doc["joints"].items():
+        for col, j in sc.joints.items():
             # the arm is in the banner: a short joint name keeps the table narrow (80 columns)
-            table.add_row(col.split("_", 1)[-1], _fmt(j.get("dtw"), ".1f"),
-                          _fmt(j.get("dtw_per_step")), _fmt(j.get("range"), ".1f"),
-                          _fmt(j.get("amplitude_ratio")),
-                          "✔" if col in doc.get("selected_joints", []) else "", key=col)
-        timing = doc.get("timing") or {}
-        kind = str((doc.get("params") or {}).get("robot_series") or "command")
+            table.add_row(col.split("_", 1)[-1], _fmt(j.dtw, ".1f"), _fmt(j.dtw_per_step),
+                          _fmt(j.range, ".1f"), _fmt(j.amplitude_ratio),
+                          "✔" if col in sc.selected_joints else "", key=col)
+        timing = sc.timing
+        kind = str(sc.params.get("robot_series") or "command")
         self.query_one("#score-summary", Static).update(
-            f"weighted score A_w = [b]{_fmt(doc.get('weighted'), '.2f')}[/] over "
-            f"{', '.join(c.split('_', 1)[1] for c in doc.get('selected_joints', []))}\n"
+            f"weighted score A_w = [b]{_fmt(sc.weighted, '.2f')}[/] over "
+            f"{', '.join(c.split('_', 1)[1] for c in sc.selected_joints)}\n"
             f"onset lag {_fmt(timing.get('lag_s'))} s · duration ratio "
             f"{_fmt(timing.get('duration_ratio'))} (subject / robot) · robot series: "
             f"[b]{escape(kind)}[/]")
@@ -214,8 +210,9 @@ class ScoreScreen(StepScreen):
         layers = [(series.trajectory, f"robot ({series.kind})", "cyan"),
                   (trial.subject_angles(), "subject", "green")]
         self.query_one(JointPlots).show(layers)
-        self.status(f"trial {trial.number}: subject take {take.manifest.get('subject_take')} "
-                    f"vs robot take {take.manifest.get('robot_take')} — decide on the proposal "
+        sm = trial_summary(trial, sc)
+        self.status(f"trial {sm.trial}: subject take {sm.subject_take} "
+                    f"vs robot take {sm.robot_take} — decide on the proposal "
                     "(a/e/r), then n next trial")
 
     def show_proposal(self) -> None:
