@@ -50,7 +50,6 @@ from zeno_session.dmp_equations import (  # re-exported: the equations and const
     MIN_SAMPLES,
     PHASES,
     _fit,
-    _substeps,
     basis,
     basis_centers,
     basis_widths,
@@ -59,6 +58,7 @@ from zeno_session.dmp_equations import (  # re-exported: the equations and const
     forcing_target,
     forcing_term,
     integrate_affine,
+    integrate_rollout,
     phase,
     phase_end,
     step_map,
@@ -341,6 +341,44 @@ class DMP:
                                        f"{MIN_ROLLOUT_SAMPLES - 1}: at least "
                                        f"{MIN_ROLLOUT_SAMPLES} samples over the movement), not "
                                        f"{dt:g}")
+        x0, g0, amp, scale, t_change, g1 = self._rollout_inputs(start, goal, amplitude,
+                                                                range_scale, goal_change)
+        # eq. (5) is linear in (x - x0, v, g - x0, w): scaling the goals' offsets and the
+        # weights (below) by r scales the whole motion about the start by r, exactly
+        g0, g1 = x0 + scale * (g0 - x0), x0 + scale * (g1 - x0)
+
+        t_end = phase_end(tau_s, alpha, kind)
+        cap = max_time_factor * tau_s
+        out, settled_i, m = integrate_rollout(
+            self.weights * (amp * scale)[None, :], self.centers, self.widths, x0, g0, g1,
+            t_change, K=K, D=D, alpha=alpha, kind=kind, n_basis=p["n_basis"], tau_s=tau_s,
+            dt=dt, cap=cap, settle_tol_deg=settle_tol_deg)
+        last = settled_i if settled_i is not None else out.shape[0] - 1
+        _check_bounded(out[: last + 1], dt, self.columns, self.weights, amp * scale)
+        times = np.arange(last + 1) * dt
+        settled_s = None if settled_i is None else float(times[settled_i])
+        meta = {"dmp_rollout": {
+            "tau": float(tau), "tau_s": tau_s, "dt": float(dt), "substeps": m,
+            "start": dict(zip(self.columns, x0.tolist(), strict=True)),
+            "goal": dict(zip(self.columns, g0.tolist(), strict=True)),
+            "amplitude": dict(zip(self.columns, amp.tolist(), strict=True)),
+            "range_scale": dict(zip(self.columns, scale.tolist(), strict=True)),
+            "goal_change": None if goal_change is None else {
+                "t_s": t_change, "goal": dict(zip(self.columns, g1.tolist(), strict=True))},
+            "phase_end_s": t_end, "cap_s": cap, "settle_tol_deg": float(settle_tol_deg),
+            "settled_s": settled_s, "params": dict(p)}}
+        traj = AngleTrajectory(times, self.columns, out[: last + 1].copy(), meta)
+        return Rollout(traj, settled_s, meta["dmp_rollout"])
+
+    def _rollout_inputs(self, start: Mapping[str, float] | None,
+                        goal: Mapping[str, float] | None,
+                        amplitude: float | Mapping[str, float],
+                        range_scale: Mapping[str, float] | None,
+                        goal_change: tuple[float, Mapping[str, float]] | None,
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float,
+                                   np.ndarray]:
+        """`rollout`'s per-joint inputs checked: (start, goal, amplitude, range scale, goal
+        change time (inf: none), goal after the change)."""
         x0 = _angles(self._per_joint(start, self.demo_values[0], "start"), self.columns, "start")
         g0 = _angles(self._per_joint(goal, self.demo_values[-1], "goal"), self.columns, "goal")
         if isinstance(amplitude, Mapping):
@@ -363,73 +401,7 @@ class DMP:
                 raise ValueError(f"goal change time must be >= 0 s, not {t_change}")
             g1 = _angles(self._per_joint(new_goals, g0, "goal_change"), self.columns,
                          "goal_change")
-        # eq. (5) is linear in (x - x0, v, g - x0, w): scaling the goals' offsets and the
-        # weights (below) by r scales the whole motion about the start by r, exactly
-        g0, g1 = x0 + scale * (g0 - x0), x0 + scale * (g1 - x0)
-
-        t_end = phase_end(tau_s, alpha, kind)
-        cap = max_time_factor * tau_s
-        if math.isfinite(t_change) and t_change >= cap:
-            raise ValueError(f"goal change at {t_change:g} s is after the end of the run "
-                             f"({cap:g} s = max_time_factor x tau x duration)")
-        n_out = math.floor(cap / dt + 1e-9) + 1
-        m = _substeps(dt, tau_s, K, p["n_basis"], alpha, D)
-        if (n_out - 1) * m > MAX_STEPS:
-            raise ValueError(f"the rollout would take {(n_out - 1) * m:,} integration steps "
-                             f"(limit {MAX_STEPS:,}): dt = {dt:g} s is too small or "
-                             f"max_time_factor = {max_time_factor:g} too large")
-        h = dt / m
-        A, B = step_map(h, K, D, tau_s)
-        w_amp = self.weights * (amp * scale)[None, :]
-        centers, widths = self.centers, self.widths
-
-        def attractor(i0: int, i1: int) -> np.ndarray:
-            """q = g - (g - x0) s + f on the half steps from output sample i0 to i1."""
-            tt = (2 * i0 * m + np.arange(2 * (i1 - i0) * m + 1)) * (0.5 * h)
-            s = phase(tt, tau_s, alpha, kind)
-            f = np.zeros((tt.size, len(self.columns)))
-            live = s > 0.0  # f = 0 once the linear phase has reached 0
-            if live.any():
-                f[live] = forcing_term(s[live], w_amp, centers, widths)
-            g = np.where((tt >= t_change)[:, None], g1[None, :], g0[None, :])
-            return g - (g - x0[None, :]) * s[:, None] + f
-
-        check_from = max(t_end, t_change if math.isfinite(t_change) else 0.0)
-        i_check = min(n_out - 1, max(1, math.ceil(check_from / dt - 1e-9)))
-        chunk = max(1, math.ceil(0.25 * tau_s / dt))  # after the check point, grow by tau/4
-        xs, z = [x0[None, :]], np.stack([x0, np.zeros_like(x0)])  # from rest
-        i0, i1 = 0, min(n_out - 1, i_check + chunk)
-        settled_i: int | None = None
-        while i1 > i0:
-            x, v = integrate_affine(A, B, z, attractor(i0, i1))
-            x, v = x[m::m], v[m::m]  # output samples i0+1 .. i1
-            xs.append(x)
-            z = np.stack([x[-1], v[-1]])
-            first = max(i_check, i0 + 1)
-            ok = np.all((x[first - i0 - 1:] - g1) ** 2 + v[first - i0 - 1:] ** 2 / K
-                        <= settle_tol_deg ** 2, axis=1)
-            hits = np.flatnonzero(ok)
-            if hits.size:
-                settled_i = int(first + hits[0])
-                break
-            i0, i1 = i1, min(n_out - 1, i1 + chunk)
-        out = np.concatenate(xs)
-        last = settled_i if settled_i is not None else n_out - 1
-        _check_bounded(out[: last + 1], dt, self.columns, self.weights, amp * scale)
-        times = np.arange(last + 1) * dt
-        settled_s = None if settled_i is None else float(times[settled_i])
-        meta = {"dmp_rollout": {
-            "tau": float(tau), "tau_s": tau_s, "dt": float(dt), "substeps": m,
-            "start": dict(zip(self.columns, x0.tolist(), strict=True)),
-            "goal": dict(zip(self.columns, g0.tolist(), strict=True)),
-            "amplitude": dict(zip(self.columns, amp.tolist(), strict=True)),
-            "range_scale": dict(zip(self.columns, scale.tolist(), strict=True)),
-            "goal_change": None if goal_change is None else {
-                "t_s": t_change, "goal": dict(zip(self.columns, g1.tolist(), strict=True))},
-            "phase_end_s": t_end, "cap_s": cap, "settle_tol_deg": float(settle_tol_deg),
-            "settled_s": settled_s, "params": dict(p)}}
-        traj = AngleTrajectory(times, self.columns, out[: last + 1].copy(), meta)
-        return Rollout(traj, settled_s, meta["dmp_rollout"])
+        return x0, g0, amp, scale, t_change, g1
 
     def _per_joint(self, given: Mapping[str, float] | None, default: np.ndarray,
                    what: str) -> np.ndarray:

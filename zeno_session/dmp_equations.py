@@ -221,6 +221,67 @@ def integrate_affine(A: np.ndarray, B: np.ndarray, z0: np.ndarray,
 # -- demonstration preparation -----------------------------------------------------------------
 
 
+def attractor_targets(i0: int, i1: int, m: int, h: float, tau_s: float, alpha: float,
+                      kind: str, weights: np.ndarray, centers: np.ndarray,
+                      widths: np.ndarray, x0: np.ndarray, g0: np.ndarray, g1: np.ndarray,
+                      t_change: float) -> np.ndarray:
+    """Eq. (5)'s moving attractor q = g - (g - x0) s + f(s) (eq. 2 forcing, eq. 3 phase) on
+    the half steps from output sample i0 to i1 (m sub-steps of h each); the goal is g1 from
+    `t_change` on, else g0."""
+    tt = (2 * i0 * m + np.arange(2 * (i1 - i0) * m + 1)) * (0.5 * h)
+    s = phase(tt, tau_s, alpha, kind)
+    f = np.zeros((tt.size, weights.shape[1]))
+    live = s > 0.0  # f = 0 once the linear phase has reached 0
+    if live.any():
+        f[live] = forcing_term(s[live], weights, centers, widths)
+    g = np.where((tt >= t_change)[:, None], g1[None, :], g0[None, :])
+    return g - (g - x0[None, :]) * s[:, None] + f
+
+
+def integrate_rollout(weights: np.ndarray, centers: np.ndarray, widths: np.ndarray,
+                      x0: np.ndarray, g0: np.ndarray, g1: np.ndarray, t_change: float, *,
+                      K: float, D: float, alpha: float, kind: str, n_basis: int,
+                      tau_s: float, dt: float, cap: float,
+                      settle_tol_deg: float) -> tuple[np.ndarray, int | None, int]:
+    """Integrate eq. (5) from rest at x0 with the exact affine step (`step_map`), output
+    every `dt`, until every joint has settled after the phase end (and any goal change):
+    (x - g)^2 + v^2 / K <= tol^2, or until `cap` seconds. `weights` are already scaled
+    (amplitude x range). Returns (positions from t = 0, index of the settled sample or
+    None, sub-steps per sample); positions may run past the settled sample."""
+    t_end = phase_end(tau_s, alpha, kind)
+    if math.isfinite(t_change) and t_change >= cap:
+        raise ValueError(f"goal change at {t_change:g} s is after the end of the run "
+                         f"({cap:g} s = max_time_factor x tau x duration)")
+    n_out = math.floor(cap / dt + 1e-9) + 1
+    m = _substeps(dt, tau_s, K, n_basis, alpha, D)
+    if (n_out - 1) * m > MAX_STEPS:
+        raise ValueError(f"the rollout would take {(n_out - 1) * m:,} integration steps "
+                         f"(limit {MAX_STEPS:,}): dt = {dt:g} s is too small or "
+                         f"max_time_factor = {cap / tau_s:g} too large")
+    h = dt / m
+    A, B = step_map(h, K, D, tau_s)
+    check_from = max(t_end, t_change if math.isfinite(t_change) else 0.0)
+    i_check = min(n_out - 1, max(1, math.ceil(check_from / dt - 1e-9)))
+    chunk = max(1, math.ceil(0.25 * tau_s / dt))  # after the check point, grow by tau/4
+    xs, z = [x0[None, :]], np.stack([x0, np.zeros_like(x0)])  # from rest
+    i0, i1 = 0, min(n_out - 1, i_check + chunk)
+    while i1 > i0:
+        q = attractor_targets(i0, i1, m, h, tau_s, alpha, kind, weights, centers, widths,
+                              x0, g0, g1, t_change)
+        x, v = integrate_affine(A, B, z, q)
+        x, v = x[m::m], v[m::m]  # output samples i0+1 .. i1
+        xs.append(x)
+        z = np.stack([x[-1], v[-1]])
+        first = max(i_check, i0 + 1)
+        ok = np.all((x[first - i0 - 1:] - g1) ** 2 + v[first - i0 - 1:] ** 2 / K
+                    <= settle_tol_deg ** 2, axis=1)
+        hits = np.flatnonzero(ok)
+        if hits.size:
+            return np.concatenate(xs), int(first + hits[0]), m
+        i0, i1 = i1, min(n_out - 1, i1 + chunk)
+    return np.concatenate(xs), None, m
+
+
 def _fit(t: np.ndarray, x: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
     """Weights (N, C) for a uniform demonstration (t from 0) under `params`."""
     if params["method"] == "trajectory":
