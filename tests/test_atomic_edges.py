@@ -173,3 +173,14 @@ def test_numpy_values_become_plain_json(tmp_path):
 
     assert json.loads((tmp_path / "n.json").read_text()) == {"a": [1.5, None], "b": None,
                                                              "c": 3, "d": [None, 2.0]}
+
+
+def test_writes_are_fsynced_by_default(tmp_path, monkeypatch):
+    """Durable unless a caller opts out (scores.csv, the workbook): the defaults fsync."""
+    calls = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (calls.append(fd), real(fd))[1])
+    atomic.atomic_write_bytes(tmp_path / "a.bin", b"x")
+    atomic.atomic_write_json(tmp_path / "b.json", {})
+    atomic.append_line(tmp_path / "c.jsonl", "{}")
+    assert len(calls) == 2 + 2 + 1
