@@ -92,7 +92,7 @@ class Driver:
     # -- sessions ----------------------------------------------------------------------
     def list_sessions(self) -> list[dict[str, Any]]:
         """Earlier sessions under the root, newest first (for the reopen table)."""
-        from zeno_session.session.engine import Session
+        from zeno_session.session import Session
 
         rows = [{"name": s.session_id, "path": s.folder, "subject_code": s.subject_code,
                  "created": s.created, "trials": s.n_trials}
@@ -101,13 +101,13 @@ class Driver:
 
     def create_session(self, subject_code: str, operator: str, robot: str, port: str | None,
                        baud: int | None) -> Any:
-        from zeno_session.session.engine import Session
+        from zeno_session.session import Session
 
         return Session.create(self.sessions_root, subject_code, operator=operator, robot=robot,
                               port=port, baud=baud, robot_config=self.robot_config)
 
     def open_session(self, folder: Path) -> Any:
-        from zeno_session.session.engine import Session
+        from zeno_session.session import Session
 
         return Session.open(folder)
 
