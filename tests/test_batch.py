@@ -207,6 +207,7 @@ def test_exit_codes_and_one_line_errors(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: tcp://127.0.0.1:9: cannot connect") and \
         err.count("\n") == 1
+    assert not (tmp_path / "o2").exists()
 
 
 def test_cli_exit_1_with_a_failed_item_then_0_without_it(tmp_path, capsys):
@@ -390,3 +391,16 @@ def test_study_with_workers_reads_the_same_as_serially(tmp_path, client):
     a = run_study(inputs, mapper=mapper)
     b = run_study(inputs)
     assert a.tests == b.tests and a.removed == b.removed
+
+
+def test_study_cli_with_workers_prints_the_serial_result(tmp_path, capsys):
+    from test_cli_study import _sessions
+
+    sessions = _sessions(tmp_path / "sessions", n=8)
+    assert main(["study", str(sessions), "-o", str(tmp_path / "a.xlsx"), "--json"]) == 0
+    serial = json.loads(capsys.readouterr().out)
+    assert main(["study", str(sessions), "-o", str(tmp_path / "b.xlsx"), "--json",
+                 "--workers", "2"]) == 0
+    parallel = json.loads(capsys.readouterr().out)
+    serial.pop("outputs", None), parallel.pop("outputs", None)
+    assert parallel == serial and len(serial["tests"]) == 10

@@ -363,10 +363,7 @@ def run_batch(root: str | os.PathLike[str], outdir: str | os.PathLike[str],
     check_dirs(root, outdir)
     t0 = time.perf_counter()
     out_p = Path(outdir)
-    out_p.mkdir(parents=True, exist_ok=True)
-    items, ignored, failed = scan(root, out_p)
-    for item in items:
-        _remove_stale_temporaries(Path(item.output))
+    items, ignored, failed = scan(root, out_p)  # reads only: nothing written before the cluster
     report = BatchReport(ignored=ignored, total=len(items) + len(failed))
     for r in failed:
         report.add(r)
@@ -382,12 +379,16 @@ def run_batch(root: str | os.PathLike[str], outdir: str | os.PathLike[str],
             last_write = now
 
     with contextlib.ExitStack() as stack:
-        if client is None:
+        if client is None:  # a scheduler that does not answer: exit 2, OUTDIR untouched
             client, label = stack.enter_context(dask_client(workers, scheduler))
         else:
             label = scheduler or client.scheduler.address
         report.scheduler = str(label)
         report.workers = worker_count(client)
+        out_p.mkdir(parents=True, exist_ok=True)
+        for item in items:
+            _remove_stale_temporaries(Path(item.output))
+        stack.callback(write, True)  # batch.json as it stands however the run ends (Ctrl-C)
         write(force=True)
         if progress:
             progress(report)
@@ -407,7 +408,6 @@ def run_batch(root: str | os.PathLike[str], outdir: str | os.PathLike[str],
             finally:
                 for f in futures:
                     f.cancel()
-    write(force=True)
     return report
 
 
