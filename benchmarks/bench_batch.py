@@ -165,7 +165,7 @@ def row(name: str, r: dict) -> str:
 
 
 def fmt_peaks(peaks: dict[str, dict[str, float]]) -> str:
-    return "; ".join(f"{v['worker_mb']:.0f} MB (MediaPipe child {v['largest_child_mb']:.0f} MB)"
+    return "; ".join(f"{v['worker_mb']:.0f} MB (largest child {v['largest_child_mb']:.0f} MB)"
                      for v in peaks.values())
 
 
@@ -237,8 +237,9 @@ Every output of the three runs is byte-identical (checked).
   paid once per batch.
 - A bare `zeno-session angles FILE` process (the shell loop) costs
   {cli_text} on average over 3 skeleton files and 1 video (interpreter start, imports, the work).
-- Peak memory: the worker processes' own peak RSS; the MediaPipe child of each video is a
-  separate process (its peak in parentheses) that lives for one video.
+- Peak memory: the worker processes' own peak RSS; in parentheses the largest child process
+  each worker reaped (for a worker that ran a video: its MediaPipe child, one per video; in
+  the resume run, which starts none, Python's own helper process).
 
 Load (`uptime`) during the runs:
 

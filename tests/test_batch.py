@@ -404,3 +404,25 @@ def test_study_cli_with_workers_prints_the_serial_result(tmp_path, capsys):
     parallel = json.loads(capsys.readouterr().out)
     serial.pop("outputs", None), parallel.pop("outputs", None)
     assert parallel == serial and len(serial["tests"]) == 10
+
+
+def test_an_input_error_in_a_parallel_read_is_the_serial_error(tmp_path, client):
+    import functools
+    import pickle
+
+    from test_cli_study import _sessions
+
+    from zeno_session.batch import map_in_order
+    from zeno_session.errors import InputError
+    from zeno_session.study import read_inputs
+
+    err = pickle.loads(pickle.dumps(InputError("a.csv", "row 2: bad")))
+    assert (err.source, err.message, str(err)) == ("a.csv", "row 2: bad", "a.csv: row 2: bad")
+    sessions = _sessions(tmp_path / "sessions", n=3)
+    (sessions / "sess_2" / "session.json").write_text('{"subject_code": "K2", '
+                                                      '"format_version": 99}')
+    with pytest.raises(InputError) as serial:
+        read_inputs([sessions])
+    with pytest.raises(InputError) as parallel:
+        read_inputs([sessions], mapper=functools.partial(map_in_order, client))
+    assert str(parallel.value) == str(serial.value) and "newer than this app" in str(serial.value)
