@@ -127,6 +127,13 @@ def test_resume_skips_only_outputs_of_the_same_bytes_and_settings(tmp_path, clie
     third = run_batch(root, out, client=client)
     assert sorted(third.done) == ["msr.txt", "sub/come.csv", "wave.csv"]
     assert sorted(third.skipped) == ["noleft.csv", "sub/chicken.csv"]
+    # other versions of the engine (a new pose model comes with a new mediapipe): redone
+    meta_path = out / "sub" / "chicken.meta.json"
+    meta = json.loads(meta_path.read_text())
+    assert set(meta["batch"]["engine"]) == {"zeno_session", "mediapipe"}
+    meta["batch"]["engine"]["mediapipe"] = "0.0.1"
+    meta_path.write_text(json.dumps(meta))
+    assert run_batch(root, out, client=client).done == ["sub/chicken.csv"]
     # other settings: everything again
     fourth = run_batch(root, out, AngleSettings(rate_hz=20.0), client=client)
     assert sorted(fourth.done) == GOOD and fourth.skipped == []

@@ -210,8 +210,23 @@ def _engine() -> dict[str, Any]:
                              write_angles_csv=write_angles_csv,
                              drop_untracked_arms=drop_untracked_arms,
                              untracked_arm_warning=untracked_arm_warning)
+        _WORKER_STATE["engine"] = engine_versions()
         _WORKER_STATE["imports"] += 1
     return _WORKER_STATE
+
+
+def engine_versions() -> dict[str, str | None]:
+    """The versions that make the numbers (a new pose model is a new mediapipe): an output
+    made by other versions is redone, not skipped."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from zeno_session import __version__
+
+    try:
+        mediapipe = version("mediapipe")
+    except PackageNotFoundError:
+        mediapipe = None
+    return {"zeno_session": __version__, "mediapipe": mediapipe}
 
 
 class WarmImports:
@@ -259,10 +274,10 @@ def run_item(item: Item, settings: AngleSettings) -> ItemResult:
     try:
         digest = file_sha256(item.path)
         record = {"source": item.source, "source_sha256": digest,
-                  "settings": settings.to_json()}
+                  "settings": settings.to_json(), "engine": state["engine"]}
         previous = batch_meta(item.output)
         if previous is not None and all(previous.get(k) == record[k]
-                                        for k in ("source_sha256", "settings")):
+                                        for k in ("source_sha256", "settings", "engine")):
             return result("skipped")
         _, traj = state["angles_from_source"](
             item.path, settings.format, side=settings.side, rate_hz=settings.rate_hz,
