@@ -583,6 +583,29 @@ def test_setup_refuses_a_real_name_as_subject_code(tmp_path: Path, assets: Path)
     assert not (tmp_path / "sessions").exists() or not any((tmp_path / "sessions").iterdir())
 
 
+def test_setup_load_follows_the_engine_rule(tmp_path: Path, assets: Path) -> None:
+    """The custom load is checked by the engine's validate_weight_lb (0 up to 10000 lb), not by
+    a second rule of the app's (it used to refuse anything above 100 lb)."""
+    from zeno_session.tui.demo import DemoScreen
+
+    async def go() -> float:
+        app = make_app(tmp_path, assets)
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            app.screen.query_one("#load").value = "custom"
+            await pilot.pause()
+            app.screen.query_one("#load-custom").value = "-1"
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, SetupScreen)
+            assert "between 0 and 10000 lb" in str(app.screen.query_one("#setup-status").render())
+            assert app.session is None
+            app.screen.query_one("#load-custom").value = "150"
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, DemoScreen), app.errors_shown
+            return app.trial.weight_lb
+    assert asyncio.run(go()) == 150.0
+
+
 def test_a_servo_alarm_mid_replay_is_a_clear_message_and_the_logs_are_kept(
         tmp_path: Path, finished: dict[str, Any]) -> None:
     """The injected robot factory gives a simulated robot whose servo alarms mid-stream."""

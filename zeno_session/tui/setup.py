@@ -221,7 +221,11 @@ class SetupScreen(Screen[None]):
     def choice(self) -> SetupChoice:
         """The validated form (raises InputError naming the field that is wrong)."""
         from zeno_session.errors import InputError
-        from zeno_session.session.codes import validate_operator, validate_subject_code
+        from zeno_session.session.codes import (
+            validate_operator,
+            validate_subject_code,
+            validate_weight_lb,
+        )
 
         code = validate_subject_code(self.query_one("#subject", Input).value.strip())
         operator = validate_operator(self.query_one("#operator", Input).value)
@@ -231,13 +235,8 @@ class SetupScreen(Screen[None]):
             if not gesture:
                 raise InputError("gesture", "type a name for the custom gesture")
         if self._val("#load") == "custom":
-            text = self.query_one("#load-custom", Input).value.strip()
-            try:
-                weight = float(text)
-            except ValueError:
-                raise InputError("load", f"not a weight in lb: {text!r}") from None
-            if not 0 <= weight <= 100:
-                raise InputError("load", f"{weight} lb is outside 0-100 lb")
+            # the engine's rule (0 up to 10000 lb), not one of the app's own
+            weight = validate_weight_lb("load", self.query_one("#load-custom", Input).value.strip())
         else:
             weight = float(self._val("#load"))
         robot = str(self._val("#robot"))
