@@ -15,10 +15,8 @@ where the timestamp comes from (container fps vs the monotonic clock).
 from __future__ import annotations
 
 import os
-import pickle
 import queue
 import re
-import struct
 import sys
 import threading
 import time
@@ -27,6 +25,8 @@ from collections.abc import Generator, Iterator
 from typing import Any
 
 import numpy as np
+
+from zeno_session.framing import recv, send
 
 N_LANDMARKS = 33
 _BATCH_FRAMES = 10
@@ -40,34 +40,6 @@ class WorkerError(Exception):
         super().__init__(message)
         self.kind = kind
         self.message = message
-
-
-def send(fd: int, msg: Any) -> None:
-    """Write one framed pickle message to `fd`."""
-    data = pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL)
-    view = memoryview(struct.pack(">I", len(data)) + data)
-    while view:
-        view = view[os.write(fd, view):]
-
-
-def _read_exact(fd: int, n: int) -> bytes | None:
-    chunks, got = [], 0
-    while got < n:
-        b = os.read(fd, n - got)
-        if not b:
-            return None
-        chunks.append(b)
-        got += len(b)
-    return b"".join(chunks)
-
-
-def recv(fd: int) -> Any:
-    """Read one framed pickle message from `fd` (blocking); None at end of file."""
-    head = _read_exact(fd, 4)
-    if head is None:
-        return None
-    body = _read_exact(fd, struct.unpack(">I", head)[0])
-    return None if body is None else pickle.loads(body)
 
 
 class Control:

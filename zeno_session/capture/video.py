@@ -341,11 +341,9 @@ class _Worker:
             raise RuntimeError(f"pose worker did not start; see {log}") from None
 
     def _frame(self, obj: Any) -> bytes:
-        import pickle
-        import struct
+        from zeno_session.framing import encode
 
-        data = pickle.dumps(obj)
-        return struct.pack(">I", len(data)) + data
+        return encode(obj)
 
     def __enter__(self) -> _Worker:
         return self
@@ -375,17 +373,9 @@ class _Worker:
         return self._take()
 
     def _take(self) -> Any:
-        import pickle
-        import struct
+        from zeno_session.framing import take
 
-        if len(self._buf) < 4:
-            return None
-        n = struct.unpack(">I", self._buf[:4])[0]
-        if len(self._buf) < 4 + n:
-            return None
-        body = bytes(self._buf[4:4 + n])
-        del self._buf[:4 + n]
-        return pickle.loads(body)
+        return take(self._buf)
 
     def cancel(self) -> None:
         """Ask the child to stop now, then make sure it is gone (SIGTERM, then SIGKILL)."""

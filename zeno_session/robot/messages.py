@@ -9,18 +9,18 @@ so end-of-file on either means the parent is gone:
   middle of writing a command;
 - events (child → parent): `Opened`, `Feedback` batches, `Finished`, `Done`, `EStopped`,
   `Failed`.
-Each message is a 4-byte big-endian length and a pickle (both ends are this package).
+Each message is a 4-byte big-endian length and a pickle (`zeno_session.framing`, shared with
+the pose worker).
 """
 
 from __future__ import annotations
 
-import os
-import pickle
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from zeno_session.framing import recv as recv
+from zeno_session.framing import send as send
 from zeno_session.robot.config import RobotConfig
 from zeno_session.trajectory import AngleTrajectory
 
@@ -147,30 +147,4 @@ class Failed:
     message: str
 
 
-# -- framing ----------------------------------------------------------------------------
-def send(fd: int, msg: Any) -> None:
-    """Write one framed message to `fd` (blocking until all of it is written)."""
-    data = pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL)
-    view = memoryview(struct.pack(">I", len(data)) + data)
-    while view:
-        view = view[os.write(fd, view):]
-
-
-def _read_exact(fd: int, n: int) -> bytes | None:
-    chunks, got = [], 0
-    while got < n:
-        b = os.read(fd, n - got)
-        if not b:
-            return None
-        chunks.append(b)
-        got += len(b)
-    return b"".join(chunks)
-
-
-def recv(fd: int) -> Any:
-    """Read one framed message from `fd` (blocking); None at end of file."""
-    head = _read_exact(fd, 4)
-    if head is None:
-        return None
-    body = _read_exact(fd, struct.unpack(">I", head)[0])
-    return None if body is None else pickle.loads(body)
+# -- framing: zeno_session.framing (shared with the pose worker) ------------------------
