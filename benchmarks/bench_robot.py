@@ -272,7 +272,7 @@ def main() -> int:
               "wait.", ""]
 
     # 2. 57600 baud
-    from zeno_session.robot.player import plan_playback
+    from zeno_session.robot.plan import plan_playback
 
     traj100 = wave(5.0, 100.0)
     picked = plan_playback(traj100, CFG, baud=57600)
@@ -286,7 +286,8 @@ def main() -> int:
               f"- 100 Hz trajectory, no `--rate`: the player picks **{picked.rate_hz:.1f} Hz** "
               f"(bus limit {picked.bus_limit_hz:.1f} Hz: one 53-byte frame + one READ in 80 % "
               f"of a period), {picked.reads_per_frame} READ(s) per frame. Warning: "
-              f"\"{picked.warnings[-1]}\".",
+              + (f"\"{picked.warnings[-1]}\"." if picked.warnings
+                 else "none (the control rate fits the bus)."),
               f"- explicit `--rate 100`: refused: \"{refused.problems[0].text}\".",
               f"- replay at the picked rate, 5 s, `rt_priority=True`: {res57.status}, "
               f"{res57.timing.frames_sent} "

@@ -253,9 +253,7 @@ def test_the_cycle_finder_finds_a_cycle_through_a_deferred_import(tmp_path: Path
 
 MAX_LINES = 600
 #: modules still over MAX_LINES, each with its reason; remove an entry once it is split
-SIZE_EXCEPTIONS = {
-    "zeno_session.robot.player": "plan / stream loop / finish to split (issue 14, engineer ctl)",
-}
+SIZE_EXCEPTIONS: dict[str, str] = {}
 
 
 def test_no_module_over_600_lines() -> None:

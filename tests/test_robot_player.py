@@ -15,7 +15,9 @@ import pytest
 from robot_helpers import emulated_serial_robot
 
 from zeno_session.robot.config import load_robot_config
-from zeno_session.robot.player import check_trajectory, plan_playback, play_trajectory
+from zeno_session.robot.limits import SPEED_MARGIN, check_trajectory
+from zeno_session.robot.plan import plan_playback
+from zeno_session.robot.player import play_trajectory
 from zeno_session.robot.serial_robot import SerialRobot
 from zeno_session.robot.sim import SimulatedRobot
 from zeno_session.trajectory import AngleTrajectory, arm_columns
@@ -113,10 +115,10 @@ def test_too_fast_is_refused_unless_stretched():
     assert robot.writes == 0 and len(res.command) == 0
     res = play_trajectory(robot, fast, CFG, realtime=False, stretch=True)
     assert res.status == "completed"
-    assert res.stretch_factor == pytest.approx(2.0, rel=0.01)
+    assert res.stretch_factor == pytest.approx(2.0 * SPEED_MARGIN, rel=1e-6)  # 360 / 180
     assert res.rate_hz == pytest.approx(50.0)  # twice the frames, not half the rate
     assert len(res.command) == pytest.approx(2 * len(fast), abs=2)
-    assert res.command.duration == pytest.approx(2.0 * fast.duration, rel=0.01)
+    assert res.command.duration == pytest.approx(2.0 * SPEED_MARGIN * fast.duration, rel=1e-9)
     assert np.max(np.abs(np.diff(res.command.column("right_alpha")))
                   / np.diff(res.command.time_s)) <= 180.0 + 1e-6
 
@@ -367,7 +369,7 @@ def test_dropped_replies_mid_replay_leave_gaps_not_a_fault(zeno_bus):
 def test_realtime_priority_is_scoped_or_explained():
     import os
 
-    from zeno_session.robot.player import realtime_priority
+    from zeno_session.robot.stream import realtime_priority
 
     before = os.sched_getscheduler(0)
     warnings: list[str] = []

@@ -17,7 +17,8 @@ from robot_helpers import emulated_serial_robot
 from zeno_session.adapt import RolloutParams, safe_command
 from zeno_session.dmp import DMP
 from zeno_session.robot.config import load_robot_config
-from zeno_session.robot.player import plan_playback, play_trajectory
+from zeno_session.robot.plan import plan_playback
+from zeno_session.robot.player import play_trajectory
 from zeno_session.trajectory import AngleTrajectory, arm_columns
 
 CFG = load_robot_config()

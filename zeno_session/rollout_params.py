@@ -15,7 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from zeno_session.robot.limits import SPEED_MARGIN, peak_speed_ratio, trajectory_problems
 from zeno_session.trajectory import AngleTrajectory
+
+__all__ = ["SPEED_MARGIN", "RolloutParams", "check_params", "fastest_tau", "ideal_params",
+           "ideal_rollout", "rollout_params", "safe_command", "stretch_for_speed"]
 
 
 @dataclass(frozen=True)
@@ -54,9 +58,6 @@ class RolloutParams:
 
 
 # -- rollout + limit check -----------------------------------------------------------------
-#: tau is enlarged to this factor times the exact speed-limit tau, so the stretched rollout
-#: clears the limit despite rounding (the same factor everywhere: rollout, proposals, ideal)
-SPEED_MARGIN = 1.01
 #: at most this many tau corrections when stretching a rollout to the speed limits
 STRETCH_ROUNDS = 4
 
@@ -121,8 +122,6 @@ def check_params(model: Any, params: RolloutParams, robot_config: Any, *,
     whose own excursions the player clamps on every trial; None = any excursion counts), so
     adaptation may never push a joint further out than the trainer's gesture already does.
     """
-    from zeno_session.robot.player import trajectory_problems
-
     problems = _param_problems(params)
     if problems:
         return problems, None
@@ -158,30 +157,12 @@ def ideal_rollout(model: Any) -> AngleTrajectory:
     return traj
 
 
-def _peak_speed_ratio(traj: AngleTrajectory, robot_config: Any) -> float:
-    """max over joints of (peak |dθ/dt| of the clamped trajectory) / (its max_speed_dps)."""
-    worst = 0.0
-    if len(traj) < 2:
-        return worst
-    dt = np.diff(traj.time_s)
-    for j, col in enumerate(traj.columns):
-        jc = robot_config.joints.get(col)
-        if jc is None:
-            continue
-        x = np.clip(traj.values[:, j], jc.min_deg, jc.max_deg)
-        v = np.abs(np.diff(x)) / dt
-        v = v[np.isfinite(v)]
-        if v.size:
-            worst = max(worst, float(v.max()) / float(jc.max_speed_dps))
-    return worst
-
-
 def fastest_tau(model: Any, params: RolloutParams, robot_config: Any, *,
                 margin: float = SPEED_MARGIN) -> float:
     """The smallest tau at which `params`' amplitude and goal keep every joint within its
     max speed (DMP time scaling is exact, SPEC §4: speeds scale by 1/tau)."""
     traj = rollout_params(model, replace(params, tau=1.0), rate_hz=_control_rate(robot_config))
-    return _peak_speed_ratio(traj, robot_config) * margin
+    return peak_speed_ratio(traj, robot_config) * margin
 
 
 def ideal_params(model: Any, robot_config: Any) -> RolloutParams:
@@ -207,7 +188,7 @@ def stretch_for_speed(model: Any, params: RolloutParams, robot_config: Any, *,
         return None
     stretched = params
     for _ in range(STRETCH_ROUNDS):  # nearly exact at a fixed control rate: see safe_command
-        ratio = _peak_speed_ratio(traj, robot_config)
+        ratio = peak_speed_ratio(traj, robot_config)
         if ratio <= 1.0 and stretched is params:
             return None
         stretched = replace(stretched, tau=stretched.tau * max(ratio, 1.0) * margin)
@@ -230,8 +211,6 @@ def safe_command(model: Any, params: RolloutParams, robot_config: Any, *,
     is enlarged just enough (DMP time scaling is exact, so only the pace changes). Returns
     (command, the params actually used, notes, refusals); refusals non-empty = do not run.
     """
-    from zeno_session.robot.player import trajectory_problems
-
     bad = _param_problems(params)
     if bad:
         return AngleTrajectory(np.zeros(0), (), np.zeros((0, 0))), params, [], bad
@@ -252,7 +231,7 @@ def safe_command(model: Any, params: RolloutParams, robot_config: Any, *,
         # changes, so the sampled peak speed scales by 1/tau only nearly: repeat the (tiny)
         # correction until the rollout fits
         for _ in range(STRETCH_ROUNDS):
-            ratio = _peak_speed_ratio(traj, robot_config)
+            ratio = peak_speed_ratio(traj, robot_config)
             params = replace(params, tau=params.tau * max(ratio, 1.0) * SPEED_MARGIN)
             traj = rollout_params(model, params, rate_hz=rate)
             problems = trajectory_problems(traj, robot_config)

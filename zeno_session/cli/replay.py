@@ -70,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.errors import InputError, RobotError
     from zeno_session.robot.config import baud_problem, load_robot_config
     from zeno_session.robot.loop import ReplayLogs, RobotProcess, play, stop_on_signals
-    from zeno_session.robot.player import DEFAULT_START_SPEED_DPS, plan_playback
+    from zeno_session.robot.plan import plan_playback
+    from zeno_session.robot.stream import DEFAULT_START_SPEED_DPS
     from zeno_session.trajectory import read_angles_csv
 
     config = load_robot_config(args.config)

@@ -14,22 +14,18 @@ from zeno_session.robot.config import (
     load_robot_config,
     parse_robot_config,
 )
-from zeno_session.robot.player import (
-    PlaybackPlan,
-    PlaybackResult,
-    TimingStats,
-    check_trajectory,
-    plan_playback,
-    play_trajectory,
-)
+from zeno_session.robot.limits import check_trajectory, peak_speed_ratio, trajectory_problems
+from zeno_session.robot.plan import PlaybackPlan, plan_playback
+from zeno_session.robot.player import PlaybackResult, play_trajectory
 from zeno_session.robot.protocol import BusError, BusTimeout, CorruptPacket, PortLost, ServoAlarm
 from zeno_session.robot.serial_robot import SerialRobot
 from zeno_session.robot.sim import SimulatedRobot
+from zeno_session.robot.stream import TimingStats
 
 __all__ = [
     "BusConfig", "BusError", "BusTimeout", "Clock", "CorruptPacket", "EmergencyStopped",
     "JointConfig", "PlaybackPlan", "PlaybackResult", "PortLost", "Robot", "RobotConfig",
     "SerialRobot", "ServoAlarm", "ServoState", "SimulatedRobot", "TimingStats", "VirtualClock",
-    "check_trajectory", "load_robot_config", "parse_robot_config", "plan_playback",
-    "play_trajectory",
+    "check_trajectory", "load_robot_config", "parse_robot_config", "peak_speed_ratio",
+    "plan_playback", "play_trajectory", "trajectory_problems",
 ]
