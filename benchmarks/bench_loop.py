@@ -12,7 +12,11 @@ process, so latencies across processes are differences of its readings. A CPU-bo
 2. the app (Pilot, headless, the replay screen's live plots on) playing the bundled wave
    after the README's keys (F5 · a · F5 · p): the same figures;
 3. e-stop latency: the x key in the app (key press → torque-off at the bus), SIGINT to
-   `replay`, and `kill -9` of the `replay` process (kill → torque-off at the bus).
+   `replay`, and `kill -9` of the `replay` process (kill → torque-off at the bus);
+4. the real app in a tmux pane: x and F9 alternately (`--tries`, 10) from `tmux send-keys`
+   to the torque-off at the bus, each hop of the stop timestamped (ZENO_ESTOP_TRACE,
+   zeno_session/robot/estop_trace.py), then `kill -9` of the app. `--tmux-only` runs just
+   this part and writes benchmarks/results/loop_estop.md.
 Targets (issue 10): >= 45 Hz, p99 <= 5 ms, max <= 25 ms; e-stop <= 150 ms; parent death <= 1 s.
 """
 
@@ -220,43 +224,77 @@ def app_runs(emu: Emulator, tmp: Path) -> dict:
     return res
 
 
-def tmux_runs(emu: Emulator, tmp: Path) -> dict | None:
-    """The real `zeno-session app` in a 140x45 tmux pane: the README's keys, then x while the
-    robot moves (key sent → torque-off at the bus), then `kill -9` of the app mid-replay."""
+#: the e-stop path's hops in order (zeno_session.robot.estop_trace), then the emulator's
+HOPS = ("send", "sent", "key_read", "key_parsed", "estop_written", "child_read",
+        "child_locked", "bus_locked", "torque_written", "bus")
+
+
+def read_trace(path: Path, since: float) -> dict[str, float]:
+    """The first time of each hop at or after `since` in the trace file."""
+    first: dict[str, float] = {}
+    with contextlib.suppress(OSError):
+        for line in path.read_text().splitlines():
+            parts = line.split()
+            if len(parts) != 3:
+                continue
+            hop, t = parts[0].split(":")[0], float(parts[1])
+            if t >= since - 1e-6 and hop not in first:  # (the file rounds to 1 us)
+                first[hop] = t
+    return first
+
+
+def tmux_runs(emu: Emulator, tmp: Path, tries: int = 10) -> dict | None:
+    """The real `zeno-session app` in a 140x45 tmux pane (a private tmux server): the
+    README's keys, then x while the robot moves `tries` times (key sent → torque-off at the
+    bus, each hop timestamped with ZENO_ESTOP_TRACE), then `kill -9` of the app mid-replay."""
     import shutil
 
     if shutil.which("tmux") is None:
         return None
     name = f"zeno-bench-{os.getpid()}"
-    env = f"PYTHONPATH={ROOT} ZENO_SESSIONS={tmp / 'tmux-sessions'}"
+    sock = ["-L", name]  # a private server: other tmux users cannot end it, nor it them
+    trace = tmp / "estop-trace.txt"
+    env = (f"PYTHONPATH={ROOT} ZENO_SESSIONS={tmp / 'tmux-sessions'} "
+           f"ZENO_ESTOP_TRACE={trace}")
     cmd = (f"cd {ROOT} && {env} {PY} -m zeno_session app --robot serial --port {emu.port} "
            "--baud 1000000")
 
     def keys(*k: str) -> None:
-        subprocess.run(["tmux", "send-keys", "-t", name, *k], check=True)
+        subprocess.run(["tmux", *sock, "send-keys", "-t", name, *k], check=True)
 
-    res: dict = {"estop": [], "limp": []}
-    subprocess.run(["tmux", "new-session", "-d", "-s", name, "-x", "140", "-y", "45", cmd],
-                   check=True)
+    res: dict = {"estop": [], "limp": [], "hops": [], "load": []}
+    subprocess.run(["tmux", *sock, "new-session", "-d", "-s", name, "-x", "140", "-y", "45",
+                    cmd], check=True)
     try:
         time.sleep(6)
         for k, wait in (("F5", 6), ("a", 4), ("F5", 6)):
             keys(k)
             time.sleep(wait)
         emu.take()
-        for i in range(3):
+        for i in range(tries):
             keys("p")
             time.sleep(0.5)
             if i:
                 keys("p")  # re-arm after the e-stop: pressed twice
-            time.sleep(4.0)
+            time.sleep(3.0)
+            key = "F9" if i % 2 else "x"
             t_key = time.monotonic()
-            keys("x")
+            with trace.open("a") as f:
+                f.write(f"send {t_key:.6f} {os.getpid()}\n")
+            keys(key)
+            with trace.open("a") as f:
+                f.write(f"sent {time.monotonic():.6f} {os.getpid()}\n")
             time.sleep(0.6)
             frames, offs, torque = emu.take()
             after = [t for t in offs if t >= t_key]
+            hops = read_trace(trace, t_key)
+            if after:
+                hops["bus"] = after[0]
+            hops["key"] = key
+            res["hops"].append(hops)
             res["estop"].append((after[0] - t_key) * 1e3 if after else float("nan"))
             res["limp"].append(not any(torque))
+            res["load"].append(os.getloadavg()[0])
             if i == 0 and len(frames) > 50:
                 res["stream"] = stream_stats(frames[1:, 1])  # the frames before the stop
             time.sleep(1.0)
@@ -283,8 +321,28 @@ def tmux_runs(emu: Emulator, tmp: Path) -> dict | None:
         res["kill9"] = (after[0] - t_kill) * 1e3 if after else float("nan")
         res["kill9_limp"] = not any(torque)
     finally:
-        subprocess.run(["tmux", "kill-session", "-t", name], capture_output=True)
+        subprocess.run(["tmux", *sock, "kill-server"], capture_output=True)
     return res
+
+
+def hop_table(hops: list[dict]) -> list[str]:
+    """One row per e-stop key: ms from the key's `send` to each hop."""
+    head = "| key | " + " | ".join(HOPS[1:]) + " |"
+    rows = [head, "|" + "---|" * len(HOPS)]
+    for h in hops:
+        t0 = h.get("send")
+        cells = [f"{(h[x] - t0) * 1e3:.1f}" if t0 is not None and x in h else "-"
+                 for x in HOPS[1:]]
+        rows.append(f"| {h.get('key', '?')} | " + " | ".join(cells) + " |")
+    return rows
+
+
+def spread(xs: list[float]) -> str:
+    a = np.array([x for x in xs if x == x])
+    if not a.size:
+        return "no samples"
+    return (f"min {a.min():.1f} / median {np.median(a):.1f} / max {a.max():.1f} ms over "
+            f"{a.size} keys ({len(xs) - a.size} without a torque-off)")
 
 
 def fmt_stream(label: str, r: dict) -> str:
@@ -295,16 +353,46 @@ def fmt_stream(label: str, r: dict) -> str:
             f"{r['reads'][0]} ok, {r['reads'][1]} failed | {'met' if ok else 'NOT met'} |")
 
 
-def main() -> int:
+def tmux_lines(tm: dict | None) -> list[str]:
+    """The real-terminal e-stop figures: the spread, then each key's hops."""
+    if not tm:
+        return ["- tmux not available: no real-terminal run."]
+    loads = tm["load"]
+    return [
+        f"- x / F9 sent to the app in a tmux pane by `tmux send-keys`, alternately "
+        f"({len(tm['estop'])} times; acted on in the terminal driver's input thread): "
+        f"{spread(tm['estop'])}; limp after each: {all(tm['limp'])}; 1-min load average "
+        f"during the keys {min(loads):.1f}-{max(loads):.1f}.",
+        f"- `kill -9` of the app in the tmux pane mid-replay: {tm['kill9']:.1f} ms; limp: "
+        f"{tm['kill9_limp']}.", "",
+        "Each key's hops, ms after `tmux send-keys` was started (`sent`: the tmux client "
+        "returned; `key_read`: the app's input thread read the bytes; `key_parsed`: the "
+        "parser gave the key to the e-stop hook; `estop_written`: the byte is on the loop's "
+        "e-stop pipe; `child_read`: the loop process read it; `child_locked` / `bus_locked`: "
+        "its e-stop and bus locks taken; `torque_written`: the broadcast torque-off written "
+        "to the port; `bus`: the emulator parsed it):", "",
+        *hop_table(tm["hops"]), ""]
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tmux-only", action="store_true",
+                    help="only the real-terminal e-stop part (results/loop_estop.md)")
+    ap.add_argument("--tries", type=int, default=10, help="e-stop keys sent in tmux (10)")
+    args = ap.parse_args(argv)
     load0 = os.getloadavg()
     emu = Emulator()
     burn = burner()
+    cli = app = None
     try:
         with tempfile.TemporaryDirectory() as d:
             tmp = Path(d)
-            cli = cli_runs(emu, tmp)
-            app = app_runs(emu, tmp)
-            tm = tmux_runs(emu, tmp)
+            if not args.tmux_only:
+                cli = cli_runs(emu, tmp)
+                app = app_runs(emu, tmp)
+            tm = tmux_runs(emu, tmp, args.tries)
     finally:
         burn.kill()
         burn.wait()
@@ -322,33 +410,33 @@ def main() -> int:
         "on (1 Mbps, Return Delay 500 us), 9 servos; timings are taken at its modelled wire. "
         f"A CPU-bound process ran throughout. Load average (1/5/15 min) before: "
         f"{load0[0]:.1f}/{load0[1]:.1f}/{load0[2]:.1f}, after: {load1[0]:.1f}/{load1[1]:.1f}/"
-        f"{load1[2]:.1f} — other engineers' test suites were running on the same 2 cores.", "",
-        "## Command stream at the bus", "",
-        "| run | status | frames | command rate | period error median | p99 | max | reads | "
-        "target (>= 45 Hz, p99 <= 5 ms, max <= 25 ms) |",
-        "|---|---|---|---|---|---|---|---|---|",
-        fmt_stream("`zeno-session replay`, 10 s wave, both arms (8 joints)", cli),
-        fmt_stream("the app (Pilot), bundled wave, live plots on", app),
-        *([fmt_stream("the app in a tmux pane (real terminal), live plots on, until the "
-                      "first x", {"status": "stopped by x", "reads": ("-", "-"), **tm})]
-          if tm and "stream" in tm else []), "",
-        "## Stop latency (request → broadcast torque-off at the bus)", "",
-        f"- x key in the app while the robot moves (3 times): {lat(app['estop'])}; servos "
-        f"limp after each: {app['limp']} (target <= 150 ms).",
-        f"- SIGINT (Ctrl-C) to `replay` (3 times): {lat(cli['sigint'])}; limp: "
-        f"{cli['sigint_limp']}.",
-        f"- `kill -9` of `replay` (3 times): {lat(cli['kill9'])}; limp: {cli['kill9_limp']} "
-        "(target <= 1 s).",
-        *([f"- x key sent to the app in a tmux pane (3 times; the key is acted on in the "
-           f"terminal driver's input thread): {lat(tm['estop'])}; limp: {tm['limp']}.",
-           f"- `kill -9` of the app in the tmux pane mid-replay: {tm['kill9']:.1f} ms; limp: "
-           f"{tm['kill9_limp']}."] if tm else ["- tmux not available: no real-terminal run."]),
-        "",
-        "Pilot posts keys straight to the app's event loop, so its x latency includes the "
-        "time the loaded UI takes to get to the key; in a real terminal the driver's input "
-        "thread sends the e-stop byte before the key reaches the event loop.", ""]
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        f"{load1[2]:.1f} — other engineers' test suites were running on the same 2 cores.", ""]
+    if cli is not None and app is not None:
+        lines += [
+            "## Command stream at the bus", "",
+            "| run | status | frames | command rate | period error median | p99 | max | reads | "
+            "target (>= 45 Hz, p99 <= 5 ms, max <= 25 ms) |",
+            "|---|---|---|---|---|---|---|---|---|",
+            fmt_stream("`zeno-session replay`, 10 s wave, both arms (8 joints)", cli),
+            fmt_stream("the app (Pilot), bundled wave, live plots on", app),
+            *([fmt_stream("the app in a tmux pane (real terminal), live plots on, until the "
+                          "first x", {"status": "stopped by x", "reads": ("-", "-"), **tm})]
+              if tm and "stream" in tm else []), "",
+            "## Stop latency (request → broadcast torque-off at the bus)", "",
+            f"- x key in the app while the robot moves (3 times): {lat(app['estop'])}; servos "
+            f"limp after each: {app['limp']} (target <= 150 ms).",
+            f"- SIGINT (Ctrl-C) to `replay` (3 times): {lat(cli['sigint'])}; limp: "
+            f"{cli['sigint_limp']}.",
+            f"- `kill -9` of `replay` (3 times): {lat(cli['kill9'])}; limp: {cli['kill9_limp']} "
+            "(target <= 1 s).",
+            "",
+            "Pilot posts keys straight to the app's event loop, so its x latency includes the "
+            "time the loaded UI takes to get to the key; in a real terminal the driver's input "
+            "thread sends the e-stop byte before the key reaches the event loop.", ""]
+    lines += ["## E-stop key in a real terminal (tmux)", "", *tmux_lines(tm)]
+    out = OUT.with_name("loop_estop.md") if args.tmux_only else OUT
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
     return 0
 

@@ -222,3 +222,54 @@ def test_a_stop_does_not_wait_on_a_stuck_bus(serial_robot):
     finally:
         release.set()
         t.join()
+
+
+def test_collection_is_paused_while_any_owner_needs_it_and_restored_after():
+    """A full collection holds the GIL for up to a second on a loaded machine (the app's e-stop
+    thread then waits): the pause keeps automatic collection off until the last owner ends
+    it, survives a library's gc.enable(), and gives back the thresholds it found."""
+    import gc
+
+    from zeno_session import gc_pause
+
+    before = gc.get_threshold()
+    a, b = object(), object()
+    try:
+        gc_pause.pause(a, True)
+        gc_pause.pause(b, True)
+        gc.enable()  # e.g. Textual after a smooth scroll
+        assert gc.get_threshold()[0] == 0 and gc_pause.paused()
+        gc.collect()
+        counted = gc.get_count()[0]
+        cycles = []
+        for _ in range(5 * max(before[0], 1)):  # many threshold's worth of allocations
+            x: list = []
+            x.append(x)
+            cycles.append(x)
+        assert gc.get_count()[0] >= counted + len(cycles)  # nothing collected them
+        gc_pause.pause(a, False)
+        assert gc.get_threshold()[0] == 0  # b still needs it
+        gc_pause.pause(b, False)
+        assert gc.get_threshold() == before and not gc_pause.paused()
+    finally:
+        gc_pause.pause(a, False)
+        gc_pause.pause(b, False)
+
+
+def test_the_app_pauses_collection_exactly_while_the_robot_moves(tmp_path):
+    import gc
+
+    from zeno_session.tui.app import AppConfig, ZenoApp
+
+    before = gc.get_threshold()
+    app = ZenoApp(AppConfig(sessions_root=tmp_path))
+    try:
+        app.robot_moving = True
+        assert app.robot_moving and gc.get_threshold()[0] == 0
+        app.robot_moving = False
+        assert not app.robot_moving and gc.get_threshold() == before
+        app.robot_moving = True
+        app.on_unmount()  # the app ends while the robot moves: collection comes back
+        assert gc.get_threshold() == before
+    finally:
+        app.on_unmount()

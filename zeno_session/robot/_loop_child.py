@@ -26,6 +26,8 @@ import time
 import traceback
 from typing import Any
 
+from zeno_session import gc_pause
+from zeno_session.robot import estop_trace
 from zeno_session.robot import messages as m
 
 #: how often the parent's process id is checked (a second way to notice its death)
@@ -138,6 +140,7 @@ class Child:
         if robot is None:
             return
         with self._estop_lock:
+            estop_trace.mark("child_locked")
             error: str | None
             try:
                 robot.emergency_stop()
@@ -177,6 +180,7 @@ class Child:
         while True:
             try:
                 b = os.read(self._estop_fd, 64)
+                estop_trace.mark("child_read")
             except OSError:
                 b = b""
             if not b:
@@ -232,11 +236,15 @@ class Child:
         from zeno_session.robot.loop import write_replay_logs
         from zeno_session.robot.player import play_trajectory
 
-        result = play_trajectory(self.robot, req.traj, self.robot.config, rate_hz=req.rate_hz,
-                                 realtime=req.realtime, stretch=req.stretch,
-                                 start_speed_dps=req.start_speed_dps,
-                                 rt_priority=req.rt_priority, progress=self.out.sample,
-                                 stop_event=self.stop_event)
+        gc_pause.pause(self, True)  # no collection may hold the GIL while an e-stop comes
+        try:
+            result = play_trajectory(self.robot, req.traj, self.robot.config,
+                                     rate_hz=req.rate_hz, realtime=req.realtime,
+                                     stretch=req.stretch, start_speed_dps=req.start_speed_dps,
+                                     rt_priority=req.rt_priority, progress=self.out.sample,
+                                     stop_event=self.stop_event)
+        finally:
+            gc_pause.pause(self, False)
         if self.parent_gone.is_set() and result.status == "stopped":
             result.message = (f"{result.message}; the process that started the replay ended "
                               f"({self.gone_reason}): emergency stop, torque off")
@@ -273,6 +281,8 @@ class Child:
         if not isinstance(first, m.Open) or not self.open(first):
             self.out.flush(2.0)
             return 2
+        gc_pause.freeze_startup_heap()  # the imports and the connected robot stay
+        estop_trace.trace_gc()
         for target in (self.read_estops, self.read_commands, self.watch_parent):
             threading.Thread(target=target, name=target.__name__, daemon=True).start()
         try:

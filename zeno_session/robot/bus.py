@@ -19,6 +19,7 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from zeno_session.robot import estop_trace
 from zeno_session.robot import protocol as p
 
 #: error bits with which a servo answers without data (it refused the instruction)
@@ -416,6 +417,7 @@ class DynamixelBus:
         """
         packet = p.write_packet(p.BROADCAST_ID, address, data)
         got = self._lock.acquire(timeout=lock_timeout_s)
+        estop_trace.mark("bus_locked" if got else "bus_lock_timeout")
         try:
             ser = self._ser
             if ser is None:
@@ -424,6 +426,7 @@ class DynamixelBus:
                 ser.write(packet)
             except _serial_errors() as exc:
                 raise self._fail(exc) from None
+            estop_trace.mark("torque_written")
             self._busy_until = max(time.monotonic(), self._busy_until) + p.wire_time_s(
                 len(packet), self.baud)
         finally:

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from zeno_session.errors import InputError, RobotError
+from zeno_session.robot import estop_trace
 from zeno_session.robot import messages as m
 from zeno_session.robot.config import RobotConfig
 from zeno_session.robot.messages import ReplayLogs
@@ -263,6 +264,7 @@ class RobotProcess:
         try:
             os.write(fd, m.ESTOP_BYTE)
             self.estop_sent_at = time.monotonic()
+            estop_trace.mark("estop_written")
         except OSError:  # the child is gone: _read_events sends the torque-off itself
             pass
 

@@ -30,6 +30,7 @@ from textual.screen import Screen
 from textual.widgets import Input
 from textual.worker import Worker, WorkerState
 
+from zeno_session import gc_pause
 from zeno_session.tui.dialogs import ErrorScreen, HelpScreen, bindings_markdown
 from zeno_session.tui.driver import Driver
 from zeno_session.tui.messages import JobFailed, JobFinished, JobProgress
@@ -120,7 +121,7 @@ class ZenoApp(App[int]):
         self.rollout_params: Any = None  # params chosen on the DMP screen for the next replay
         self.pending_edit: Any = None  # a proposal being edited on the DMP screen
         self.robot: Any = None
-        self.robot_moving = False
+        self._robot_moving = False
         self._jobs: dict[str, tuple[Worker[Any], threading.Event, Any]] = {}
         self._replay_stop = threading.Event()
         self.errors_shown: list[str] = []  # every error message shown (tests read it)
@@ -130,6 +131,22 @@ class ZenoApp(App[int]):
         from zeno_session.tui.setup import SetupScreen
 
         self.push_screen(SetupScreen())
+        gc_pause.freeze_startup_heap()
+
+    def on_unmount(self) -> None:
+        gc_pause.pause(self, False)
+
+    @property
+    def robot_moving(self) -> bool:
+        """True while a replay runs (x is an e-stop then). Automatic garbage collection is
+        off meanwhile (`gc_pause`): a collection holds the GIL, and the terminal input
+        thread could not send the e-stop byte until it ends."""
+        return self._robot_moving
+
+    @robot_moving.setter
+    def robot_moving(self, moving: bool) -> None:
+        self._robot_moving = bool(moving)
+        gc_pause.pause(self, self._robot_moving)
 
     # -- session and navigation --------------------------------------------------------
     def defaults(self) -> dict[str, str]:
@@ -429,18 +446,50 @@ def estop_driver(base: Any, app: ZenoApp) -> Any:
     loop the moment it parses F9 (or x / ctrl+c while the robot moves), before the key goes
     to the app's event loop: a busy or stalled UI cannot delay the stop. The app then handles
     the key as usual (notice, log, stop event); a second torque-off is harmless."""
+    from zeno_session.robot import estop_trace
     from zeno_session.robot.loop import estop_all
 
     class EstopDriver(base):  # type: ignore[misc, valid-type]
+        def run_input_thread(self) -> None:
+            if estop_trace.enabled():
+                estop_trace.mark(f"input_thread:{threading.get_native_id()}")
+                estop_trace.trace_gc()
+                _trace_reads(base, self.fileno)
+            super().run_input_thread()
+
         def process_message(self, message: Any) -> None:
             if isinstance(message, events.Key) and (
                     message.key == "f9" or (message.key in ("x", "ctrl+c") and app.robot_moving)):
+                estop_trace.mark("key_parsed")
                 with contextlib.suppress(Exception):
                     estop_all()
             super().process_message(message)
 
     EstopDriver.__name__ = f"Estop{base.__name__}"
     return EstopDriver
+
+
+def _trace_reads(base: Any, fileno: int) -> None:
+    """With ZENO_ESTOP_TRACE: mark each read of the terminal in `base`'s input thread (the
+    driver's module sees an `os` whose `read` of `fileno` is timestamped)."""
+    import sys
+
+    from zeno_session.robot import estop_trace
+
+    module = sys.modules[base.__module__]
+
+    class TracedOs:
+        def __getattr__(self, name: str) -> Any:
+            return getattr(os, name)
+
+        @staticmethod
+        def read(fd: int, n: int) -> bytes:
+            data = os.read(fd, n)
+            if fd == fileno:
+                estop_trace.mark(f"key_read:{data!r}".replace(" ", ""))
+            return data
+
+    module.os = TracedOs()  # type: ignore[attr-defined]
 
 
 def run_app(config: AppConfig | None = None) -> int:
