@@ -6,7 +6,7 @@ Run: /work/venv/bin/python benchmarks/bench_dmp.py  -> writes benchmarks/results
 Side by side in the same run: our rollout (the RK4 step of eq. 5 tabulated as an affine map and
 run as a numpy prefix scan) against a literal Python loop of `transformation_step` (speed
 only), its accuracy against scipy's solve_ivp on eq. (5) written out independently
-(tests/dmp_oracle.py; the run fails when the error exceeds RK4's bound), and
+(tests/helpers/dmp_oracle.py; the run fails when the error exceeds RK4's bound), and
 `movement_primitives` (DMP.imitate / open_loop) when it is installed (it is not a project
 dependency; the row says so when absent). Real-time factor = seconds of trajectory produced
 per second of wall time.
@@ -28,7 +28,7 @@ OUT = HERE / "results" / "dmp.md"
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE.parent / "tests"))  # the independent solve_ivp reference
 
-from dmp_oracle import rk4_error_bound, solve_ivp_rollout  # noqa: E402
+from helpers.dmp_oracle import rk4_error_bound, solve_ivp_rollout  # noqa: E402
 
 from zeno_session import dmp as D  # noqa: E402
 from zeno_session.atomic import atomic_write_text  # noqa: E402

@@ -2,7 +2,7 @@
 
 Run: /work/venv/bin/python benchmarks/bench_loop.py  → writes benchmarks/results/loop.md
 
-The emulator (tests/servo_emulator.py) runs in a process of its own with its wire model on
+The emulator (tests/helpers/servo_emulator.py) runs in a process of its own with its wire model on
 (1 Mbps, 500 us return delay, 9 RX-28s) and timestamps every goal frame as it comes off the
 modelled wire and every broadcast torque-off; `time.monotonic()` is the same clock in every
 process, so latencies across processes are differences of its readings. A CPU-bound process
@@ -42,7 +42,7 @@ ROOT = HERE.parent
 OUT = HERE / "results" / "loop.md"
 sys.path.insert(0, str(ROOT / "tests"))
 
-from servo_emulator import EmulatedServo, ServoEmulator  # noqa: E402
+from helpers.servo_emulator import EmulatedServo, ServoEmulator  # noqa: E402
 
 from zeno_session.robot.config import load_robot_config  # noqa: E402
 from zeno_session.trajectory import COLUMNS, AngleTrajectory, write_angles_csv  # noqa: E402
@@ -406,8 +406,9 @@ def main(argv: list[str] | None = None) -> int:
         "# Control loop in its own process (issue 10)", "",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, Linux {platform.release()}. Only the pty emulator was "
-        "available (no RX-28 hardware): tests/servo_emulator.py in its own process, wire model "
-        "on (1 Mbps, Return Delay 500 us), 9 servos; timings are taken at its modelled wire. "
+        "available (no RX-28 hardware): tests/helpers/servo_emulator.py in its own process, "
+        "wire model on (1 Mbps, Return Delay 500 us), 9 servos; timings are taken at its modelled "
+        "wire. "
         f"A CPU-bound process ran throughout. Load average (1/5/15 min) before: "
         f"{load0[0]:.1f}/{load0[1]:.1f}/{load0[2]:.1f}, after: {load1[0]:.1f}/{load1[1]:.1f}/"
         f"{load1[2]:.1f} — other engineers' test suites were running on the same 2 cores.", ""]

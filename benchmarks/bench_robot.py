@@ -2,7 +2,7 @@
 
 Run: /work/venv/bin/python benchmarks/bench_robot.py  → writes benchmarks/results/robot.md
 
-The emulator (tests/servo_emulator.py) runs in a child process with its wire model on (10
+The emulator (tests/helpers/servo_emulator.py) runs in a child process with its wire model on (10
 bits per byte at the bus baud, 500 us return delay), so what it records is when each frame
 would have left a real RS-485 line. Measured:
 1. the player (`SerialRobot` + `play_trajectory`) at 1 Mbps, 50 Hz, 9 servos, 10 s: period
@@ -32,7 +32,7 @@ ROOT = HERE.parent
 OUT = HERE / "results" / "robot.md"
 sys.path.insert(0, str(ROOT / "tests"))
 
-from servo_emulator import EmulatedServo, ServoEmulator  # noqa: E402
+from helpers.servo_emulator import EmulatedServo, ServoEmulator  # noqa: E402
 
 from zeno_session.robot.bus import DynamixelBus  # noqa: E402
 from zeno_session.robot.config import load_robot_config  # noqa: E402
@@ -217,8 +217,9 @@ def main() -> int:
     lines = ["# Robot streaming benchmark (issue 4)", "",
              f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
              f"{platform.python_version()}, Linux {platform.release()}. Emulator: "
-             "tests/servo_emulator.py in a child process, wire model on (10 bits/byte at the "
-             "bus baud), Return Delay 500 us, 9 RX-28 servos. Host: pyserial on the pty slave.",
+             "tests/helpers/servo_emulator.py in a child process, wire model on (10 bits/byte "
+             "at the bus baud), Return Delay 500 us, 9 RX-28 servos. Host: pyserial on the pty "
+             "slave.",
              ""]
 
     # 1. 1 Mbps, 50 Hz, 9 servos, 10 s

@@ -23,17 +23,17 @@ MUTMUT="$(dirname "$PY")/mutmut"
 
 # MODULE -> "source file|test files (space separated)"
 declare -A MODULES=(
-  [kinematics]="zeno_session/kinematics.py|tests/test_kinematics.py tests/test_kinematics_edges.py"
-  [dmp]="zeno_session/dmp.py|tests/test_dmp.py tests/test_dmp_oracles.py"
-  [dtw]="zeno_session/dtw.py|tests/test_dtw.py"
-  [score]="zeno_session/score.py|tests/test_score.py"
-  [adapt]="zeno_session/adapt.py|tests/test_adapt.py"
-  [study.stats]="zeno_session/study/stats.py|tests/test_study.py tests/test_study_oracles.py"
-  [study.analysis]="zeno_session/study/analysis.py|tests/test_study.py tests/test_study_oracles.py"
-  [robot.protocol]="zeno_session/robot/protocol.py|tests/test_robot_protocol.py tests/test_protocol_edges.py tests/test_robot_bus.py"
-  [robot.player]="zeno_session/robot/player.py|tests/test_robot_player.py tests/test_robot_estop.py"
-  [atomic]="zeno_session/atomic.py|tests/test_atomic.py tests/test_atomic_edges.py tests/test_session.py"
-  [session.store]="zeno_session/session/store.py|tests/test_session_store.py"
+  [kinematics]="zeno_session/kinematics.py|tests/unit/test_kinematics.py tests/unit/test_kinematics_edges.py"
+  [dmp]="zeno_session/dmp.py|tests/unit/test_dmp.py tests/unit/test_dmp_oracles.py"
+  [dtw]="zeno_session/dtw.py|tests/unit/test_dtw.py"
+  [score]="zeno_session/score.py|tests/unit/test_score.py"
+  [adapt]="zeno_session/adapt.py|tests/unit/test_adapt.py"
+  [study.stats]="zeno_session/study/stats.py|tests/unit/test_study.py tests/unit/test_study_oracles.py"
+  [study.analysis]="zeno_session/study/analysis.py|tests/unit/test_study.py tests/unit/test_study_oracles.py"
+  [robot.protocol]="zeno_session/robot/protocol.py|tests/robot/test_robot_protocol.py tests/robot/test_protocol_edges.py tests/robot/test_robot_bus.py"
+  [robot.player]="zeno_session/robot/player.py|tests/robot/test_robot_player.py tests/robot/test_robot_estop.py"
+  [atomic]="zeno_session/atomic.py|tests/unit/test_atomic.py tests/unit/test_atomic_edges.py tests/session/test_session.py"
+  [session.store]="zeno_session/session/store.py|tests/session/test_session_store.py"
 )
 
 if [ "${1:-}" = "--list" ]; then

@@ -8,26 +8,10 @@ single real recording. `ZENO_SHARED_DATA` names another folder (the check's own 
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parent.parent
-SHARED_DATA = Path(os.environ.get("ZENO_SHARED_DATA") or REPO.parent / "shared" / "data")
-ASSETS = REPO / "assets"
-
-
-def running_in_ci(env: dict[str, str] | os._Environ[str] = os.environ) -> bool:
-    """True when `CI` is set to a true value (GitHub/GitLab set CI=true; .ci/run does too)."""
-    return env.get("CI", "").strip().lower() not in ("", "0", "false", "no")
-
-
-def shared_data_problem(folder: Path = SHARED_DATA) -> str | None:
-    """Why the real recordings cannot be used, or None when `folder` has them."""
-    if (folder / "README.md").is_file():
-        return None
-    return f"{folder} is absent"
+from helpers.paths import ASSETS, SHARED_DATA, running_in_ci, shared_data_problem
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

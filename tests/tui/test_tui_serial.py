@@ -1,0 +1,64 @@
+"""The operator app on the serial path (issue 18): the real app, the real session engine
+and a SerialRobot talking Protocol 1.0 to the pty servo emulator (tests/helpers/servo_emulator.py)
+instead of the simulated robot. The e-stop while the robot streams in real time must reach
+the wire as a torque-off that every servo obeys, and the take must say so."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from helpers.robot import centred_emulator
+from helpers.tui import SIZE, make_app, press, settle
+
+from zeno_session.robot.serial_robot import SerialRobot
+from zeno_session.tui.replay import ReplayScreen
+
+
+def test_estop_while_a_serial_robot_streams_switches_every_servo_off(tmp_path: Path,
+                                                                      assets: Path) -> None:
+    emulators: list[Any] = []
+
+    def serial_robot(session: Any) -> SerialRobot:
+        emu = centred_emulator(session.robot_config).__enter__()
+        emulators.append(emu)
+        return SerialRobot(session.robot_config, emu.port, 1_000_000, timeout_s=0.05)
+
+    async def go() -> tuple[Path, bool, float, int]:
+        app = make_app(tmp_path, assets, realtime=True, robot_factory=serial_robot)
+        async with app.run_test(size=SIZE) as pilot:
+            await settle(pilot, app)
+            await press(pilot, app, "f5", "a")
+            await press(pilot, app, "f5")
+            assert isinstance(app.screen, ReplayScreen)
+            assert isinstance(app.robot, SerialRobot)
+            await pilot.press("p")
+            deadline = time.monotonic() + 20.0  # the approach to the start pose, then frames
+            while len(emulators[0].frames) <= 5 and time.monotonic() < deadline:
+                await pilot.pause(0.2)
+            assert app.robot_moving and app.job_running("replay")
+            frames_before = len(emulators[0].frames)
+            assert frames_before > 5  # goal frames are streaming on the wire
+            t0 = time.monotonic()
+            await pilot.press("x")
+            await settle(pilot, app)
+            took = time.monotonic() - t0
+            assert not app.robot_moving
+            app.robot.bus.ping(1)  # the broadcast torque-off before it has been handled
+            torque = [s.torque_on for s in emulators[0].servos.values()]
+            assert not any(torque), torque
+            return app.session.folder, app.robot.estopped, took, frames_before
+
+    try:
+        folder, estopped, took, _frames = asyncio.run(go())
+    finally:
+        for emu in emulators:
+            emu.__exit__(None, None, None)
+    assert estopped and took < 3.0
+    take = json.loads((folder / "trial_001/robot/take_01/take.json").read_text())
+    assert take["status"] == "stopped" and "emergency stop" in take["playback_message"]
+    feedback = (folder / "trial_001/robot/take_01/feedback.csv").read_text().splitlines()
+    assert len(feedback) > 5  # present positions read back over the wire, up to the stop
