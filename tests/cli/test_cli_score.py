@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from helpers.trajectories import bump
 
 from zeno_session.cli.main import main
 from zeno_session.score import score_trial
@@ -17,18 +18,13 @@ COLS = ("right_alpha", "right_beta", "right_gamma", "right_theta",
         "left_alpha", "left_beta", "left_gamma", "left_theta")
 
 
-def _bump(t, t0, dur, amp):
-    u = np.clip((t - t0) / dur, 0, 1)
-    return amp * (1 - np.cos(2 * np.pi * u)) / 2
-
-
 @pytest.fixture
 def pair(tmp_path):
     t = np.arange(0, 4, 1 / 50)
     ts = np.arange(0, 4.5, 1 / 30)
     amps = (60, 30, 5, 80, 20, 40, 10, 50)
-    robot = AngleTrajectory(t, COLS, np.column_stack([_bump(t, 1, 2, a) for a in amps]))
-    subject = AngleTrajectory(ts, COLS, np.column_stack([_bump(ts, 1.4, 2.4, 0.8 * a)
+    robot = AngleTrajectory(t, COLS, np.column_stack([bump(t, 1, 2, a) for a in amps]))
+    subject = AngleTrajectory(ts, COLS, np.column_stack([bump(ts, 1.4, 2.4, 0.8 * a)
                                                          for a in amps]))
     r, s = tmp_path / "robot.csv", tmp_path / "subject.csv"
     write_angles_csv(robot, r)

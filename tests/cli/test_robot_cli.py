@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 from helpers.robot import centred_emulator
+from helpers.trajectories import ramp
 
 from zeno_session.cli.main import main
 from zeno_session.robot.config import load_robot_config
@@ -21,9 +22,9 @@ from zeno_session.trajectory import (
 
 
 def _traj(path, *, speed=20.0, arm="right", duration=1.0, rate=30.0):
-    t = np.arange(round(duration * rate) + 1) / rate
-    v = np.stack([10 + speed * t, 5 + 0.5 * speed * t, 0 * t, 20 + speed * t], axis=1)
-    write_angles_csv(AngleTrajectory(t, arm_columns(arm), v), path)
+    """A ramp CSV of one arm: alpha and theta at `speed`, beta at half of it, gamma still."""
+    write_angles_csv(ramp(duration, rate, speed=(speed, speed / 2, 0.0, speed),
+                          cols=arm_columns(arm)), path)
     return path
 
 

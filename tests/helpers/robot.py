@@ -1,4 +1,4 @@
-"""Shared set-up for the robot tests: the shipped config, small test trajectories, a
+"""Shared set-up for the robot tests: the shipped config, a nine-joint test trajectory, a
 simulated robot, and a SerialRobot connected to a pty bus of emulated servos."""
 
 from __future__ import annotations
@@ -16,14 +16,6 @@ from zeno_session.trajectory import AngleTrajectory, arm_columns
 
 CFG = load_robot_config()
 RIGHT = arm_columns("right")
-
-
-def ramp(duration=2.0, rate=50.0, start=(10.0, 5.0, 0.0, 20.0), speed=(30.0, 15.0, -10.0, 20.0),
-         cols=RIGHT) -> AngleTrajectory:
-    """Four joints at constant speeds (deg/s) from `start`, sampled at `rate` Hz."""
-    t = np.arange(round(duration * rate) + 1) / rate
-    v = np.array(start)[None, :] + t[:, None] * np.array(speed)[None, :]
-    return AngleTrajectory(t, cols, v)
 
 
 def sim_robot(**kw) -> SimulatedRobot:

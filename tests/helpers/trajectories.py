@@ -1,6 +1,7 @@
 """Synthetic angle trajectories with known shape: raised-cosine bumps for scoring (`trial`,
-with the analytic onset `bump_onset`) and rest-to-rest / start = goal demonstrations for
-the DMP (`smooth_demo`, `wave_demo`)."""
+with the analytic onset `bump_onset`), rest-to-rest / start = goal demonstrations for the
+DMP (`smooth_demo`, `wave_demo`), constant-speed ramps for the robot (`ramp`), and the
+arm's elevation read back from angles."""
 
 from __future__ import annotations
 
@@ -55,3 +56,17 @@ def wave_demo(n: int = 241, T: float = 4.0) -> AngleTrajectory:
     vals = np.column_stack([10 + 60 * env, 20 + 25 * env * np.sin(6 * np.pi * u),
                             -5 + 30 * env * np.sin(4 * np.pi * u), np.full(n, 40.0)])
     return AngleTrajectory(t, RIGHT, vals)
+
+
+def ramp(duration=2.0, rate=50.0, start=(10.0, 5.0, 0.0, 20.0), speed=(30.0, 15.0, -10.0, 20.0),
+         cols=RIGHT) -> AngleTrajectory:
+    """Four joints at constant speeds (deg/s) from `start`, sampled at `rate` Hz."""
+    t = np.arange(round(duration * rate) + 1) / rate
+    v = np.array(start)[None, :] + t[:, None] * np.array(speed)[None, :]
+    return AngleTrajectory(t, cols, v)
+
+
+def elevation(tr: AngleTrajectory, side: str) -> np.ndarray:
+    """Angle between the upper arm and straight down: cos = cos(alpha)·cos(beta)."""
+    a, b = np.radians(tr.column(f"{side}_alpha")), np.radians(tr.column(f"{side}_beta"))
+    return np.degrees(np.arccos(np.cos(a) * np.cos(b)))

@@ -9,7 +9,8 @@ import time
 
 import numpy as np
 import pytest
-from helpers.robot import CFG, emulated_serial_robot, nine_joint_wave, ramp, sim_robot
+from helpers.robot import CFG, emulated_serial_robot, nine_joint_wave, sim_robot
+from helpers.trajectories import ramp
 
 from zeno_session.robot import protocol as p
 from zeno_session.robot.player import play_trajectory

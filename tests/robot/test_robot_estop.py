@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from helpers.robot import emulated_serial_robot
 from helpers.servo_emulator import ServoEmulator
+from helpers.trajectories import ramp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -29,12 +30,6 @@ from zeno_session.trajectory import AngleTrajectory, arm_columns
 CFG = load_robot_config()
 RIGHT = arm_columns("right")
 NINE = (*RIGHT, *arm_columns("left"), "torso")
-
-
-def _ramp(duration: float = 0.4, rate: float = 50.0) -> AngleTrajectory:
-    t = np.arange(round(duration * rate) + 1) / rate
-    v = np.array([10.0, 5.0, 0.0, 20.0])[None, :] + t[:, None] * np.array([30.0, 15, -10, 20])
-    return AngleTrajectory(t, RIGHT, v)
 
 
 def _stop_from_another_thread(robot) -> None:
@@ -79,7 +74,7 @@ class _StopAtCall(SimulatedRobot):
 def test_a_stop_at_any_call_of_a_replay_ends_it_with_torque_off(at):
     robot = _StopAtCall(CFG, at)
     robot.connect()
-    res = play_trajectory(robot, _ramp(), CFG, realtime=False)
+    res = play_trajectory(robot, ramp(0.4), CFG, realtime=False)
     if not robot.stopped:  # the replay had fewer calls than `at`
         assert res.status == "completed"
         return
@@ -87,7 +82,7 @@ def test_a_stop_at_any_call_of_a_replay_ends_it_with_torque_off(at):
     assert robot.estopped
     assert robot.goal_writes_after_stop == 0
     assert not any(s.torque_on for s in robot.status().values())
-    assert len(res.command) <= len(_ramp())
+    assert len(res.command) <= len(ramp(0.4))
 
 
 def test_a_stop_during_the_approach_reads_is_not_undone_by_torque_on():
@@ -95,7 +90,7 @@ def test_a_stop_during_the_approach_reads_is_not_undone_by_torque_on():
     # before the fix the player's torque(True) cleared the stop and the replay completed
     robot = _StopAtCall(CFG, 1)
     robot.connect()
-    res = play_trajectory(robot, _ramp(), CFG, realtime=False)
+    res = play_trajectory(robot, ramp(0.4), CFG, realtime=False)
     assert res.status == "stopped" and robot.estopped
     assert robot.writes == 0 and len(res.command) == 0
     assert not any(s.torque_on for s in robot.status().values())

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from helpers.paths import REPO
 from helpers.robot import centred_emulator
+from helpers.trajectories import ramp
 
 from zeno_session.robot.config import load_robot_config
 from zeno_session.robot.loop import ReplayLogs, RobotProcess, play
@@ -32,10 +33,7 @@ CFG = load_robot_config()
 RIGHT = arm_columns("right")
 
 
-def _ramp(duration: float, rate: float = 50.0, speed: float = 5.0) -> AngleTrajectory:
-    t = np.arange(round(duration * rate) + 1) / rate
-    v = np.stack([10 + speed * t, 5 + 0.5 * speed * t, 0 * t, 20 + speed * t], axis=1)
-    return AngleTrajectory(t, RIGHT, v)
+SLOW = (5.0, 2.5, 0.0, 5.0)  # deg/s of a ramp that stays far inside every limit
 
 
 def _limp(emu) -> bool:
@@ -73,7 +71,7 @@ def test_a_simulated_replay_in_the_loop_process_streams_feedback_and_writes_its_
     samples = []
     with RobotProcess(CFG, "sim") as robot:
         assert robot.pid and robot.pid != os.getpid()
-        res = play(robot, _ramp(0.5), CFG, realtime=False, logs=_logs(tmp_path),
+        res = play(robot, ramp(0.5, speed=SLOW), CFG, realtime=False, logs=_logs(tmp_path),
                    progress=lambda k, n, goals, present: samples.append((k, n, present)))
     assert res.status == "completed" and res.rate_hz == 50.0
     assert [k for k, _, _ in samples] == list(range(26)) and samples[-1][1] == 26
@@ -88,7 +86,8 @@ def test_an_estop_byte_switches_torque_off_at_once_and_keeps_the_logs(tmp_path):
     with centred_emulator(CFG) as emu, RobotProcess(CFG, "serial", emu.port) as robot:
         box: dict = {}
         t = threading.Thread(target=lambda: box.update(
-            res=play(robot, _ramp(3.0), CFG, start_speed_dps=150.0, logs=_logs(tmp_path))))
+            res=play(robot, ramp(3.0, speed=SLOW), CFG, start_speed_dps=150.0,
+                     logs=_logs(tmp_path))))
         t.start()
         _streaming(emu)
         robot.emergency_stop()
@@ -108,7 +107,7 @@ def test_a_soft_stop_ends_the_replay_holding_the_last_goal(tmp_path):
     with centred_emulator(CFG) as emu, RobotProcess(CFG, "serial", emu.port) as robot:
         stop = threading.Event()
         threading.Timer(0.5, stop.set).start()
-        res = robot.play(_ramp(3.0), start_speed_dps=150.0, stop_event=stop)
+        res = robot.play(ramp(3.0, speed=SLOW), start_speed_dps=150.0, stop_event=stop)
         assert res.status == "stopped" and "on request" in res.message
         arm = [emu.servo(CFG.joints[j].id) for j in RIGHT]  # the arm played: still holding
         assert all(s.torque_on for s in arm) and not robot.estopped
@@ -121,7 +120,7 @@ def test_a_servo_alarm_mid_replay_is_a_fault_with_torque_off_and_logs(tmp_path):
             emu.servo(3).set_alarm(0x20)  # overload on right_gamma
 
         threading.Thread(target=alarm).start()
-        res = play(robot, _ramp(3.0), CFG, start_speed_dps=150.0, logs=_logs(tmp_path))
+        res = play(robot, ramp(3.0, speed=SLOW), CFG, start_speed_dps=150.0, logs=_logs(tmp_path))
         assert res.status == "fault"
         assert "servo 3 (right_gamma) reports overload" in res.message
         assert "robot stopped (torque off)" in res.message and _limp(emu)
@@ -135,7 +134,7 @@ def test_a_lost_port_mid_replay_is_a_fault_and_the_logs_are_kept(tmp_path):
             emu.close_port()
 
         threading.Thread(target=unplug).start()
-        res = play(robot, _ramp(3.0), CFG, start_speed_dps=150.0, logs=_logs(tmp_path))
+        res = play(robot, ramp(3.0, speed=SLOW), CFG, start_speed_dps=150.0, logs=_logs(tmp_path))
         assert res.status == "fault"
         assert emu.port in res.message and "could not be sent" in res.message
     cmd = read_angles_csv(tmp_path / "command.csv")
@@ -149,7 +148,7 @@ def test_the_loop_process_dying_is_a_fault_and_this_side_switches_torque_off(tmp
             os.kill(robot.pid, signal.SIGKILL)
 
         threading.Thread(target=kill).start()
-        res = robot.play(_ramp(3.0), start_speed_dps=150.0)
+        res = robot.play(ramp(3.0, speed=SLOW), start_speed_dps=150.0)
         assert res.status == "fault" and "ended unexpectedly" in res.message
         assert "torque off, sent by the app" in res.message
         assert _wait_for(lambda: _limp(emu), 1.0) is not None
@@ -164,7 +163,7 @@ def _replay_cli(traj: Path, emu, out: Path) -> subprocess.Popen:
 
 def test_kill_9_of_the_replay_cli_stops_the_robot_within_a_second_and_keeps_the_logs(tmp_path):
     traj = tmp_path / "long.csv"
-    write_angles_csv(_ramp(5.0), traj)
+    write_angles_csv(ramp(5.0, speed=SLOW), traj)
     with centred_emulator(CFG) as emu:
         proc = _replay_cli(traj, emu, tmp_path / "o")
         _streaming(emu)

@@ -12,7 +12,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from helpers.robot import CFG, RIGHT, emulated_serial_robot, nine_joint_wave, ramp, sim_robot
+from helpers.robot import CFG, RIGHT, emulated_serial_robot, nine_joint_wave, sim_robot
+from helpers.trajectories import ramp
 
 from zeno_session.robot.limits import SPEED_MARGIN, check_trajectory
 from zeno_session.robot.plan import plan_playback
@@ -84,11 +85,14 @@ def test_every_trajectory_is_streamed_at_the_control_rate():
     assert plan.rate_hz == 50.0 and len(plan.times) == 51
     assert np.allclose(plan.goals[:, 0], 10.0 + 90.0 * plan.times)
     assert np.allclose(plan.speeds[:, 0], 90.0)
-    for native in (12.0, 30.0, 100.0):  # whatever the trajectory's own rate: 50 Hz
-        other = plan_playback(ramp(rate=native), CFG)
-        assert other.rate_hz == 50.0 and np.allclose(np.diff(other.times), 0.02)
     slower = replace(CFG, bus=replace(CFG.bus, rate_hz=25.0))
     assert plan_playback(ramp(rate=100.0), slower).rate_hz == 25.0
+
+
+@pytest.mark.parametrize("native", [12.0, 30.0, 100.0])
+def test_whatever_the_trajectorys_own_rate_it_streams_at_50_hz(native):
+    other = plan_playback(ramp(rate=native), CFG)
+    assert other.rate_hz == 50.0 and np.allclose(np.diff(other.times), 0.02)
 
 
 def test_too_fast_is_refused_unless_stretched():

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.session import scored_trial
 from helpers.skeletons import synthetic_recording
 
 from zeno_session import __version__
@@ -33,15 +34,9 @@ def recs(tmp_path_factory) -> dict[str, Path]:
             "same": synthetic_recording(d / "same.csv")}
 
 
-def _run_trial(s: Session, recs: dict[str, Path], subject: str = "same", **kw):
-    t = s.new_trial("raise", "right", kw.pop("weight_lb", 5.0), kw.pop("body_weight_lb", 150.0))
-    t.capture_trainer(recs["trainer"])
-    t.fit()
-    t.rollout()
-    t.replay(realtime=False)
-    t.capture_subject(recs[subject])
-    t.score()
-    return t
+def _run_trial(s: Session, recs: dict[str, Path], subject: str = "same", weight_lb=5.0):
+    return scored_trial(s, recs["trainer"], recs[subject], weight_lb=weight_lb,
+                        body_weight_lb=150.0)
 
 
 def test_synthetic_recording_has_the_angles_it_was_built_with(recs, tmp_path):

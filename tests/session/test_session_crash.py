@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers.session import scored_trial
 from helpers.skeletons import synthetic_recording
 
 from zeno_session.dmp import DMP
@@ -282,13 +283,7 @@ def _finish(folder: Path, recs) -> Session:
     s = Session.open(folder)
     assert not list(folder.rglob(".*.tmp"))
     _complete(s, recs)
-    t = s.new_trial("raise", "right", 0.0)
-    t.capture_trainer(recs[0])
-    t.fit()
-    t.rollout()
-    t.replay(realtime=False)
-    t.capture_subject(recs[1])
-    t.score()
+    scored_trial(s, recs[0], recs[1], weight_lb=0.0)
     s.export_xlsx()
     return s
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.session import scored_trial
 from helpers.tui import (  # the app's Pilot helpers
     BUNDLED,
     make_app,
@@ -157,13 +158,9 @@ def scored(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     root = tmp_path_factory.mktemp("scored") / "sessions"
     s = Session.create(root, "DEMO01")
-    t = s.new_trial("wave", "right", 0.0)
-    t.capture_trainer(gesture_name="wave")
-    t.rollout()
-    t.replay(realtime=False)
-    t.capture_subject(BUNDLED / "recordings" / "msr-action3d"
-                      / "a01_s01_e01_high_arm_wave_skeleton3D.txt")
-    t.score()
+    t = scored_trial(s, None, BUNDLED / "recordings" / "msr-action3d"
+                     / "a01_s01_e01_high_arm_wave_skeleton3D.txt",
+                     gesture="wave", weight_lb=0.0, library_gesture="wave")
     t.propose()
     return s.folder
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from helpers.skeletons import JOINTS, UPPER, pose_skeleton
+from helpers.trajectories import elevation
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -97,24 +98,24 @@ def test_body_frame_of_a_subject_facing_the_camera():
     np.testing.assert_allclose(z[0], [0, 0, -1], atol=1e-12)  # out of the chest, to the camera
 
 
-def test_zero_pose_arm_hanging_straight():
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_zero_pose_arm_hanging_straight(side):
     tr = arm_angles(kinect_frame())
-    for side in ("right", "left"):
-        assert tr.column(f"{side}_alpha")[0] == pytest.approx(0, abs=1e-9)
-        assert tr.column(f"{side}_beta")[0] == pytest.approx(0, abs=1e-9)
-        assert tr.column(f"{side}_theta")[0] == pytest.approx(0, abs=1e-9)
-        # a straight elbow leaves the rotation unobservable: held (0, no earlier value) and flagged
-        assert tr.column(f"{side}_gamma")[0] == 0.0
-        assert tr.meta["singular"][f"{side}_gamma"] == [0]
+    assert tr.column(f"{side}_alpha")[0] == pytest.approx(0, abs=1e-9)
+    assert tr.column(f"{side}_beta")[0] == pytest.approx(0, abs=1e-9)
+    assert tr.column(f"{side}_theta")[0] == pytest.approx(0, abs=1e-9)
+    # a straight elbow leaves the rotation unobservable: held (0, no earlier value) and flagged
+    assert tr.column(f"{side}_gamma")[0] == 0.0
+    assert tr.meta["singular"][f"{side}_gamma"] == [0]
 
 
-def test_arm_forward_is_alpha_90():
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_arm_forward_is_alpha_90(side):
     a = angles_of(kinect_frame(right_elbow=(0.2, 1.4, 2.2), right_wrist=(0.2, 1.4, 1.9),
                                left_elbow=(-0.2, 1.4, 2.2), left_wrist=(-0.2, 1.4, 1.9)))
-    for side in ("right", "left"):
-        assert a[f"{side}_alpha"] == pytest.approx(90)
-        assert a[f"{side}_beta"] == pytest.approx(0, abs=1e-9)
-        assert a[f"{side}_theta"] == pytest.approx(0, abs=1e-9)
+    assert a[f"{side}_alpha"] == pytest.approx(90)
+    assert a[f"{side}_beta"] == pytest.approx(0, abs=1e-9)
+    assert a[f"{side}_theta"] == pytest.approx(0, abs=1e-9)
 
 
 def test_arm_raised_overhead_is_alpha_180():
@@ -123,14 +124,14 @@ def test_arm_raised_overhead_is_alpha_180():
     assert a["right_beta"] == pytest.approx(0, abs=1e-9)
 
 
-def test_arm_sideways_is_beta_90_with_alpha_held_and_flagged():
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_arm_sideways_is_beta_90_with_alpha_held_and_flagged(side):
     sk = kinect_frame(right_elbow=(0.5, 1.4, 2.5), right_wrist=(0.8, 1.4, 2.5),
                       left_elbow=(-0.5, 1.4, 2.5), left_wrist=(-0.8, 1.4, 2.5))
     tr = arm_angles(sk)
-    for side in ("right", "left"):
-        assert tr.column(f"{side}_beta")[0] == pytest.approx(90)
-        assert tr.meta["singular"][f"{side}_alpha"] == [0]
-        assert tr.meta["singular"][f"{side}_gamma"] == [0]  # from the held alpha
+    assert tr.column(f"{side}_beta")[0] == pytest.approx(90)
+    assert tr.meta["singular"][f"{side}_alpha"] == [0]
+    assert tr.meta["singular"][f"{side}_gamma"] == [0]  # from the held alpha
 
 
 def test_elbow_bent_90_and_forearm_swung_medially():
@@ -229,12 +230,6 @@ def test_arm_angles_is_vectorised_per_frame():
 
 
 # -- real recordings ------------------------------------------------------------------------
-def elevation(tr, side: str) -> np.ndarray:
-    """Angle between the upper arm and straight down: cos = cos(alpha)·cos(beta)."""
-    a, b = np.radians(tr.column(f"{side}_alpha")), np.radians(tr.column(f"{side}_beta"))
-    return np.degrees(np.arccos(np.cos(a) * np.cos(b)))
-
-
 def test_labanotation_wave_right_arm_goes_overhead_left_arm_rests(shared_data):
     # README: the right arm goes up above the head (hand up to 0.35 m above it), waves side
     # to side and comes down; the left arm is still. So the right upper arm must pass the
@@ -278,12 +273,12 @@ def test_msr_label_swap_quirk_is_visible_not_hidden(shared_data):
     assert np.nanmax(elevation(tr, "left")) > np.nanmax(elevation(tr, "right"))
 
 
-def test_msrc12_lift_outstretched_arms_both_arms_rise_sideways(shared_data):
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_msrc12_lift_outstretched_arms_both_arms_rise_sideways(shared_data, side):
     sk = load_skeleton(shared_data / "msrc-12" / "P1_1_1_p19.csv")
     tr = arm_angles(sk)
-    for side in ("right", "left"):
-        el = elevation(tr, side)
-        assert np.nanmax(el) > 120
-        # lifted sideways: at the half-way height the elevation comes mostly from beta
-        mid = (el > 60) & (el < 100)
-        assert np.nanmedian(np.abs(tr.column(f"{side}_beta"))[mid]) > 45
+    el = elevation(tr, side)
+    assert np.nanmax(el) > 120
+    # lifted sideways: at the half-way height the elevation comes mostly from beta
+    mid = (el > 60) & (el < 100)
+    assert np.nanmedian(np.abs(tr.column(f"{side}_beta"))[mid]) > 45

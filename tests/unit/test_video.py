@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers.paths import REPO
+from helpers.trajectories import elevation
 
 from zeno_session.capture import _pose_worker, pose_model, video
 from zeno_session.capture.skeleton import REQUIRED_JOINTS
@@ -89,18 +90,29 @@ def test_is_video_file_by_content(tmp_path, shared_data):
     ts = tmp_path / "stream"  # MPEG-TS: a 0x47 sync byte at the start of every 188-byte packet
     ts.write_bytes((b"\x47" + bytes(187)) * 3)
     assert is_video_file(ts)
-    not_ts = tmp_path / "g.txt"  # a text file that merely starts with "G"
-    not_ts.write_text("G" + "x" * 600)
-    fake = tmp_path / "fake.mp4"  # a video name on a text file
-    fake.write_text("time_s,joint,x,y,z,confidence\n0,nose,0,0,0,1\n")
-    png = tmp_path / "x.avi"
-    png.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
-    empty = tmp_path / "empty.mp4"
-    empty.write_bytes(b"")
-    for p in (fake, png, empty, not_ts, tmp_path, tmp_path / "missing.mp4"):
-        assert not is_video_file(p)
     csv = next((shared_data / "labanotation-kinect-v2").glob("*.csv"))
     assert not is_video_file(csv)
+
+
+NOT_VIDEOS = {
+    "g.txt": "G" + "x" * 600,  # a text file that merely starts with "G" (the TS sync byte)
+    "fake.mp4": "time_s,joint,x,y,z,confidence\n0,nose,0,0,0,1\n",  # a video name on text
+    "x.avi": b"\x89PNG\r\n\x1a\n" + bytes(64),  # a PNG under a video name
+    "empty.mp4": b"",
+    "missing.mp4": None,
+    ".": None,  # the folder itself
+}
+
+
+@pytest.mark.parametrize("name", list(NOT_VIDEOS))
+def test_is_not_a_video_file(tmp_path, name):
+    p = tmp_path / name
+    content = NOT_VIDEOS[name]
+    if isinstance(content, bytes):
+        p.write_bytes(content)
+    elif content is not None:
+        p.write_text(content)
+    assert not is_video_file(p)
 
 
 def test_parse_source_cameras_and_files(tmp_path, shared_data):
@@ -108,16 +120,19 @@ def test_parse_source_cameras_and_files(tmp_path, shared_data):
     assert parse_source("camera:3") == CaptureSpec(3, True, "camera:3")
     f = shared_data / KARD / HIGH_WAVE
     assert parse_source(f) == CaptureSpec(str(f), False, str(f))
-    (tmp_path / "notes.mp4").write_text("hello, not a video at all\n")
-    (tmp_path / "empty.mp4").write_bytes(b"")
-    cases = {tmp_path / "missing.mp4": "not found", tmp_path: "directory",
-             tmp_path / "notes.mp4": "not a video", tmp_path / "empty.mp4": "empty"}
-    for src, words in cases.items():
-        with pytest.raises(InputError, match=words) as ei:
-            parse_source(src)
-        assert ei.value.source == str(src)
     with pytest.raises(InputError):
         parse_source(-1)
+
+
+@pytest.mark.parametrize(("name", "words"), [("missing.mp4", "not found"), (".", "directory"),
+                                             ("notes.mp4", "not a video"), ("empty.mp4", "empty")])
+def test_parse_source_refuses_naming_the_file(tmp_path, name, words):
+    (tmp_path / "notes.mp4").write_text("hello, not a video at all\n")
+    (tmp_path / "empty.mp4").write_bytes(b"")
+    src = tmp_path if name == "." else tmp_path / name
+    with pytest.raises(InputError, match=words) as ei:
+        parse_source(src)
+    assert ei.value.source == str(src)
 
 
 # --- pure conversion: frame, masking, confidence ---------------------------------------
@@ -178,9 +193,14 @@ def test_missing_library_names_only_loader_failures():
                          "directory")) == "libGL.so.1"
     assert m(OSError("/lib/x86_64-linux-gnu/libEGL.so.1: file too short")) == "libEGL.so.1"
     assert m(OSError("libGLESv2.so.2: cannot open shared object file")) == "libGLESv2.so.2"
-    for exc in (OSError("No space left on device"), ImportError("cannot import name 'x'"),
-                ValueError("libGL.so.1: cannot open shared object file")):
-        assert m(exc) is None
+
+
+@pytest.mark.parametrize("exc", [OSError("No space left on device"),
+                                 ImportError("cannot import name 'x'"),
+                                 ValueError("libGL.so.1: cannot open shared object file")],
+                         ids=repr)
+def test_missing_library_is_none_for_other_failures(exc):
+    assert _pose_worker.missing_library(exc) is None
 
 
 # --- the shipped model bundle -----------------------------------------------------------
@@ -519,15 +539,9 @@ def test_extraction_sends_nothing_to_the_network(shared_data, tmp_path):
 
 # --- video angles against the Kinect recordings; tracking loss end to end --------------
 
-def _elevation(tr, side: str) -> np.ndarray:
-    """Upper arm's angle from hanging straight down: cos = cos(alpha)·cos(beta)."""
-    a, b = np.radians(tr.column(f"{side}_alpha")), np.radians(tr.column(f"{side}_beta"))
-    return np.degrees(np.arccos(np.cos(a) * np.cos(b)))
-
-
 def _raise_curve(tr) -> np.ndarray:
     """Right-arm elevation over the raised part of the take (elevation > 45°), on 50 points."""
-    el = _elevation(tr, "right")
+    el = elevation(tr, "right")
     idx = np.flatnonzero(el > 45)
     seg = el[idx[0]: idx[-1] + 1]
     return np.interp(np.linspace(0, 1, 50), np.linspace(0, 1, seg.size), seg)
@@ -558,9 +572,9 @@ def test_kard_video_angles_match_kinect_recordings_of_the_high_wave(high_wave, s
     laban = shared_data / "labanotation-kinect-v2" / "Ges01_wavehand.csv"
     sources["labanotation wave"] = angles_from_source(laban)[1]
     for name, tr in sources.items():
-        el = _elevation(tr, "right")
+        el = elevation(tr, "right")
         assert el[0] < 30 and el[-1] < 30, name
-        assert np.nanmax(el) > 90 and np.nanmax(_elevation(tr, "left")) < 45, name
+        assert np.nanmax(el) > 90 and np.nanmax(elevation(tr, "left")) < 45, name
         raised = el > 60
         assert (tr.column("right_beta")[raised] > 0).all(), name
         rest = slice(0, int(np.argmax(el > 45)))
