@@ -143,13 +143,14 @@ def test_a_failed_second_write_removes_the_first(tmp_path, shared_data, capsys, 
     assert list(tmp_path.iterdir()) == []
 
 
-def test_bad_option_values_are_usage_errors(tmp_path, shared_data, capsys):
+@pytest.mark.parametrize("extra", [
+    ["--rate", "fast"], ["--rate", "-30"], ["--rate", "1e6"], ["--max-gap", "-1"],
+    ["--smooth", "kalman"], ["--side", "middle"], ["--format", "kinect9"]], ids=" ".join)
+def test_bad_option_values_are_usage_errors(tmp_path, shared_data, capsys, extra):
     src = str(shared_data / "msrc-12" / "P1_1_1_p06.csv")
-    for extra in (["--rate", "fast"], ["--rate", "-30"], ["--rate", "1e6"], ["--max-gap", "-1"],
-                  ["--smooth", "kalman"], ["--side", "middle"], ["--format", "kinect9"]):
-        with pytest.raises(SystemExit) as info:
-            main(["angles", src, "-o", str(tmp_path / "x.csv"), *extra])
-        assert info.value.code == 2
+    with pytest.raises(SystemExit) as info:
+        main(["angles", src, "-o", str(tmp_path / "x.csv"), *extra])
+    assert info.value.code == 2
     assert not (tmp_path / "x.csv").exists()
 
 

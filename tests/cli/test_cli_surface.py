@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from zeno_session.cli.main import COMMANDS
 
 
@@ -16,12 +18,13 @@ def test_every_subcommand_is_in_help():
         assert f"    {name}" in out
 
 
-def test_usage_errors_are_one_line_with_exit_2():
-    for argv in (["fit"], ["angles", "x.csv"], ["score", "a.csv", "b.csv", "--window", "w"],
-                 ["nonsense"]):
-        proc = subprocess.run([sys.executable, "-m", "zeno_session", *argv],
-                              capture_output=True, text=True)
-        assert proc.returncode == 2, argv
-        lines = proc.stderr.splitlines()
-        assert len(lines) == 1 and lines[0].startswith("error: zeno-session"), proc.stderr
-        assert "Traceback" not in proc.stderr
+@pytest.mark.parametrize("argv", [["fit"], ["angles", "x.csv"],
+                                  ["score", "a.csv", "b.csv", "--window", "w"], ["nonsense"]],
+                         ids=" ".join)
+def test_usage_errors_are_one_line_with_exit_2(argv):
+    proc = subprocess.run([sys.executable, "-m", "zeno_session", *argv],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2, argv
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: zeno-session"), proc.stderr
+    assert "Traceback" not in proc.stderr

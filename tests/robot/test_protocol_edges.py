@@ -36,12 +36,16 @@ def test_encode_errors_round_trips_and_names_an_unknown_bit():
 def test_ids_up_to_253_and_the_broadcast_id_where_allowed():
     assert p.ping_packet(p.MAX_ID)[2] == p.MAX_ID
     assert p.ping_packet(p.BROADCAST_ID)[2] == 0xFE
-    for bad in (-1, p.MAX_ID + 1 if p.MAX_ID + 1 != p.BROADCAST_ID else 0xFF, 0xFF):
-        with pytest.raises(ValueError) as err:
-            p.ping_packet(bad)
-        assert str(err.value) == f"servo id must be 0..{p.MAX_ID}, not {bad}"
     with pytest.raises(ValueError, match="servo id must be"):  # SYNC_WRITE names real ids
         p.sync_write_packet(30, 2, {p.BROADCAST_ID: b"\x00\x02"})
+
+
+@pytest.mark.parametrize("bad", [-1, p.MAX_ID + 1 if p.MAX_ID + 1 != p.BROADCAST_ID else 0xFF,
+                                 0xFF])
+def test_an_id_out_of_range_is_refused_naming_it(bad):
+    with pytest.raises(ValueError) as err:
+        p.ping_packet(bad)
+    assert str(err.value) == f"servo id must be 0..{p.MAX_ID}, not {bad}"
 
 
 def test_parameter_count_limit_is_250():
@@ -58,10 +62,13 @@ def test_read_packet_limits_and_bytes():
                                                (~(1 + 4 + 2 + 0x24 + 2)) & 0xFF])
     assert p.read_packet(1, 255, 255)[5:7] == b"\xff\xff"
     assert p.read_packet(1, 0, 1)[5:7] == b"\x00\x01"
-    for address, length in ((256, 1), (-1, 1), (0, 0), (0, 256)):
-        with pytest.raises(ValueError) as err:
-            p.read_packet(1, address, length)
-        assert str(err.value) == "address/length out of range"
+
+
+@pytest.mark.parametrize(("address", "length"), [(256, 1), (-1, 1), (0, 0), (0, 256)])
+def test_read_packet_refuses_an_address_or_length_out_of_range(address, length):
+    with pytest.raises(ValueError) as err:
+        p.read_packet(1, address, length)
+    assert str(err.value) == "address/length out of range"
 
 
 def test_write_and_sync_write_refuse_bad_data():

@@ -127,12 +127,17 @@ def test_missing_joint_key_and_bad_groups_and_bus():
     d["bus"]["baud"] = 300_000
     _fails(d, r"300000 is not a rate the RX-28 can run at .*nearest: 285714 bps, register "
               r"value 6, 4.8 % off")
-    for ok in (57600, 115200, 200000, 250000, 400000, 500000, 1_000_000, 9600):
-        d["bus"]["baud"] = ok  # 57600 and 115200 are 0.8 % and 2.1 % off the servo's rates
-        assert parse_robot_config(d, "robot.toml").bus.baud == ok
     d = shipped_data()
     d["bus"]["status_return_level"] = 3
     _fails(d, "status_return_level must be 0, 1 or 2")
+
+
+# 57600 and 115200 are 0.8 % and 2.1 % off the servo's rates
+@pytest.mark.parametrize("ok", [57600, 115200, 200000, 250000, 400000, 500000, 1_000_000, 9600])
+def test_bauds_near_a_servo_rate_are_accepted(ok):
+    d = shipped_data()
+    d["bus"]["baud"] = ok
+    assert parse_robot_config(d, "robot.toml").bus.baud == ok
 
 
 @pytest.mark.parametrize("key,bad,good,match", [

@@ -51,11 +51,14 @@ def test_shipped_gestures_match_what_the_builder_learns(tmp_path, assets):
         assert hashlib.sha256(rec.read_bytes()).hexdigest() == sj["provenance"]["sha256"]
 
 
-def test_names_are_validated():
+def test_a_good_name_is_kept():
     assert validate_gesture_name("fist_bump") == "fist_bump"
-    for bad in ("", "Wave", "../wave", "a/b", "wave.v2", "x" * 49, "-wave"):
-        with pytest.raises(InputError):
-            validate_gesture_name(bad)
+
+
+@pytest.mark.parametrize("bad", ["", "Wave", "../wave", "a/b", "wave.v2", "x" * 49, "-wave"])
+def test_bad_names_are_refused(bad):
+    with pytest.raises(InputError):
+        validate_gesture_name(bad)
 
 
 @pytest.fixture()

@@ -76,24 +76,32 @@ def test_write_errors_name_the_target_not_the_temporary_file(tmp_path, monkeypat
     assert list(tmp_path.iterdir()) == []
 
 
-def test_check_writable_refuses_before_any_work(tmp_path):
+def test_check_writable_accepts_folders_it_can_make(tmp_path):
     from zeno_session.atomic import check_writable
-    from zeno_session.errors import InputError
 
     a_file = tmp_path / "f"
     a_file.write_text("x")
     check_writable(tmp_path / "new" / "deeper" / "out.csv")  # missing folders can be made
     check_writable(tmp_path / "plots", folder=True)
-    for target, folder, message in (
-            (tmp_path, False, f"{tmp_path}: is a folder, not a file"),
-            (a_file, True, f"{a_file}: is a file, not a folder"),
-            (a_file / "x.csv", False, f"{a_file}: is a file, not a folder"),
-            ("/dev/null", False, "/dev/null: is not a regular file"),
-            ("/proc/zeno/x.csv", False, "/proc: cannot write there")):
-        with pytest.raises(InputError) as err:
-            check_writable(target, folder=folder)
-        assert str(err.value).startswith(message)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # the probes leave nothing
+
+
+# targets relative to tmp_path (which holds a file "f") unless absolute; {tmp} in the message
+@pytest.mark.parametrize(("target", "folder", "message"), [
+    (".", False, "{tmp}: is a folder, not a file"),
+    ("f", True, "{tmp}/f: is a file, not a folder"),
+    ("f/x.csv", False, "{tmp}/f: is a file, not a folder"),
+    ("/dev/null", False, "/dev/null: is not a regular file"),
+    ("/proc/zeno/x.csv", False, "/proc: cannot write there")])
+def test_check_writable_names_what_is_wrong(tmp_path, target, folder, message):
+    from zeno_session.atomic import check_writable
+    from zeno_session.errors import InputError
+
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(InputError) as err:
+        check_writable(tmp_path / target, folder=folder)
+    assert str(err.value).startswith(message.format(tmp=tmp_path))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # the probe leaves nothing
 
 
 # -- file modes and symbolic links ------------------------------------------------------------
@@ -222,7 +230,8 @@ def test_one_file_twice_in_a_set_is_a_bug(tmp_path):
 
 
 # -- outputs against inputs ------------------------------------------------------------------
-def test_check_outputs_catches_an_input_by_path_symbolic_and_hard_link(tmp_path):
+@pytest.mark.parametrize("name", ["A.csv", "sym.csv", "hard.csv", "sub/../A.csv"])
+def test_check_outputs_catches_an_input_by_path_symbolic_and_hard_link(tmp_path, name):
     from zeno_session.atomic import check_outputs
     from zeno_session.errors import InputError
 
@@ -231,12 +240,11 @@ def test_check_outputs_catches_an_input_by_path_symbolic_and_hard_link(tmp_path)
     (tmp_path / "sym.csv").symlink_to(src)
     os.link(src, tmp_path / "hard.csv")
     (tmp_path / "sub").mkdir()
-    for out in (src, tmp_path / "sym.csv", tmp_path / "hard.csv",
-                tmp_path / "sub" / ".." / "A.csv"):
-        with pytest.raises(InputError) as err:
-            check_outputs([("-o", out)], [src])
-        assert str(err.value) == (f"{src}: is an input of this command; -o {out} would "
-                                  "overwrite it (give the output another name)")
+    out = tmp_path / name
+    with pytest.raises(InputError) as err:
+        check_outputs([("-o", out)], [src])
+    assert str(err.value) == (f"{src}: is an input of this command; -o {out} would "
+                              "overwrite it (give the output another name)")
     check_outputs([("-o", tmp_path / "B.csv")], [src])  # a different file is fine
     assert src.read_text() == "data"
 

@@ -144,13 +144,18 @@ def test_smooth_rest_to_rest_demo_reproduces_within_half_a_degree():
     assert model.fit_rmse_deg == pytest.approx(dict(zip(RIGHT, err, strict=True)))
 
 
-def test_exponential_phase_and_trajectory_method_reproduce_too():
+@pytest.mark.parametrize("kw", [{"phase": "exponential"}, {"method": "trajectory"}],
+                         ids=["exponential-phase", "trajectory-method"])
+def test_exponential_phase_and_trajectory_method_reproduce_too(kw):
     demo = smooth_demo()
-    for kw in ({"phase": "exponential"}, {"method": "trajectory"}):
-        model = DMP.fit(demo, **kw)
-        err = rmse(model.rollout().trajectory.values[: len(demo)], demo.values)
-        assert np.all(err <= 0.5), (kw, err)
-    assert DMP.fit(demo, phase="exponential").params["alpha"] == pytest.approx(math.log(100))
+    model = DMP.fit(demo, **kw)
+    err = rmse(model.rollout().trajectory.values[: len(demo)], demo.values)
+    assert np.all(err <= 0.5), (kw, err)
+
+
+def test_exponential_phase_alpha_defaults_to_log_100():
+    assert DMP.fit(smooth_demo(), phase="exponential").params["alpha"] == pytest.approx(
+        math.log(100))
 
 
 def test_shared_phase_multi_dof_equals_per_joint_fits():
@@ -306,7 +311,8 @@ def test_runs_past_tau_until_settled_or_the_cap():
     assert capped.trajectory.duration == pytest.approx(1.05 * T, abs=model.dt)
 
 
-def test_thesis_fig_3_12_and_3_13_goal_scenario():
+@pytest.mark.parametrize("z", [0.5, -0.5])
+def test_thesis_fig_3_12_and_3_13_goal_scenario(z):
     """A 3-DOF demo from [0,0,0] to [1,1,0]; goals [1,1,0.5] and [1,1,-0.5] set before the run
     (Fig. 3.12) and switched to after 1/5 of the run (Fig. 3.13) are reached."""
     t = np.linspace(0, 1.0, 1001)
@@ -317,16 +323,15 @@ def test_thesis_fig_3_12_and_3_13_goal_scenario():
                             0.3 * np.sin(2 * np.pi * u) * np.sin(np.pi * u) ** 2])
     model = DMP.fit(AngleTrajectory(t, ("x", "y", "z"), vals))
     assert max(model.fit_rmse_deg.values()) <= 1e-3
-    for z in (0.5, -0.5):
-        pre = model.rollout(goal={"z": z}, settle_tol_deg=1e-3)
-        assert pre.settled_s is not None
-        assert np.allclose(pre.trajectory.values[-1], [1, 1, z], atol=1e-3)
-        online = model.rollout(goal_change=(0.2, {"z": z}), settle_tol_deg=1e-3)
-        assert online.settled_s is not None
-        assert np.allclose(online.trajectory.values[-1], [1, 1, z], atol=1e-3)
-        # until 1/5 of the run it is the original trajectory
-        k = int(np.sum(online.trajectory.time_s < 0.2))
-        assert np.allclose(online.trajectory.values[:k], vals[:k], atol=1e-3)
+    pre = model.rollout(goal={"z": z}, settle_tol_deg=1e-3)
+    assert pre.settled_s is not None
+    assert np.allclose(pre.trajectory.values[-1], [1, 1, z], atol=1e-3)
+    online = model.rollout(goal_change=(0.2, {"z": z}), settle_tol_deg=1e-3)
+    assert online.settled_s is not None
+    assert np.allclose(online.trajectory.values[-1], [1, 1, z], atol=1e-3)
+    # until 1/5 of the run it is the original trajectory
+    k = int(np.sum(online.trajectory.time_s < 0.2))
+    assert np.allclose(online.trajectory.values[:k], vals[:k], atol=1e-3)
 
 
 def test_width_refit_reproduces_the_thesis_smoothing_effect():
@@ -402,29 +407,44 @@ def test_angle_wrapping_at_180_is_unwrapped_and_recorded():
     assert max(model.fit_rmse_deg.values()) < 0.5
 
 
-def test_too_few_samples_and_bad_parameters():
+def test_too_few_samples():
     demo = smooth_demo()
     with pytest.raises(InputError, match="needs at least 5"):
         DMP.fit(AngleTrajectory(demo.time_s[:4], RIGHT, demo.values[:4]))
-    for kw in ({"n_basis": 0}, {"n_basis": 2.5}, {"K": -1.0}, {"width": 0.0},
-               {"phase": "cubic"}, {"method": "magic"}, {"D": float("nan")}):
-        with pytest.raises(ValueError):
-            DMP.fit(demo, **kw)
-    # each refusal names its parameter (the CLI turns that into the option)
-    for kw, param in (({"n_basis": 501}, "n_basis"), ({"n_basis": 2.5}, "n_basis"),
-                      ({"K": -1.0}, "K"), ({"D": float("nan")}, "D"), ({"width": 0.0}, "width"),
-                      ({"alpha": 1.5}, "alpha"), ({"phase": "cubic"}, "phase"),
-                      ({"method": "magic"}, "method"),
-                      ({"alpha": 1e6, "phase": "exponential"}, "alpha")):
-        with pytest.raises(D.ParameterError) as ei:
-            DMP.fit(demo, **kw)
-        assert ei.value.param == param, kw
-    model = DMP.fit(demo)
-    for kw in ({"tau": 0}, {"goal": {"left_alpha": 1}}, {"amplitude": {"nope": 2}},
-               {"max_time_factor": 0.5}, {"goal_change": (1.0,)}, {"dt": -1},
-               {"goal_change": (100.0, {"right_beta": 1.0})}, {"amplitude": "big"}):
-        with pytest.raises(ValueError):
-            model.rollout(**kw)
+
+
+@pytest.mark.parametrize("kw", [{"n_basis": 0}, {"n_basis": 2.5}, {"K": -1.0}, {"width": 0.0},
+                                {"phase": "cubic"}, {"method": "magic"}, {"D": float("nan")}],
+                         ids=str)
+def test_bad_fit_parameters_are_value_errors(kw):
+    with pytest.raises(ValueError):
+        DMP.fit(smooth_demo(), **kw)
+
+
+@pytest.mark.parametrize(("kw", "param"), [
+    ({"n_basis": 501}, "n_basis"), ({"n_basis": 2.5}, "n_basis"), ({"K": -1.0}, "K"),
+    ({"D": float("nan")}, "D"), ({"width": 0.0}, "width"), ({"alpha": 1.5}, "alpha"),
+    ({"phase": "cubic"}, "phase"), ({"method": "magic"}, "method"),
+    ({"alpha": 1e6, "phase": "exponential"}, "alpha")], ids=str)
+def test_each_refusal_names_its_parameter(kw, param):
+    # the CLI turns the parameter into the option
+    with pytest.raises(D.ParameterError) as ei:
+        DMP.fit(smooth_demo(), **kw)
+    assert ei.value.param == param, kw
+
+
+@pytest.fixture(scope="module")
+def smooth_model() -> DMP:
+    return DMP.fit(smooth_demo())
+
+
+@pytest.mark.parametrize("kw", [
+    {"tau": 0}, {"goal": {"left_alpha": 1}}, {"amplitude": {"nope": 2}},
+    {"max_time_factor": 0.5}, {"goal_change": (1.0,)}, {"dt": -1},
+    {"goal_change": (100.0, {"right_beta": 1.0})}, {"amplitude": "big"}], ids=str)
+def test_bad_rollout_parameters_are_value_errors(smooth_model, kw):
+    with pytest.raises(ValueError):
+        smooth_model.rollout(**kw)
 
 
 def test_short_coarse_demo_does_not_blow_up():
@@ -459,41 +479,45 @@ def test_save_load_gives_an_identical_rollout(tmp_path: Path):
     assert back.meta["demo"]["filled_samples"] == {"right_theta": 3}
 
 
-def test_load_refuses_bad_files(tmp_path: Path):
-    model = DMP.fit(smooth_demo())
-    good = model.to_dict()
-    cases = {
-        "missing.json": None,
+def _write_bad_model(path: Path, good: dict) -> None:
+    """The file a case of `test_load_refuses_bad_files` names (by its file name)."""
+    contents = {
         "text.json": "hello",
         "list.json": "[1, 2]",
         "other.json": json.dumps({"format": "something-else"}),
         "version.json": json.dumps({**good, "version": 2}),
         "weights.json": json.dumps({**good, "weights": {c: [1.0] for c in RIGHT}}),
         "keys.json": json.dumps({k: v for k, v in good.items() if k != "params"}),
+        "empty.json": "  \n",
     }
-    msgs = {"missing.json": "no such file", "text.json": "not JSON",
-            "list.json": "not a DMP model", "other.json": "not a DMP model",
-            "version.json": "version 2 is not supported", "weights.json": "malformed",
-            "keys.json": "missing 'params'"}
-    for name, text in cases.items():
-        p = tmp_path / name
-        if text is not None:
-            p.write_text(text)
-        with pytest.raises(InputError, match=msgs[name]) as ei:
-            DMP.load(p)
-        assert ei.value.source == str(p)
-    # the shared input-file checks (zeno_session.inputfile) apply to models too
-    (tmp_path / "folder.json").mkdir()
-    (tmp_path / "empty.json").write_text("  \n")
-    (tmp_path / "binary.json").write_bytes(b"\x00\x01{}")
-    for name, msg in (("folder.json", "is a directory"), ("empty.json", "empty file"),
-                      ("binary.json", "binary data")):
-        with pytest.raises(InputError, match=msg) as ei:
-            DMP.load(tmp_path / name)
-        assert ei.value.source == str(tmp_path / name)
+    if path.name == "folder.json":
+        path.mkdir()
+    elif path.name == "binary.json":
+        path.write_bytes(b"\x00\x01{}")
+    elif path.name in contents:
+        path.write_text(contents[path.name])
+
+
+# the last three are the shared input-file checks (zeno_session.inputfile), on models too
+@pytest.mark.parametrize(("name", "msg"), [
+    ("missing.json", "no such file"), ("text.json", "not JSON"),
+    ("list.json", "not a DMP model"), ("other.json", "not a DMP model"),
+    ("version.json", "version 2 is not supported"), ("weights.json", "malformed"),
+    ("keys.json", "missing 'params'"),
+    ("folder.json", "is a directory"), ("empty.json", "empty file"),
+    ("binary.json", "binary data")])
+def test_load_refuses_bad_files(tmp_path: Path, smooth_model: DMP, name: str, msg: str):
+    p = tmp_path / name
+    _write_bad_model(p, smooth_model.to_dict())
+    with pytest.raises(InputError, match=msg) as ei:
+        DMP.load(p)
+    assert ei.value.source == str(p)
+
+
+def test_load_reads_a_model_after_a_bom(tmp_path: Path, smooth_model: DMP):
     bom = tmp_path / "bom.json"  # a BOM (Windows editors) does not stop a good model loading
-    bom.write_bytes(b"\xef\xbb\xbf" + json.dumps(good).encode())
-    assert np.array_equal(DMP.load(bom).weights, model.weights)
+    bom.write_bytes(b"\xef\xbb\xbf" + json.dumps(smooth_model.to_dict()).encode())
+    assert np.array_equal(DMP.load(bom).weights, smooth_model.weights)
 
 
 # -- real recordings ------------------------------------------------------------------------------

@@ -98,13 +98,13 @@ def test_identical_series_cost_zero_and_diagonal_path():
 
 
 @distance_fns
-def test_brute_force_on_tiny_random_series(dist):
-    rng = np.random.default_rng(3)
-    for n, m in [(1, 1), (2, 5), (4, 4), (5, 3), (6, 5)]:
-        a, b = rng.normal(size=n), rng.normal(size=m)
-        assert dist(a, b) == pytest.approx(brute_force(a, b), rel=1e-12)
-        a2, b2 = rng.normal(size=(n, 3)), rng.normal(size=(m, 3))
-        assert dist(a2, b2) == pytest.approx(brute_force(a2, b2), rel=1e-12)
+@pytest.mark.parametrize(("n", "m"), [(1, 1), (2, 5), (4, 4), (5, 3), (6, 5)])
+def test_brute_force_on_tiny_random_series(dist, n, m):
+    rng = np.random.default_rng((3, n, m))
+    a, b = rng.normal(size=n), rng.normal(size=m)
+    assert dist(a, b) == pytest.approx(brute_force(a, b), rel=1e-12)
+    a2, b2 = rng.normal(size=(n, 3)), rng.normal(size=(m, 3))
+    assert dist(a2, b2) == pytest.approx(brute_force(a2, b2), rel=1e-12)
 
 
 # -- peers as oracles ------------------------------------------------------------------------
@@ -205,16 +205,15 @@ def test_long_unequal_shapes_and_windows_equal_dtw_python(dist, n, m, w):
                                            rel=1e-12)
 
 
+@pytest.mark.parametrize("w", [None, 0, 1, 5])
 @pytest.mark.parametrize("n", [1, 2, 3, 64, 301])
-def test_equal_lengths_equal_dtaidistance_with_and_without_window(n):
+def test_equal_lengths_equal_dtaidistance_with_and_without_window(n, w):
     rng = np.random.default_rng(n)
     a, b = rng.normal(size=n), rng.normal(size=n)
-    assert dtw_distance(a, b) == pytest.approx(
-        dtai.distance_fast(a, b, inner_dist="euclidean", use_pruning=False), rel=1e-12)
-    for w in (0, 1, 5):
-        assert dtw_distance(a, b, w) == pytest.approx(
-            dtai.distance_fast(a, b, window=w + 1, inner_dist="euclidean", use_pruning=False),
-            rel=1e-12)
+    # for equal lengths dtaidistance's `window` counts the diagonal itself: our w == its w + 1
+    theirs = {} if w is None else {"window": w + 1}
+    assert dtw_distance(a, b, w) == pytest.approx(
+        dtai.distance_fast(a, b, inner_dist="euclidean", use_pruning=False, **theirs), rel=1e-12)
 
 
 @pytest.mark.parametrize("convert", [
@@ -278,22 +277,23 @@ def test_window_zero_equal_lengths_is_the_lockstep_sum(dist):
 
 
 @distance_fns
-def test_window_unequal_lengths_is_the_slanted_band(dist):
+@pytest.mark.parametrize(("n", "m", "w"),
+                         [(30, 45, 1), (45, 30, 1), (20, 50, 2), (50, 20, 3), (40, 41, 1)])
+def test_window_unequal_lengths_is_the_slanted_band(dist, n, m, w):
     """Independent float check of |j - i(q-1)/(p-1)| <= w (p shorter), on a DP oracle."""
-    rng = np.random.default_rng(9)
-    for n, m, w in [(30, 45, 1), (45, 30, 1), (20, 50, 2), (50, 20, 3), (40, 41, 1)]:
-        a, b = rng.normal(size=n), rng.normal(size=m)
-        p, q = min(n, m), max(n, m)
+    rng = np.random.default_rng((9, n, m, w))
+    a, b = rng.normal(size=n), rng.normal(size=m)
+    p, q = min(n, m), max(n, m)
 
-        def allowed(i, j, n=n, p=p, q=q, w=w):
-            s, long_ = (i, j) if n == p else (j, i)
-            return abs(long_ - s * (q - 1) / (p - 1)) <= w + 1e-9
+    def allowed(i, j):
+        s, long_ = (i, j) if n == p else (j, i)
+        return abs(long_ - s * (q - 1) / (p - 1)) <= w + 1e-9
 
-        def win(iw, jw, query_size, reference_size, allowed=allowed):
-            return np.vectorize(allowed)(iw, jw)
+    def win(iw, jw, query_size, reference_size):
+        return np.vectorize(allowed)(iw, jw)
 
-        ref = dtwpy.dtw(a, b, step_pattern=dtwpy.symmetric1, window_type=win).distance
-        assert dist(a, b, w) == pytest.approx(ref, rel=1e-12)
+    ref = dtwpy.dtw(a, b, step_pattern=dtwpy.symmetric1, window_type=win).distance
+    assert dist(a, b, w) == pytest.approx(ref, rel=1e-12)
 
 
 def test_window_properties():
@@ -303,8 +303,13 @@ def test_window_properties():
     assert all(x >= y - 1e-12 for x, y in itertools.pairwise(values))  # wider never costs more
     assert values[-1] == pytest.approx(dtw_distance(a, b))
     assert dtw_distance(a, b, 1000) == dtw_distance(a, b)
-    for w in (0, 1, 4):  # the band does not depend on the argument order
-        assert dtw_distance(a, b, w) == pytest.approx(dtw_distance(b, a, w), rel=1e-12)
+
+
+@pytest.mark.parametrize("w", [0, 1, 4])
+def test_the_band_does_not_depend_on_the_argument_order(w):
+    rng = np.random.default_rng(21)
+    a, b = rng.normal(size=40), rng.normal(size=55)
+    assert dtw_distance(a, b, w) == pytest.approx(dtw_distance(b, a, w), rel=1e-12)
 
 
 @pytest.mark.parametrize(("n", "m"), [(10, 10), (10, 37), (37, 10), (5, 100), (2, 9), (40, 41)])

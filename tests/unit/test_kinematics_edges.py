@@ -77,16 +77,14 @@ def test_alpha_override_sets_gammas_reference():
     assert inverse_kinematics(u, f, alpha_override=90.0)[2] == pytest.approx(90.0)
 
 
-def test_gamma_ignores_the_forearms_component_along_the_upper_arm():
+@pytest.mark.parametrize("override", [None, 50.0])
+@pytest.mark.parametrize("k", [0.0, 0.5, -0.3])
+def test_gamma_ignores_the_forearms_component_along_the_upper_arm(k, override):
     """Gamma is the swing of the forearm about the upper arm: moving the wrist along the
     upper arm's direction does not change it — also against a held (other) alpha."""
     u, f = forward_kinematics(20.0, 70.0, 35.0, 60.0)
-    for k in (0.0, 0.5, -0.3):
-        fk = f + k * u
-        for override in (None, 50.0):
-            g = inverse_kinematics(u, fk, alpha_override=override)[2]
-            assert g == pytest.approx(inverse_kinematics(u, f, alpha_override=override)[2],
-                                      abs=1e-9), (k, override)
+    g = inverse_kinematics(u, f + k * u, alpha_override=override)[2]
+    assert g == pytest.approx(inverse_kinematics(u, f, alpha_override=override)[2], abs=1e-9)
 
 
 def test_hold_on_hand_made_series():

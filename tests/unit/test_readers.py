@@ -252,20 +252,27 @@ def test_msrc12_figures(shared_data, name):
 
 
 # -- detection from content, generic CSV ------------------------------------------------------
-def test_detection_ignores_the_file_name(tmp_path, shared_data):
-    cases = {
-        "kinect2": shared_data / "labanotation-kinect-v2" / "Ges01_wavehand.csv",
-        "msrc12": shared_data / "msrc-12" / "P1_1_1_p06.csv",
-        "msr3d": shared_data / "msr-action3d" / "a01_s01_e01_skeleton3D.txt",
-        "utkinect": shared_data / "utkinect-action3d" / "joints_s01_e01.txt",
-        "video": shared_data / "kard-rgb-video" / "a02_s01_e01.mp4",
-    }
-    for fmt, src in cases.items():
-        for name in (f"misleading_{fmt}_skeleton3D.csv", f"misleading_{fmt}.mp4", f"{fmt}"):
-            dst = tmp_path / name
-            shutil.copy(src, dst)
-            assert detect_format(dst) == fmt, name
-    sk = load_skeleton(tmp_path / "misleading_kinect2.mp4")  # read as Kinect, not as video
+DETECTION_SAMPLES = {
+    "kinect2": "labanotation-kinect-v2/Ges01_wavehand.csv",
+    "msrc12": "msrc-12/P1_1_1_p06.csv",
+    "msr3d": "msr-action3d/a01_s01_e01_skeleton3D.txt",
+    "utkinect": "utkinect-action3d/joints_s01_e01.txt",
+    "video": "kard-rgb-video/a02_s01_e01.mp4",
+}
+
+
+@pytest.mark.parametrize("fmt", list(DETECTION_SAMPLES))
+def test_detection_ignores_the_file_name(tmp_path, shared_data, fmt):
+    for name in (f"misleading_{fmt}_skeleton3D.csv", f"misleading_{fmt}.mp4", f"{fmt}"):
+        dst = tmp_path / name
+        shutil.copy(shared_data / DETECTION_SAMPLES[fmt], dst)
+        assert detect_format(dst) == fmt, name
+
+
+def test_a_kinect_file_under_a_video_name_is_read_as_kinect(tmp_path, shared_data):
+    dst = tmp_path / "misleading_kinect2.mp4"
+    shutil.copy(shared_data / DETECTION_SAMPLES["kinect2"], dst)
+    sk = load_skeleton(dst)
     assert sk.meta["format"] == "kinect2" and len(sk) == 154
 
 
@@ -313,49 +320,61 @@ def test_generic_csv_hand_written_with_missing_joint_rows(tmp_path):
     assert np.isnan(sk.joint("nose")).all()
 
 
-def test_generic_csv_rejects_bad_content(tmp_path):
-    head = "time_s,joint,x,y,z,confidence\n"
-    good = "".join(f"0,{j},1,2,3,1\n" for j in REQUIRED_JOINTS)
-    cases = {
-        "bad_conf.csv": (head + good + "0.1,left_hip,1,2,3,1.5\n", r"outside \[0, 1\]"),
-        "dup.csv": (head + good + "0,left_hip,1,2,3,1\n", "twice"),
-        "nan_time.csv": (head + good + "x,left_hip,1,2,3,1\n", "time_s"),
-        "backwards.csv": (head + "1," + good[2:] + "0,left_hip,1,2,3,1\n", "backwards"),
-        "name.csv": (head + good + "0,Left Hip,1,2,3,1\n", "joint name"),
-        "fields.csv": (head + good + "0.2,left_hip,1,2\n", "line"),
-        "missing_joint.csv": (head + good.replace("0,right_hip,1,2,3,1\n", ""), "right_hip"),
-        "header_only.csv": (head, "no data rows"),
-    }
-    for name, (text, what) in cases.items():
-        p = tmp_path / name
-        p.write_text(text)
-        with pytest.raises(InputError, match=what):
-            load_skeleton(p)
+_HEAD = "time_s,joint,x,y,z,confidence\n"
+_GOOD = "".join(f"0,{j},1,2,3,1\n" for j in REQUIRED_JOINTS)
+
+
+GENERIC_BAD = {  # file name: (content, what the error says)
+    "bad_conf.csv": (_HEAD + _GOOD + "0.1,left_hip,1,2,3,1.5\n", r"outside \[0, 1\]"),
+    "dup.csv": (_HEAD + _GOOD + "0,left_hip,1,2,3,1\n", "twice"),
+    "nan_time.csv": (_HEAD + _GOOD + "x,left_hip,1,2,3,1\n", "time_s"),
+    "backwards.csv": (_HEAD + "1," + _GOOD[2:] + "0,left_hip,1,2,3,1\n", "backwards"),
+    "name.csv": (_HEAD + _GOOD + "0,Left Hip,1,2,3,1\n", "joint name"),
+    "fields.csv": (_HEAD + _GOOD + "0.2,left_hip,1,2\n", "line"),
+    "missing_joint.csv": (_HEAD + _GOOD.replace("0,right_hip,1,2,3,1\n", ""), "right_hip"),
+    "header_only.csv": (_HEAD, "no data rows"),
+}
+
+
+@pytest.mark.parametrize("name", list(GENERIC_BAD))
+def test_generic_csv_rejects_bad_content(tmp_path, name):
+    text, what = GENERIC_BAD[name]
+    p = tmp_path / name
+    p.write_text(text)
+    with pytest.raises(InputError, match=what):
+        load_skeleton(p)
 
 
 # -- bad input of every kind ----------------------------------------------------------------
-def test_bad_inputs_raise_input_error_naming_the_file(tmp_path, shared_data):
+# each bad file from a real one (laban, msr, utk: the bytes of a Kinect v2, an MSR Action3D
+# and a UTKinect recording) or from nothing
+BAD_FILES = {
+    "empty.csv": lambda laban, msr, utk: b"",
+    "blank.csv": lambda laban, msr, utk: b"\n \n",
+    "binary.bin": lambda laban, msr, utk: bytes(range(256)) * 8,
+    "latin1.txt": lambda laban, msr, utk: "x\xe9y".encode("latin-1") * 20,
+    "truncated_kinect2.csv": lambda laban, msr, utk: laban[: len(laban) // 2 + 17],
+    "truncated_msr.txt": lambda laban, msr, utk: b"\n".join(msr.splitlines()[:-3]) + b"\n",
+    "truncated_utk.txt": lambda laban, msr, utk: utk[:5000],
+    "words.txt": lambda laban, msr, utk: b"hello world\nthis is not a skeleton\n",
+    "json.json": lambda laban, msr, utk: b'{"time_s": [0, 1]}\n',
+    "nan_kinect2.csv": lambda laban, msr, utk: laban.replace(b"0.0111604", b"nan", 1),
+}
+
+
+@pytest.mark.parametrize("name", list(BAD_FILES))
+def test_bad_inputs_raise_input_error_naming_the_file(tmp_path, shared_data, name):
     laban = (shared_data / "labanotation-kinect-v2" / "Ges01_wavehand.csv").read_bytes()
     msr = (shared_data / "msr-action3d" / "a01_s01_e01_skeleton3D.txt").read_bytes()
     utk = (shared_data / "utkinect-action3d" / "joints_s01_e01.txt").read_bytes()
-    cases = {
-        "empty.csv": b"",
-        "blank.csv": b"\n \n",
-        "binary.bin": bytes(range(256)) * 8,
-        "latin1.txt": "x\xe9y".encode("latin-1") * 20,
-        "truncated_kinect2.csv": laban[: len(laban) // 2 + 17],
-        "truncated_msr.txt": b"\n".join(msr.splitlines()[:-3]) + b"\n",
-        "truncated_utk.txt": utk[:5000],
-        "words.txt": b"hello world\nthis is not a skeleton\n",
-        "json.json": b'{"time_s": [0, 1]}\n',
-        "nan_kinect2.csv": laban.replace(b"0.0111604", b"nan", 1),
-    }
-    for name, data in cases.items():
-        p = tmp_path / name
-        p.write_bytes(data)
-        with pytest.raises(InputError) as info:
-            load_skeleton(p)
-        assert info.value.source == str(p), name
+    p = tmp_path / name
+    p.write_bytes(BAD_FILES[name](laban, msr, utk))
+    with pytest.raises(InputError) as info:
+        load_skeleton(p)
+    assert info.value.source == str(p), name
+
+
+def test_a_folder_a_missing_file_and_an_unknown_format_are_input_errors(tmp_path, shared_data):
     with pytest.raises(InputError, match="directory"):
         load_skeleton(tmp_path)
     with pytest.raises(InputError, match="no such file"):

@@ -148,11 +148,13 @@ def test_auto_selection_uses_the_robot_variance_not_the_outcome():
 def test_parse_joints():
     assert parse_joints("left", "theta,beta") == ["left_theta", "left_beta"]
     assert parse_joints("right", "all") == "all"
-    for bad in ("elbow", "left_beta", ""):
-        with pytest.raises(ValueError):
-            parse_joints("right", bad)
+
+
+@pytest.mark.parametrize(("arm", "bad"), [("right", "elbow"), ("right", "left_beta"),
+                                          ("right", ""), ("middle", "all")])
+def test_parse_joints_refuses(arm, bad):
     with pytest.raises(ValueError):
-        parse_joints("middle", "all")
+        parse_joints(arm, bad)
 
 
 def test_left_arm_and_missing_arm():
@@ -330,12 +332,16 @@ def test_window_is_applied_and_recorded():
     assert tight.joints["right_alpha"].dtw > free.joints["right_alpha"].dtw
     with pytest.raises(ValueError, match="window"):
         score_trial(robot, subject, window=-1)
-    for bad in (2.0, True, "2"):  # the DTW module's own window rule, checked up front
-        with pytest.raises(ValueError, match="window must be None or an int"):
-            score_trial(robot, subject, window=bad)
     np_window = score_trial(robot, subject, window=np.int64(2))
     assert type(np_window.params["window"]) is int  # JSON-ready
     assert np_window.weighted == tight.weighted
+
+
+@pytest.mark.parametrize("bad", [2.0, True, "2"], ids=repr)
+def test_a_window_that_is_not_an_int_is_refused_up_front(bad):
+    # the DTW module's own window rule, checked before any work
+    with pytest.raises(ValueError, match="window must be None or an int"):
+        score_trial(trial(), trial(t0=1.6), window=bad)
 
 
 def test_unknown_option_is_an_error():

@@ -165,14 +165,19 @@ def test_holm_column_in_the_csv_json_and_workbook(tmp_path):
 def test_quantile_at_the_first_and_last_positions():
     """Positions 1 and n are the smallest and largest value (no interpolation past the end);
     outside 1..n is refused naming the position."""
-    from zeno_session.study.stats import TooFewValues, quantile_exc
+    from zeno_session.study.stats import quantile_exc
 
     assert quantile_exc([1.0, 2.0, 3.0], 1.0) == 1.0
     assert quantile_exc([1.0, 2.0, 3.0], 3.0) == 3.0
     assert quantile_exc([1.0, 2.0, 3.0], 2.5) == 2.5
-    for bad in (0.999, 3.001):
-        with pytest.raises(TooFewValues, match=rf"position {bad:g} lies outside 1\.\.3"):
-            quantile_exc([1.0, 2.0, 3.0], bad)
+
+
+@pytest.mark.parametrize("bad", [0.999, 3.001])
+def test_a_quantile_position_outside_1_to_n_is_refused_naming_it(bad):
+    from zeno_session.study.stats import TooFewValues, quantile_exc
+
+    with pytest.raises(TooFewValues, match=rf"position {bad:g} lies outside 1\.\.3"):
+        quantile_exc([1.0, 2.0, 3.0], bad)
 
 
 @pytest.mark.parametrize(("n", "text"), [(0, "only 0 values"), (1, "only 1 value;"),
