@@ -288,6 +288,9 @@ def test_a_killed_batch_leaves_whole_files_and_resumes(tmp_path, shared_data):
             proc.wait(10)
         proc.stderr.close()
     first = {p.name for p in out.glob("*.csv")}
+    # complete at the kill: the CSV and its sidecar (the set renames the CSV first, so a kill
+    # between the two renames, likelier the busier the host, leaves a CSV to be redone)
+    complete = {p.name[: -len(".meta.json")] + ".csv" for p in out.glob("*.meta.json")}
     assert 5 <= len(first) < len(sources), "the batch was not killed mid-run"
     for csv in out.glob("*.csv"):  # every file under its own name is whole
         assert len(read_angles_csv(csv)) > 1
@@ -295,8 +298,7 @@ def test_a_killed_batch_leaves_whole_files_and_resumes(tmp_path, shared_data):
     assert done.returncode == 0, done.stderr.decode()
     doc = json.loads((out / "batch.json").read_text())
     assert sorted(doc["done"] + doc["skipped"]) == sources and doc["failed"] == []
-    with_meta = {p.name[: -len(".meta.json")] + ".csv" for p in out.glob("*.meta.json")}
-    assert len(doc["skipped"]) >= len(first & with_meta) >= 5
+    assert len(doc["skipped"]) >= len(first & complete) >= 5  # whole outputs are not redone
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]  # leftovers removed
     for name in sources[:: len(sources) // 4]:  # a sample against the angles command
         alone = tmp_path / "alone.csv"

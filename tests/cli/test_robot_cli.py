@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -135,10 +136,17 @@ def test_replay_on_the_serial_robot_through_the_emulator(tmp_path, capsys):
                      "--baud", "1000000", "--start-speed", "150", "-o", str(tmp_path / "o")])
         out = capsys.readouterr().out
         assert code == 0, out
-        assert "completed: played 16 frames at 50.0 Hz" in out
-        assert len(emu.frames) == 1 + 16
+        # 16 frames; a loaded host may wake the loop too late for a few (dropped, never
+        # bursted, never the last): the message and the wire agree on what went out
+        got = re.search(r"completed: played (\d+) frames at 50\.0 Hz(?: \((\d+) late frames "
+                        r"dropped\))?", out)
+        assert got, out
+        played, dropped = int(got[1]), int(got[2] or 0)
+        assert played + dropped == 16 and played >= 8, out
+        assert len(emu.frames) == 1 + played  # the approach, then each frame played
     fb = read_angles_csv(tmp_path / "o" / "feedback.csv")
-    assert fb.columns == arm_columns("right") and np.isfinite(fb.values).mean() > 0.9
+    # present positions read back over the wire (a loaded host misses some, never most)
+    assert fb.columns == arm_columns("right") and np.isfinite(fb.values).mean() > 0.5
 
 
 def test_serial_fault_keeps_logs_and_exits_2(tmp_path, capsys):

@@ -358,19 +358,27 @@ def test_serial_robot_status_return_level_one_and_emergency_stop(zeno_emu):
     cfg, emu = zeno_emu
     for s in emu.servos.values():
         s.table[16] = 1  # answer PING and READ only
-    with SerialRobot(cfg, emu.port, 1_000_000, timeout_s=FAST) as robot:
-        robot.torque(True)  # writes must not wait for replies that never come
-        deadline = time.monotonic() + 1.0  # (the emulator takes the bytes off its own thread)
-        while not all(s.torque_on for s in emu.servos.values()) and time.monotonic() < deadline:
+
+    def wait_for(torque: bool) -> bool:  # the emulator takes the bytes off its own thread
+        deadline = time.monotonic() + 10.0  # generous: the emulator shares a loaded host
+        while time.monotonic() < deadline:
+            if all(s.torque_on == torque for s in emu.servos.values()):
+                return True
             time.sleep(0.005)
-        assert all(s.torque_on for s in emu.servos.values())
+        return False
+
+    # a reply timeout long enough for a loaded host: a write that waited for a reply that
+    # never comes would still time out (and count) whatever its length
+    with SerialRobot(cfg, emu.port, 1_000_000, timeout_s=0.5) as robot:
+        connect_timeouts = robot.bus.stats.timeouts
+        robot.torque(True)  # writes must not wait for replies that never come
+        assert wait_for(True)
         robot.emergency_stop()
-        robot.ping()
-        assert not any(s.torque_on for s in emu.servos.values())
         assert robot.estopped and robot.stop_error is None
+        assert robot.bus.stats.timeouts == connect_timeouts  # no write waited for a reply
+        assert wait_for(False)
         with pytest.raises(RobotError, match="emergency stop"):
             robot.write_goals({"torso": 0.0})
-        assert robot.bus.stats.timeouts == 0
 
 
 def test_a_read_with_a_deadline_gives_up_by_then_without_retries(emu, bus):

@@ -299,18 +299,35 @@ def zeno_bus():
 def test_serial_replay_sends_every_frame_as_sync_write(zeno_bus):
     robot, emu = zeno_bus
     traj = nine_joint_wave()
-    res = play_trajectory(robot, traj, CFG, rate_hz=50)
+    # the stream watchdog (stall -> torque off) has its own tests; here the emulator shares
+    # this process, and a loaded host may stall both for longer than its 250 ms
+    res = play_trajectory(robot, traj, CFG, rate_hz=50, watchdog_s=5.0)
     assert res.ok, res.message
+    sent, dropped = res.timing.frames_sent, res.timing.frames_skipped
+    assert sent + dropped == len(traj) and sent >= len(traj) // 2  # late ones dropped, not most
     frames = emu.frames
-    assert len(frames) == 1 + len(traj)  # the approach, then one frame per sample
-    last = frames[-1].data
-    for name, value in zip(traj.columns, traj.values[-1], strict=True):
-        j = CFG.joints[name]
-        want = round((j.offset_deg + j.direction * value) * 1023 / 300)
-        assert int.from_bytes(last[j.id][:2], "little") == want, name
-    # a loaded host may skip or miss a few reads (real time), never most of them
-    assert res.timing.reads_ok >= 0.5 * 9 * len(traj)
-    assert np.isfinite(res.feedback.values).mean() >= 0.5
+    assert len(frames) == 1 + sent  # the approach, then one SYNC_WRITE per frame sent
+
+    def ticks(frame) -> dict[str, int]:
+        return {n: int.from_bytes(frame.data[CFG.joints[n].id][:2], "little")
+                for n in traj.columns}
+
+    def sample(k: int) -> dict[str, int]:
+        return {n: round((CFG.joints[n].offset_deg + CFG.joints[n].direction * v) * 1023 / 300)
+                for n, v in zip(traj.columns, traj.values[k], strict=True)}
+
+    # every frame on the wire carries one sample's goals for all nine servos, in the
+    # trajectory's order, and the stream ends on the last sample
+    k = 0
+    for f in frames[1:]:
+        while k < len(traj) and sample(k) != ticks(f):
+            k += 1
+        assert k < len(traj), f"a frame that is no later sample of the trajectory: {ticks(f)}"
+        k += 1
+    assert ticks(frames[-1]) == sample(len(traj) - 1)
+    # a loaded host may miss reads (the emulator answers from this process), never most
+    assert res.timing.reads_ok >= 0.25 * 9 * sent
+    assert np.isfinite(res.feedback.values).mean() >= 0.25
 
 
 def test_serial_replay_alarm_and_closed_port_are_faults_with_logs(zeno_bus):

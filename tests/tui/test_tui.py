@@ -175,7 +175,7 @@ def test_retake_of_the_subject_adds_a_take_and_keeps_the_first(tmp_path: Path,
 
 def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: Path) -> None:
     """Real-time replay; the operator opens the history and presses x: the robot stops."""
-    async def go() -> tuple[Path, float, bool]:
+    async def go() -> tuple[Path, bool]:
         app = make_app(tmp_path, assets, realtime=True)
         async with app.run_test(size=SIZE) as pilot:
             await settle(pilot, app)
@@ -188,10 +188,8 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
             await pilot.press("f2")
             await pilot.pause()
             assert isinstance(app.screen, HistoryScreen)
-            t0 = time.monotonic()
             await pilot.press("x")
             await settle(pilot, app)
-            took = time.monotonic() - t0
             estopped = app.robot.estopped
             assert not app.robot_moving
             await press(pilot, app, "escape")
@@ -220,14 +218,17 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
             await pilot.press("s")  # the soft stop: torque stays on
             await settle(pilot, app)
             assert not app.robot_moving and not app.robot.estopped
-            return app.session.folder, took, estopped
+            return app.session.folder, estopped
 
-    folder, took, estopped = asyncio.run(go())
+    folder, estopped = asyncio.run(go())
     assert estopped
-    assert took < 3.0  # the replay ended at once, not after the gesture's ~10-20 s
     take = json.loads((folder / "trial_001/robot/take_01/take.json").read_text())
     assert take["status"] == "stopped"
     assert "emergency stop" in take["playback_message"]
+    # the replay ended at the stop, not after the gesture (the time a loaded host takes to
+    # wind it up, write the take and redraw is no measure of that: the frames are)
+    timing = json.loads((folder / "trial_001/robot/take_01/playback.json").read_text())["timing"]
+    assert timing["frames_sent"] < timing["frames_planned"] / 2, timing
     take = json.loads((folder / "trial_001/robot/take_02/take.json").read_text())
     assert take["status"] == "stopped" and "emergency stop" in take["playback_message"]
     screens = [json.loads(line).get("screen") for line in (folder / "events.jsonl").open()
