@@ -12,7 +12,8 @@
 # Tests that run the package in a child process (the crash test's fork server, CLI runs
 # through subprocess) import the unmutated package, so only in-process tests are listed.
 # Runs under `nice -n 10` (a shared machine). A module with numba kernels runs with
-# NUMBA_DISABLE_JIT=1 so the mutated Python is what runs.
+# NUMBA_DISABLE_JIT=1 so the mutated Python is what runs (and its copy loses the @njit lines,
+# which mutmut would skip).
 set -euo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -25,9 +26,12 @@ MUTMUT="$(dirname "$PY")/mutmut"
 declare -A MODULES=(
   [kinematics]="zeno_session/kinematics.py|tests/unit/test_kinematics.py tests/unit/test_kinematics_edges.py"
   [dmp]="zeno_session/dmp.py|tests/unit/test_dmp.py tests/unit/test_dmp_oracles.py"
+  [dmp.equations]="zeno_session/dmp_equations.py|tests/unit/test_dmp.py tests/unit/test_dmp_oracles.py"
   [dtw]="zeno_session/dtw.py|tests/unit/test_dtw.py"
+  [dtw.kernels]="zeno_session/dtw_kernels.py|tests/unit/test_dtw.py"
   [score]="zeno_session/score.py|tests/unit/test_score.py"
   [adapt]="zeno_session/adapt.py|tests/unit/test_adapt.py"
+  [rollout_params]="zeno_session/rollout_params.py|tests/unit/test_adapt.py"
   [study.stats]="zeno_session/study/stats.py|tests/unit/test_study.py tests/unit/test_study_oracles.py"
   [study.analysis]="zeno_session/study/analysis.py|tests/unit/test_study.py tests/unit/test_study_oracles.py"
   [robot.protocol]="zeno_session/robot/protocol.py|tests/robot/test_robot_protocol.py tests/robot/test_protocol_edges.py tests/robot/test_robot_bus.py"
@@ -55,6 +59,9 @@ mkdir -p "$WORK"
 rm -rf "$WORK/zeno_session" "$WORK/tests" "$WORK/assets"
 cp -r "$HERE/zeno_session" "$HERE/tests" "$WORK/"
 ln -sfn "$HERE/assets" "$WORK/assets"
+# mutmut skips decorated functions; @njit is a no-op under NUMBA_DISABLE_JIT=1 (set below for
+# such a module), so the copy drops it and the kernels are mutated as the Python that runs
+sed -i '/^@njit/d' "$WORK/$SRC"
 # tests find ../shared/data next to the repo; mutmut runs them from WORK/mutants
 [ -d "$HERE/../shared" ] && ln -sfn "$(cd "$HERE/../shared" && pwd)" "$WORK/shared"
 {

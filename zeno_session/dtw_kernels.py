@@ -22,26 +22,34 @@ _ONE = np.uint64(1)
 
 
 # -- the shared pieces, inlined into every kernel ---------------------------------------------
-def point_dist(x, i, y, j):  # pragma: no cover - replaced by the overload below when compiled
-    """d(x_i, y_j): |x_i - y_j| for scalars, the Euclidean distance for d-vectors."""
-    raise NotImplementedError("compiled only")
+def _scalar_dist(x, i, y, j):
+    """|x_i - y_j| of two 1-D series."""
+    return abs(x[i] - y[j])
+
+
+def _vector_dist(x, i, y, j):
+    """The Euclidean distance of rows x_i and y_j of two (n, d) series."""
+    if x.shape[1] == 1:  # a 1-D series passed as (n, 1): no square root needed
+        return abs(x[i, 0] - y[j, 0])
+    s = 0.0
+    for c in range(x.shape[1]):
+        t = x[i, c] - y[j, c]
+        s += t * t
+    return np.sqrt(s)
+
+
+def point_dist(x, i, y, j):
+    """d(x_i, y_j): |x_i - y_j| for scalars, the Euclidean distance for d-vectors.
+
+    This Python body runs only with NUMBA_DISABLE_JIT=1 (mutation testing); compiled kernels
+    get the overload below, which picks the same piece by the array type at compile time.
+    """
+    return _scalar_dist(x, i, y, j) if x.ndim == 1 else _vector_dist(x, i, y, j)
 
 
 @overload(point_dist, inline="always")
 def _point_dist_impl(x, i, y, j):
-    if x.ndim == 1:
-        return lambda x, i, y, j: abs(x[i] - y[j])
-
-    def euclid(x, i, y, j):
-        if x.shape[1] == 1:  # a 1-D series passed as (n, 1): no square root needed
-            return abs(x[i, 0] - y[j, 0])
-        s = 0.0
-        for c in range(x.shape[1]):
-            t = x[i, c] - y[j, c]
-            s += t * t
-        return np.sqrt(s)
-
-    return euclid
+    return _scalar_dist if x.ndim == 1 else _vector_dist
 
 
 @njit(inline="always")
