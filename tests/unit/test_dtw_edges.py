@@ -36,12 +36,12 @@ def test_refusals_name_the_series_and_the_shapes(fn):
         fn(np.zeros((2, 2, 2)), [1.0])
     with pytest.raises(ValueError, match=re.escape("b must be 1-D (n,) or 2-D (n, d), not 3-D")):
         fn([1.0], np.zeros((2, 2, 2)))
-    with pytest.raises(ValueError, match="^a is empty$"):
+    with pytest.raises(ValueError, match=r"^a is empty$"):
         fn([], [1.0])
-    with pytest.raises(ValueError, match="^b is empty$"):
+    with pytest.raises(ValueError, match=r"^b is empty$"):
         fn([1.0], [])
     # points of no coordinates are empty too
-    with pytest.raises(ValueError, match="^a is empty$"):
+    with pytest.raises(ValueError, match=r"^a is empty$"):
         fn(np.zeros((3, 0)), np.zeros((3, 0)))
     # a column against 2-D points: the shapes as given, not flattened
     with pytest.raises(ValueError, match=re.escape("same dimension: (4, 1) vs (5, 2)")):
@@ -100,5 +100,5 @@ def test_batch_refusals_are_exact():
     with pytest.raises(ValueError, match=re.escape("same number of rows: 3 vs 4")):
         dtw_batch(np.zeros((3, 5)), np.zeros((4, 6)))
     for A, B in [((2, 0), (2, 3)), ((2, 3), (2, 0)), ((2, 3, 0), (2, 3, 0))]:
-        with pytest.raises(ValueError, match="^A and B series must not be empty$"):
+        with pytest.raises(ValueError, match=r"^A and B series must not be empty$"):
             dtw_batch(np.zeros(A), np.zeros(B))
