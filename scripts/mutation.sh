@@ -27,8 +27,8 @@ declare -A MODULES=(
   [kinematics]="zeno_session/kinematics.py|tests/unit/test_kinematics.py tests/unit/test_kinematics_edges.py"
   [dmp]="zeno_session/dmp.py|tests/unit/test_dmp.py tests/unit/test_dmp_oracles.py"
   [dmp.equations]="zeno_session/dmp_equations.py|tests/unit/test_dmp.py tests/unit/test_dmp_oracles.py"
-  [dtw]="zeno_session/dtw.py|tests/unit/test_dtw.py"
-  [dtw.kernels]="zeno_session/dtw_kernels.py|tests/unit/test_dtw.py"
+  [dtw]="zeno_session/dtw.py|tests/unit/test_dtw.py tests/unit/test_dtw_edges.py"
+  [dtw.kernels]="zeno_session/dtw_kernels.py|tests/unit/test_dtw.py tests/unit/test_dtw_edges.py"
   [score]="zeno_session/score.py|tests/unit/test_score.py"
   [adapt]="zeno_session/adapt.py|tests/unit/test_adapt.py"
   [rollout_params]="zeno_session/rollout_params.py|tests/unit/test_adapt.py"
@@ -61,7 +61,7 @@ cp -r "$HERE/zeno_session" "$HERE/tests" "$WORK/"
 ln -sfn "$HERE/assets" "$WORK/assets"
 # mutmut skips decorated functions; @njit is a no-op under NUMBA_DISABLE_JIT=1 (set below for
 # such a module), so the copy drops it and the kernels are mutated as the Python that runs
-sed -i '/^@njit/d' "$WORK/$SRC"
+for f in "$WORK"/$SRC; do if [ -f "$f" ]; then sed -i '/^@njit/d' "$f"; fi; done
 # tests find ../shared/data next to the repo; mutmut runs them from WORK/mutants
 [ -d "$HERE/../shared" ] && ln -sfn "$(cd "$HERE/../shared" && pwd)" "$WORK/shared"
 {
@@ -77,9 +77,10 @@ sed -i '/^@njit/d' "$WORK/$SRC"
 
 cd "$WORK"
 export PYTHONDONTWRITEBYTECODE=1
-# numba kernels: run as Python so the mutated code is what runs (only where the module has
-# them: elsewhere tests of other modules would hit the kernels' compiled-only paths)
-if grep -q "numba" "$HERE/$SRC"; then export NUMBA_DISABLE_JIT=1; fi
+# numba kernels: run as Python so the mutated code is what runs (only for the kernels and
+# their caller dtw.py: elsewhere tests of other modules would hit compiled-only paths; and
+# compiled, the parallel batch kernel's thread pool does not survive mutmut's fork)
+if grep -qs "numba" "$HERE"/$SRC; then export NUMBA_DISABLE_JIT=1; fi
 echo "mutmut run on $SRC against ${existing[*]} (progress in $WORK/run.log)"
 nice -n 10 "$MUTMUT" run --max-children "${MUTATION_JOBS:-1}" "$@" > run.log 2>&1 || {
   tail -n 20 run.log >&2; echo "error: $MODULE: mutmut run failed (see $WORK/run.log)" >&2; exit 1; }

@@ -102,3 +102,16 @@ def test_batch_refusals_are_exact():
     for A, B in [((2, 0), (2, 3)), ((2, 3), (2, 0)), ((2, 3, 0), (2, 3, 0))]:
         with pytest.raises(ValueError, match=r"^A and B series must not be empty$"):
             dtw_batch(np.zeros(A), np.zeros(B))
+
+
+@pytest.mark.parametrize(("a", "b"), [
+    ([1e308, -1e308, 1e308], [-1e308, 1e308]),   # every cost inf: the first column is walked
+    ([-1e308, 1e308], [1e308, -1e308, 1e308]),   # ... and the first row
+])
+def test_an_overflowing_path_still_runs_corner_to_corner(a, b):
+    """With every accumulated cost inf all three steps tie; on the edges only one is possible,
+    so the path must still be a valid walk from (0, 0) to (n-1, m-1)."""
+    d, path = dtw_path(a, b)
+    assert d == np.inf
+    assert tuple(path[0]) == (0, 0) and tuple(path[-1]) == (len(a) - 1, len(b) - 1)
+    assert {tuple(s) for s in np.diff(path, axis=0)} <= {(1, 0), (0, 1), (1, 1)}
