@@ -29,11 +29,11 @@ declare -A MODULES=(
   [dmp.equations]="zeno_session/dmp_equations.py|tests/unit/test_dmp.py tests/unit/test_dmp_oracles.py"
   [dtw]="zeno_session/dtw.py|tests/unit/test_dtw.py tests/unit/test_dtw_edges.py"
   [dtw.kernels]="zeno_session/dtw_kernels.py|tests/unit/test_dtw.py tests/unit/test_dtw_edges.py"
-  [score]="zeno_session/score.py|tests/unit/test_score.py"
+  [score]="zeno_session/score.py|tests/unit/test_score.py tests/unit/test_behaviours.py::test_a_recording_whose_clock_does_not_start_at_0_scores_the_same tests/unit/test_behaviours.py::test_the_gap_limit_at_its_boundary_in_seconds"
   [adapt]="zeno_session/adapt.py|tests/unit/test_adapt.py"
   [rollout_params]="zeno_session/rollout_params.py|tests/unit/test_adapt.py"
   [study.stats]="zeno_session/study/stats.py|tests/unit/test_study.py tests/unit/test_study_oracles.py"
-  [study.analysis]="zeno_session/study/analysis.py|tests/unit/test_study.py tests/unit/test_study_oracles.py"
+  [study.analysis]="zeno_session/study/analysis.py|tests/unit/test_study.py tests/unit/test_study_oracles.py tests/unit/test_study_analysis_edges.py"
   [robot.protocol]="zeno_session/robot/protocol.py|tests/robot/test_robot_protocol.py tests/robot/test_protocol_edges.py tests/robot/test_robot_bus.py"
   [robot.player]="zeno_session/robot/player.py|tests/robot/test_robot_player.py tests/robot/test_robot_estop.py"
   [atomic]="zeno_session/atomic.py|tests/unit/test_atomic.py tests/unit/test_atomic_edges.py tests/session/test_session.py"
@@ -51,7 +51,7 @@ ENTRY="${MODULES[$MODULE]:-}"
 SRC="${ENTRY%%|*}"
 TESTS="${ENTRY#*|}"
 existing=()
-for t in $TESTS; do [ -f "$HERE/$t" ] && existing+=("$t"); done
+for t in $TESTS; do [ -f "$HERE/${t%%::*}" ] && existing+=("$t"); done  # a file or file::test
 
 WORK="$HERE/build/mutation/$MODULE"
 mkdir -p "$WORK"

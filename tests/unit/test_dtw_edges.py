@@ -115,3 +115,18 @@ def test_an_overflowing_path_still_runs_corner_to_corner(a, b):
     assert d == np.inf
     assert tuple(path[0]) == (0, 0) and tuple(path[-1]) == (len(a) - 1, len(b) - 1)
     assert {tuple(s) for s in np.diff(path, axis=0)} <= {(1, 0), (0, 1), (1, 1)}
+
+
+def test_ties_prefer_the_diagonal_then_up():
+    """The documented backtrack order, on hand-computed matrices.
+
+    [0, 0] vs [0, 0]: D is all 0, so at (1, 1) all three predecessors tie -> the diagonal.
+    [0, 1, 0] vs [1, 0, 1]: D = [[1, 1, 2], [1, 2, 1], [2, 1, 2]]; at (2, 2) diagonal 2,
+    up 1, left 1 -> up to (1, 2); there diagonal 1 < up 2 = left 2 -> (0, 1); then left.
+    """
+    d, path = dtw_path([0.0, 0.0], [0.0, 0.0])
+    assert d == 0.0 and path.tolist() == [[0, 0], [1, 1]]
+    d, path = dtw_path([0.0, 1.0, 0.0], [1.0, 0.0, 1.0])
+    assert d == 2.0 and path.tolist() == [[0, 0], [0, 1], [1, 2], [2, 2]]
+    np.testing.assert_array_equal(dtw_cost_matrix([0.0, 1.0, 0.0], [1.0, 0.0, 1.0]),
+                                  [[1, 1, 2], [1, 2, 1], [2, 1, 2]])
