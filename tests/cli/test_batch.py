@@ -184,31 +184,38 @@ def test_same_output_name_from_two_sources_fails_the_second(tmp_path, client):
     assert "also the output of a.csv" in report.failed[0]["error"]
 
 
-def test_exit_codes_and_one_line_errors(tmp_path, capsys, monkeypatch):
+# {tmp} is the test's folder (holding a file "file"), {root} a tree of recordings in it
+BATCH_ERRORS = [
+    (["batch", "angles", "{tmp}/nope", "-o", "{tmp}/o"], "no such folder"),
+    (["batch", "angles", "{tmp}/file", "-o", "{tmp}/o"], "is a file"),
+    (["batch", "angles", "{root}", "-o", "{root}"], "ROOT itself"),
+    (["batch", "angles", "{root}", "-o", "{tmp}/file"], "is a file"),
+    (["batch", "angles", "{root}", "-o", "{tmp}/o", "--workers", "0"], "at least 1"),
+    (["batch", "angles", "{root}", "-o", "{tmp}/o", "--format", "camera"], "invalid choice"),
+    (["batch", "angles", "{root}", "-o", "{tmp}/o", "--workers", "1",
+      "--scheduler", "tcp://127.0.0.1:1"], "not allowed with"),
+    (["batch"], "required"),
+]
+
+
+@pytest.mark.parametrize(("argv", "message"), BATCH_ERRORS,
+                         ids=[" ".join(argv) for argv, _ in BATCH_ERRORS])
+def test_exit_codes_and_one_line_errors(tmp_path, capsys, argv, message):
     root = _tree(tmp_path / "in")
     (tmp_path / "file").write_text("x")
-    bad = [
-        (["batch", "angles", str(tmp_path / "nope"), "-o", str(tmp_path / "o")], "no such folder"),
-        (["batch", "angles", str(tmp_path / "file"), "-o", str(tmp_path / "o")], "is a file"),
-        (["batch", "angles", str(root), "-o", str(root)], "ROOT itself"),
-        (["batch", "angles", str(root), "-o", str(tmp_path / "file")], "is a file"),
-        (["batch", "angles", str(root), "-o", str(tmp_path / "o"), "--workers", "0"],
-         "at least 1"),
-        (["batch", "angles", str(root), "-o", str(tmp_path / "o"), "--format", "camera"],
-         "invalid choice"),
-        (["batch", "angles", str(root), "-o", str(tmp_path / "o"), "--workers", "1",
-          "--scheduler", "tcp://127.0.0.1:1"], "not allowed with"),
-        (["batch"], "required"),
-    ]
-    for argv, message in bad:
-        with pytest.raises(SystemExit) as exc:
-            code = main(argv)
-            raise SystemExit(code)
-        err = capsys.readouterr().err
-        assert exc.value.code == 2, (argv, err)
-        assert err.startswith("error: ") and err.count("\n") == 1 and message in err, err
+    argv = [a.format(tmp=tmp_path, root=root) for a in argv]
+    with pytest.raises(SystemExit) as exc:
+        code = main(argv)
+        raise SystemExit(code)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2, (argv, err)
+    assert err.startswith("error: ") and err.count("\n") == 1 and message in err, err
     assert not (tmp_path / "o").exists()
-    # a scheduler nobody listens on: exit 2, one line (after a short connect timeout)
+
+
+def test_a_scheduler_nobody_listens_on_is_one_error_line(tmp_path, capsys, monkeypatch):
+    root = _tree(tmp_path / "in")
+    # exit 2, one line (after a short connect timeout)
     monkeypatch.setattr("zeno_session.batch.CONNECT_TIMEOUT_S", 2.0)
     code = main(["batch", "angles", str(root), "-o", str(tmp_path / "o2"), "--scheduler",
                  "tcp://127.0.0.1:9", "--quiet"])

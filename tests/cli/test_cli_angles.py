@@ -93,15 +93,24 @@ def bad_inputs(tmp_path: Path, shared_data: Path) -> dict[str, tuple[list[str], 
     return cases
 
 
-def test_bad_input_exit_2_one_line_no_output(tmp_path, shared_data, capsys):
-    for label, (argv, named) in bad_inputs(tmp_path, shared_data).items():
-        out = tmp_path / "out" / f"{label.replace(' ', '_')}.csv"
-        code, err = run([*argv, "-o", str(out), "--skeleton-out", str(out) + ".skel.csv"], capsys)
-        assert code == 2, (label, err)
-        assert err.startswith(f"error: {named}: "), (label, err)
-        assert err.count("\n") == 1 and "Traceback" not in err
-        assert not out.exists() and not Path(str(out) + ".skel.csv").exists()
-        assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+BAD_INPUTS = ("empty.csv", "binary.dat", "truncated.csv", "text.txt", "angles.csv",
+              "directory", "missing", "wrong format", "wrong format msr")
+
+
+def test_the_bad_inputs_are_the_listed_cases(tmp_path, shared_data):
+    assert tuple(bad_inputs(tmp_path, shared_data)) == BAD_INPUTS
+
+
+@pytest.mark.parametrize("label", BAD_INPUTS)
+def test_bad_input_exit_2_one_line_no_output(tmp_path, shared_data, capsys, label):
+    argv, named = bad_inputs(tmp_path, shared_data)[label]
+    out = tmp_path / "out" / f"{label.replace(' ', '_')}.csv"
+    code, err = run([*argv, "-o", str(out), "--skeleton-out", str(out) + ".skel.csv"], capsys)
+    assert code == 2, (label, err)
+    assert err.startswith(f"error: {named}: "), (label, err)
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert not out.exists() and not Path(str(out) + ".skel.csv").exists()
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
 def test_unwritable_outputs_exit_2_and_leave_nothing(tmp_path, shared_data, capsys):

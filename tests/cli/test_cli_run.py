@@ -133,24 +133,34 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
                           text=True)
 
 
-def test_errors_are_one_line_and_make_no_folder(tmp_path, shared_data):
+# {trainer} is a real Kinect recording, {tmp} the test's folder
+RUN_ERRORS = [
+    (["--trainer", "{trainer}", "--subject", "{tmp}/missing.csv"], "no such file"),
+    (["--trainer", "{trainer}", "--subject", "{trainer}", "--subject-id", "Anna"], "no digit"),
+    (["--trainer", "{trainer}", "--subject", "{trainer}", "--subject-id", "../S1"], "'..'"),
+    (["--gesture-name", "nosuchgesture", "--subject", "{trainer}"], "not in the gesture"),
+    (["--trainer", "{trainer}", "--subject", "{trainer}", "--format", "bvh"], "unknown format"),
+    (["--trainer", "{trainer}", "--subject", "{trainer}", "--smooth", "kalman"], "--smooth"),
+]
+
+
+@pytest.mark.parametrize(("extra", "what"), RUN_ERRORS,
+                         ids=[" ".join(extra) for extra, _ in RUN_ERRORS])
+def test_errors_are_one_line_and_make_no_folder(tmp_path, shared_data, extra, what):
     trainer = str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv")
     out = tmp_path / "s"
-    cases = [
-        (["--trainer", trainer, "--subject", str(tmp_path / "missing.csv")], "no such file"),
-        (["--trainer", trainer, "--subject", trainer, "--subject-id", "Anna"], "no digit"),
-        (["--trainer", trainer, "--subject", trainer, "--subject-id", "../S1"], "'..'"),
-        (["--gesture-name", "nosuchgesture", "--subject", trainer], "not in the gesture"),
-        (["--trainer", trainer, "--subject", trainer, "--format", "bvh"], "unknown format"),
-        (["--trainer", trainer, "--subject", trainer, "--smooth", "kalman"], "--smooth"),
-    ]
-    for extra, what in cases:
-        r = _cli("run", *extra, "--fast", "--out", str(out))
-        assert r.returncode == 2, r.stderr
-        lines = r.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("error: ") and what in lines[0]
-        assert "Traceback" not in r.stderr
-        assert not out.exists()
+    r = _cli("run", *(a.format(trainer=trainer, tmp=tmp_path) for a in extra), "--fast",
+             "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and what in lines[0]
+    assert "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_a_subject_that_is_not_a_recording_is_named_and_makes_no_folder(tmp_path, shared_data):
+    trainer = str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv")
+    out = tmp_path / "s"
     garbage = tmp_path / "garbage.bin"
     garbage.write_bytes(b"\x00\x01\x02 not a recording")
     r = _cli("run", "--trainer", trainer, "--subject", str(garbage), "--fast", "--out", str(out))
@@ -224,30 +234,44 @@ def test_a_missing_serial_port_is_one_line_and_keeps_the_folder(tmp_path, shared
     assert json.loads((out / "session.json").read_text())["robot"]["kind"] == "serial"
 
 
+# {trainer} is a real Kinect recording, {truncated} its first 5000 bytes (cut inside line 7,
+# found unusable while loading)
+BAD_RUN_OPTIONS = [
+    (["--trainer", "{trainer}", "--weight-lb", "-3"], "--weight-lb"),
+    (["--trainer", "{trainer}", "--weight-lb", "nan"], "--weight-lb"),
+    (["--trainer", "{trainer}", "--body-weight-lb", "inf"], "--body-weight-lb"),
+    (["--trainer", "{trainer}", "--joints", "beta,elbow"], "--joints: unknown joint 'elbow'"),
+    (["--trainer", "{trainer}", "--gesture", "a/b"], "--gesture"),
+    (["--trainer", "{trainer}", "--preset", "thesis", "--joints", "all"],
+     "--joints: --preset thesis sets"),
+    (["--trainer", "{truncated}"], "{truncated}"),
+]
+
+
+@pytest.mark.parametrize(("extra", "what"), BAD_RUN_OPTIONS,
+                         ids=[" ".join(extra) for extra, _ in BAD_RUN_OPTIONS])
 def test_bad_option_values_and_an_unusable_trainer_make_no_folder(tmp_path, shared_data,
-                                                                   capsys):
+                                                                   capsys, extra, what):
     trainer = str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv")
     subject = str(shared_data / "msr-action3d/a01_s01_e01_skeleton3D.txt")
     truncated = tmp_path / "truncated.csv"
-    truncated.write_bytes(Path(trainer).read_bytes()[:5000])  # cut inside line 7
+    truncated.write_bytes(Path(trainer).read_bytes()[:5000])
     out = tmp_path / "s"
-    cases = [
-        (["--trainer", trainer, "--weight-lb", "-3"], "--weight-lb"),
-        (["--trainer", trainer, "--weight-lb", "nan"], "--weight-lb"),
-        (["--trainer", trainer, "--body-weight-lb", "inf"], "--body-weight-lb"),
-        (["--trainer", trainer, "--joints", "beta,elbow"], "--joints: unknown joint 'elbow'"),
-        (["--trainer", trainer, "--gesture", "a/b"], "--gesture"),
-        (["--trainer", trainer, "--preset", "thesis", "--joints", "all"],
-         "--joints: --preset thesis sets"),
-        (["--trainer", str(truncated)], str(truncated)),  # found unusable while loading
-    ]
-    for extra, what in cases:
-        assert main(["run", *extra, "--subject", subject, "--fast", "--out", str(out)]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and err[0].startswith("error: ") and what in err[0], err
-        assert "kept in" not in err[0]  # nothing was completed, so nothing is kept
-        assert not out.exists()
-    # an empty --out folder given by the user stays, empty
+    extra = [a.format(trainer=trainer, truncated=truncated) for a in extra]
+    what = what.format(truncated=truncated)
+    assert main(["run", *extra, "--subject", subject, "--fast", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and what in err[0], err
+    assert "kept in" not in err[0]  # nothing was completed, so nothing is kept
+    assert not out.exists()
+
+
+def test_an_empty_out_folder_given_by_the_user_stays_empty(tmp_path, shared_data, capsys):
+    trainer = str(shared_data / "labanotation-kinect-v2/Ges01_wavehand.csv")
+    subject = str(shared_data / "msr-action3d/a01_s01_e01_skeleton3D.txt")
+    truncated = tmp_path / "truncated.csv"
+    truncated.write_bytes(Path(trainer).read_bytes()[:5000])
+    out = tmp_path / "s"
     out.mkdir()
     assert main(["run", "--trainer", str(truncated), "--subject", subject, "--fast",
                  "--out", str(out)]) == 2

@@ -150,26 +150,35 @@ def test_console_entry_exit_status(tmp_path):
                                    "the input)")
 
 
-def test_unwritable_or_wrong_outputs_write_nothing(tmp_path, capsys):
+# {tmp} is the test's folder, holding a file "a_file"; r.xlsx is the good report name
+STUDY_OUTPUT_ERRORS = [
+    (["-o", "{tmp}/r.csv"], "{tmp}/r.csv: the report name must end"),
+    (["-o", "{tmp}"], "is a folder, not a file"),
+    (["-o", "{tmp}/a_file/r.xlsx"], "{tmp}/a_file: is a file, not a folder"),
+    (["-o", "{tmp}/r.xlsx", "--csv", "{tmp}/a_file/x.csv"],
+     "{tmp}/a_file: is a file, not a folder"),
+    (["-o", "{tmp}/r.xlsx", "--csv", "{tmp}"], "is a folder, not a file"),
+    (["-o", "{tmp}/r.xlsx", "--plots", "{tmp}/a_file"], "{tmp}/a_file: is a file, not a folder"),
+]
+
+
+@pytest.mark.parametrize(("extra", "what"), STUDY_OUTPUT_ERRORS,
+                         ids=[" ".join(extra) for extra, _ in STUDY_OUTPUT_ERRORS])
+def test_unwritable_or_wrong_outputs_write_nothing(tmp_path, capsys, extra, what):
     """A bad --csv or --plots is found before the workbook is written (no partial output)."""
     root = study_sessions(tmp_path / "sessions")
     out = tmp_path / "r.xlsx"
-    a_file = tmp_path / "a_file"
-    a_file.write_text("")
-    cases = [
-        (["-o", str(tmp_path / "r.csv")], f"{tmp_path / 'r.csv'}: the report name must end"),
-        (["-o", str(tmp_path)], "is a folder, not a file"),
-        (["-o", str(a_file / "r.xlsx")], f"{a_file}: is a file, not a folder"),
-        (["-o", str(out), "--csv", str(a_file / "x.csv")], f"{a_file}: is a file, not a folder"),
-        (["-o", str(out), "--csv", str(tmp_path)], "is a folder, not a file"),
-        (["-o", str(out), "--plots", str(a_file)], f"{a_file}: is a file, not a folder"),
-    ]
-    for extra, what in cases:
-        assert main(["study", str(root), *extra]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and err[0].startswith("error: ") and what in err[0], err
-        assert not out.exists() and not (tmp_path / "r.csv").exists()
-    # folders that do not exist yet are made
+    (tmp_path / "a_file").write_text("")
+    assert main(["study", str(root), *(a.format(tmp=tmp_path) for a in extra)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    what = what.format(tmp=tmp_path)
+    assert len(err) == 1 and err[0].startswith("error: ") and what in err[0], err
+    assert not out.exists() and not (tmp_path / "r.csv").exists()
+
+
+def test_output_folders_that_do_not_exist_yet_are_made(tmp_path, capsys):
+    root = study_sessions(tmp_path / "sessions")
+    out = tmp_path / "r.xlsx"
     assert main(["study", str(root), "-o", str(out), "--csv", str(tmp_path / "n/x.csv"),
                  "--plots", str(tmp_path / "n/plots")]) == 0
     assert out.is_file() and (tmp_path / "n/x.csv").is_file()
