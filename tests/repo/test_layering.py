@@ -98,8 +98,6 @@ def test_cli_help_does_not_load_textual() -> None:
 #: manifests are read through `session.records` (typed); these modules still read them by
 #: key or name a take's files, each with its reason; remove an entry when it is fixed
 MANIFEST_READ_EXCEPTIONS = {
-    "zeno_session.tui.replay": "engineer ctl is rewriting the replay screen (robot process); "
-                               "move to Trial.robot_take() once that lands",
     "zeno_session.report.model": "the report reads a folder of its own (reports engineer); "
                                  "to move onto session.records / a TrialSummary",
     "zeno_session.study.robot": "the study reads score.json of many folders by path; to use "
@@ -225,21 +223,11 @@ def _import_cycles(graph: dict[str, set[str]]) -> list[set[str]]:
     return out
 
 
-#: the one cycle left, with its reason: tui/step.py imports tui/app.py (JobFinished handling,
-#: describe_error) while app.py imports every screen. Typed job messages and describe_error
-#: out of app.py (issue 14) break it; app.py is being changed by engineer ctl now.
-CYCLE_EXCEPTION = {f"zeno_session.tui.{m}" for m in (
-    "app", "demo", "dmp_screen", "history", "imitation", "replay", "score_screen", "step")}
-
-
 def test_no_import_cycle_between_modules_counting_imports_inside_functions() -> None:
     mods = _all_modules()
     graph = {m: _module_imports(m, p, mods) for m, p in mods.items()}
     cycles = _import_cycles(graph)
-    new = [sorted(c) for c in cycles if not c <= CYCLE_EXCEPTION]
-    assert not new, f"import cycles: {new}"
-    assert any(c <= CYCLE_EXCEPTION for c in cycles), \
-        "the tui cycle is gone: empty CYCLE_EXCEPTION"
+    assert not cycles, f"import cycles: {[sorted(c) for c in cycles]}"
 
 
 def test_the_cycle_finder_finds_a_cycle_through_a_deferred_import(tmp_path: Path) -> None:

@@ -239,13 +239,18 @@ def test_estop_during_replay_works_from_another_screen(tmp_path: Path, assets: P
 
 
 def test_the_robot_outcome_does_not_repeat_the_status_word() -> None:
+    from zeno_session.session.records import RobotTake
     from zeno_session.tui.replay import outcome
 
-    assert outcome({"status": "played", "playback_message": "played 246 frames at 11.5 Hz"}
+    def take(**fields: Any) -> RobotTake:
+        return RobotTake(number=1, folder=Path("take_01"), **fields)
+
+    assert outcome(take(status="played", playback_message="played 246 frames at 11.5 Hz")
                    ) == "[b]played[/] 246 frames at 11.5 Hz"
-    assert outcome({"status": "stopped", "playback_message": "emergency stop: torque off"}
+    assert outcome(take(status="stopped", playback_message="emergency stop: torque off")
                    ) == "[b]stopped[/] emergency stop: torque off"
-    assert outcome({"status": "planned"}) == "[b]planned[/]"
+    assert outcome(take(status="planned")) == "[b]planned[/]"
+    assert outcome(take()) == "[b]planned[/]"  # a manifest without a status
 
 
 def test_a_camera_recording_ends_on_f8_and_is_kept(tmp_path: Path, finished: dict[str, Any],
@@ -817,3 +822,73 @@ def test_editing_the_proposal_records_an_edit_decision_with_the_values_run(
     assert edit["params"]["range_scale"] == {}  # cleared fields: every joint at 1
     played = json.loads((folder / "trial_002/robot/take_01/take.json").read_text())
     assert played["params"]["tau"] == pytest.approx(tau, rel=1e-3)
+
+
+# -- a job that fails: its screen says so, the modal names the problem (typed JobFailed) -----
+@pytest.mark.parametrize(("key", "blocked", "done"), [
+    ("o", "session.xlsx", "exported"),  # Exported
+    ("d", "report.pdf", "wrote the PDF report"),  # ReportWritten
+])
+def test_an_export_that_fails_shows_why_and_a_later_one_succeeds(
+        tmp_path: Path, finished: dict[str, Any], key: str, blocked: str, done: str) -> None:
+    """A folder where the export writes its file: the job raises, the operator sees the file
+    and the reason in the modal and on the score screen's status line; removed, it works."""
+    folder = reopened(finished, tmp_path)
+    for name in ("session.xlsx", "report.pdf"):
+        (folder / name).unlink(missing_ok=True)
+    (folder / blocked).mkdir()
+
+    async def go() -> tuple[str, str, str, list[str]]:
+        app = make_app(tmp_path, finished["assets"])
+        async with app.run_test(size=SIZE) as pilot:
+            await reopen_first(pilot, app)
+            await press(pilot, app, key)
+            assert isinstance(app.screen, ErrorScreen), status_text(app)
+            title = str(app.screen.query_one("#error-title").render())
+            await press(pilot, app, "enter")
+            assert isinstance(app.screen, ScoreScreen)
+            failed = status_text(app)
+            (folder / blocked).rmdir()
+            await press(pilot, app, key)
+            assert isinstance(app.screen, ScoreScreen), app.errors_shown
+            return title, failed, status_text(app), list(app.errors_shown)
+
+    title, failed, after, errors = asyncio.run(go())
+    assert len(errors) == 1 and blocked in errors[0] and "folder" in errors[0], errors
+    assert failed.startswith("failed: ") and blocked in failed and "folder" in failed, failed
+    assert title == "Bad input"
+    assert done in after and (folder / blocked).is_file(), after
+
+
+def test_a_replay_the_robot_refuses_is_shown_and_the_robot_is_not_moving(
+        tmp_path: Path, finished: dict[str, Any]) -> None:
+    """A command beyond a joint limit (edited on disk): the replay job raises, the replay
+    screen says it failed and how to go on, the e-stop keys are back to idle."""
+    folder = reopened(finished, tmp_path)
+    command = folder / "trial_001/robot/take_01/command.csv"
+    rows = list(csv.reader(command.open(newline="")))
+    col = rows[0].index("right_alpha")
+    rows[len(rows) // 2][col] = "400"
+    with command.open("w", newline="") as f:
+        csv.writer(f).writerows(rows)
+
+    async def go() -> tuple[str, list[str], bool, int]:
+        app = make_app(tmp_path, finished["assets"])
+        async with app.run_test(size=SIZE) as pilot:
+            await reopen_first(pilot, app)
+            await press(pilot, app, "p")
+            assert isinstance(app.screen, ReplayScreen)
+            await press(pilot, app, "p")
+            assert isinstance(app.screen, ErrorScreen), status_text(app)
+            title = str(app.screen.query_one("#error-title").render())
+            await press(pilot, app, "enter")
+            assert isinstance(app.screen, ReplayScreen)
+            return (title, status_text(app), list(app.errors_shown), app.robot_moving,
+                    len(app.trial.takes("score")))
+
+    title, status, errors, moving, scores = asyncio.run(go())
+    assert title == "Bad input"
+    assert len(errors) == 1 and "refused" in errors[0] and "right_alpha" in errors[0], errors
+    assert status.startswith("failed: ") and "refused" in status, status
+    assert "p plays again" in status and "b back to the DMP" in status, status
+    assert not moving and scores == 1

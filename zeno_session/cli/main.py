@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from zeno_session import __version__
-from zeno_session.errors import InputError, RobotError
+from zeno_session.errors import InputError, RobotError, file_problem
 
 #: subcommand name -> module under zeno_session.cli (each owns its parser and handler)
 COMMANDS: tuple[str, ...] = ("app", "angles", "fit", "rollout", "score", "replay", "run",
@@ -72,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return _fail("interrupted", 130)
     except OSError as exc:  # a file that cannot be read or written (missing, full disk, ...)
-        return _fail(f"{exc.filename or '?'}: {exc.strerror or exc}")
+        return _fail(file_problem(exc))
     except Exception as exc:  # a bug, not bad input: still one line unless debugging
         if os.environ.get("ZENO_DEBUG"):
             raise

@@ -1,10 +1,12 @@
 """`ZenoApp`: the operator's session app (SPEC §11) and `run_app()`, what `zeno-session` runs.
 
 The app owns what outlives a screen: the open session (an engine object), the robot, and
-the background jobs. Jobs are plain functions run in thread workers (`run_job`); they end
-in a typed message (`messages.JobFinished`) forwarded to the screen that started them, and
-every failure goes through the one `on_worker_state_changed` handler, which shows a clear
-message and keeps the session. E-stop is an app binding, so it works from every screen.
+the background jobs. Jobs are plain functions run in thread workers (`run_job`); each ends
+in its own typed message (`messages.TrainerCaptured`, `messages.Scored`, …) sent to the
+screen that started it, and every failure goes through the one `on_worker_state_changed`
+handler, which shows a clear message (`errors.describe_error`), sends the screen
+`messages.JobFailed` and keeps the session. E-stop is an app binding, so it works from
+every screen.
 
 No screen uses Textual's Header: in 8.2.8 it sets its title in a callback that raises
 NoMatches (ending the app) when its screen is switched away before the callback runs, as
@@ -21,22 +23,31 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 from textual import events
 from textual.app import App, SystemCommand
 from textual.binding import Binding, BindingType
+from textual.message import Message
+from textual.message_pump import MessagePump
 from textual.screen import Screen
 from textual.widgets import Input
 from textual.worker import Worker, WorkerState
 
 from zeno_session import gc_pause
+from zeno_session.errors import describe_error
 from zeno_session.tui.dialogs import ErrorScreen, HelpScreen, bindings_markdown
 from zeno_session.tui.driver import Driver
-from zeno_session.tui.messages import JobFailed, JobFinished, JobProgress
+from zeno_session.tui.messages import JobFailed, JobProgress, RobotConnected
 
+if TYPE_CHECKING:
+    from zeno_session.adapt import Proposal, RolloutParams
+    from zeno_session.session.session import Session
+    from zeno_session.session.trial import Trial
+
+R = TypeVar("R")
 #: a job: fn(progress(done, total, text), cancel_event) -> result
-Job = Callable[[Callable[[float, float, str], None], threading.Event], Any]
+Job = Callable[[Callable[[float, float, str], None], threading.Event], R]
 
 #: seconds between two progress messages of one job (the last one always goes out)
 PROGRESS_INTERVAL = 0.05
@@ -73,19 +84,6 @@ class AppConfig:
         return self.assets_dir or assets_dir()
 
 
-def describe_error(error: BaseException) -> tuple[str, str]:
-    """(title, text) for the operator: bad input names its file; robot faults say so."""
-    from zeno_session.errors import InputError, RobotError
-
-    if isinstance(error, InputError):
-        return "Bad input", f"{error.source}: {error.message}"
-    if isinstance(error, RobotError):
-        return "Robot fault", f"{error} — the robot has been stopped."
-    if isinstance(error, (FileNotFoundError, IsADirectoryError, PermissionError)):
-        return "File problem", f"{error.filename or '?'}: {error.strerror or error}"
-    return "Unexpected error", f"{type(error).__name__}: {error}"
-
-
 class ZenoApp(App[int]):
     """Keyboard-driven operator app over the session engine."""
 
@@ -114,15 +112,16 @@ class ZenoApp(App[int]):
         self.driver = Driver(self.config.resolved_sessions_root(), self.config.resolved_assets(),
                              self.config.robot_factory, self.config.realtime,
                              self.config.robot_config)
-        self.session: Any = None  # the engine's open Session
-        self.trial: Any = None  # the engine's current Trial
+        self.session: Session | None = None  # the engine's open session
+        self.trial: Trial | None = None  # the engine's current trial
         self.trainer_source: tuple[str, str] = self.driver.default_trainer("wave")
         self.subject_source: tuple[str, str] = ("file", "")
-        self.rollout_params: Any = None  # params chosen on the DMP screen for the next replay
-        self.pending_edit: Any = None  # a proposal being edited on the DMP screen
+        #: params chosen on the DMP screen for the next replay
+        self.rollout_params: RolloutParams | None = None
+        self.pending_edit: Proposal | None = None  # a proposal being edited on the DMP screen
         self.robot: Any = None
         self._robot_moving = False
-        self._jobs: dict[str, tuple[Worker[Any], threading.Event, Any]] = {}
+        self._jobs: dict[str, tuple[Worker[Any], threading.Event, MessagePump]] = {}
         self._replay_stop = threading.Event()
         self.errors_shown: list[str] = []  # every error message shown (tests read it)
 
@@ -204,7 +203,7 @@ class ZenoApp(App[int]):
         self.goto(step)
         self.connect_robot()
 
-    def _adopt(self, session: Any) -> None:
+    def _adopt(self, session: Session) -> None:
         if self.robot is not None and not self.robot_moving:
             with contextlib.suppress(Exception):
                 self.robot.close()
@@ -219,26 +218,25 @@ class ZenoApp(App[int]):
         if self.robot is not None or self.job_running("connect") or self.session is None:
             return
         session = self.session
-        self.run_job("connect", lambda progress, cancel: (session,
-                                                          self.driver.make_robot(session)),
-                     owner=self)
+        self.run_job("connect", lambda progress, cancel: self.driver.make_robot(session),
+                     self, done=lambda robot, _cancelled: RobotConnected(session, robot))
 
-    def on_job_finished(self, event: JobFinished) -> None:
-        if event.job == "connect":
-            session, robot = event.result
-            if session is self.session:
-                self.robot = robot
-            else:  # the operator opened another session meanwhile
-                with contextlib.suppress(Exception):
-                    robot.close()
+    def on_robot_connected(self, event: RobotConnected) -> None:
+        if event.session is self.session:
+            self.robot = event.robot
+        else:  # the operator opened another session meanwhile
+            with contextlib.suppress(Exception):
+                event.robot.close()
 
     def new_trial(self, gesture: str, hand: str, weight_lb: float, *,
-                  reuse_trainer: bool = False, pending_edit: Any = None) -> None:
+                  reuse_trainer: bool = False, pending_edit: Proposal | None = None) -> None:
         """Start a new trial; with `reuse_trainer` it reuses the last trial's trainer + DMP.
 
         `pending_edit` is a proposal whose parameters the DMP screen opens for editing.
         """
         previous = self.trial
+        if self.session is None:
+            return
         try:
             trial = self.session.new_trial(gesture, hand=hand, weight_lb=weight_lb)
             if reuse_trainer and previous is not None and previous.used_take("dmp"):
@@ -264,10 +262,12 @@ class ZenoApp(App[int]):
         self.switch_screen(screens[step]())
 
     # -- jobs --------------------------------------------------------------------
-    def run_job(self, job: str, fn: Job, owner: Any = None,
+    def run_job(self, job: str, fn: Job[R], owner: MessagePump | None = None, *,
+                done: Callable[[R, bool], Message] | None = None,
                 cancel: threading.Event | None = None) -> threading.Event:
         """Run `fn` in a thread worker named `job`; its messages go to `owner` (the screen
-        that started it, or the app).
+        that started it, or the app): progress, then `done(result, cancelled)`, the job's
+        own typed message (`done` None: `fn` returns that message itself).
 
         Returns the cancel event (`cancel`, or a new one; also set by `cancel_job(job)`).
         """
@@ -282,9 +282,12 @@ class ZenoApp(App[int]):
             last[0] = now
             owner.post_message(JobProgress(job, done, total, text))
 
-        def body() -> Any:
+        def body() -> R:
             result = fn(progress, cancel)
-            owner.post_message(JobFinished(job, result, cancelled=cancel.is_set()))
+            message = result if done is None else done(result, cancel.is_set())
+            if not isinstance(message, Message):  # a bug: shown by the worker-error handler
+                raise TypeError(f"job {job} ended without its message: {message!r}")
+            owner.post_message(message)
             return result
 
         worker = self.run_worker(body, name=job, group=job, description=job, thread=True,
@@ -318,7 +321,7 @@ class ZenoApp(App[int]):
         title, text = describe_error(error)
         entry = self._jobs.get(event.worker.name)
         if entry is not None:
-            entry[2].post_message(JobFailed(event.worker.name, text, error))
+            entry[2].post_message(JobFailed(event.worker.name, error, title, text))
         if event.worker.name == "preview":
             return  # a live re-plot that failed: the DMP screen's status line says why
         self.show_error(title, text)

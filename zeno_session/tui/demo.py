@@ -13,7 +13,7 @@ from textual.widgets import ProgressBar
 
 from zeno_session.tui.dialogs import FilePicker
 from zeno_session.tui.driver import VIDEO_SUFFIXES
-from zeno_session.tui.messages import JobFinished, JobProgress
+from zeno_session.tui.messages import DmpFitted, JobProgress, TrainerCaptured
 from zeno_session.tui.pose import PoseView, take_pose
 from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
@@ -71,14 +71,15 @@ class DemoScreen(StepScreen):
             return
         kind, source = app.trainer_source
         if not source.strip():
-            self.status(f"no bundled recording of [b]{escape(app.trial.gesture)}[/]: press "
+            self.status(f"no bundled recording of [b]{escape(self.trial.gesture)}[/]: press "
                         "[b]f3[/] to pick the trainer's file")
             return
         stop = self.recording_stop(kind)
         self.query_one(ProgressBar).update(total=100, progress=0)
         hint = " — [b]F8[/] finishes the recording" if stop is not None else ""
         self.status(f"capturing the trainer from [b]{escape(source)}[/] ({kind}) …{hint}")
-        app.run_job(self.JOB, app.driver.trainer_job(app.trial, kind, source, stop), self)
+        app.run_job(self.JOB, app.driver.trainer_job(self.trial, kind, source, stop), self,
+                    done=TrainerCaptured)
 
     def on_job_progress(self, event: JobProgress) -> None:
         if event.job == self.JOB:
@@ -91,12 +92,11 @@ class DemoScreen(StepScreen):
                             "escape cancels)")
 
     @guarded
-    def on_job_finished(self, event: JobFinished) -> None:
-        if event.job == "fit":
-            self.advance("dmp")
-            return
-        if event.job != self.JOB:
-            return
+    def on_dmp_fitted(self, event: DmpFitted) -> None:
+        self.advance("dmp")
+
+    @guarded
+    def on_trainer_captured(self, event: TrainerCaptured) -> None:
         bar = self.query_one(ProgressBar)
         bar.update(total=100, progress=0 if event.cancelled else 100)
         self.show_take()
@@ -106,7 +106,7 @@ class DemoScreen(StepScreen):
 
     @guarded
     def show_take(self) -> None:
-        trial = self.zapp.trial
+        trial = self.trial
         take = trial.trainer_take()
         if take is None:
             self.status("no trainer take yet: press [b]r[/] to capture")
@@ -134,15 +134,15 @@ class DemoScreen(StepScreen):
         if app.job_running(self.JOB):
             self.status("wait for the capture to finish (or escape to cancel)")
             return
-        trial = app.trial
+        trial = self.trial
         take = trial.used_take("trainer")
         if take is None:
             self.status("nothing to accept yet: capture first ([b]r[/])")
             return
         trial.session.log("trainer_accepted", trial=trial.number, take=take.number)
         if trial.used_take("dmp") is None or "dmp" in trial.stale_steps():
-            app.run_job("fit", lambda progress, cancel: trial.fit(cancel=cancel),
-                        self)
+            app.run_job("fit", lambda progress, cancel: trial.fit(cancel=cancel), self,
+                        done=lambda take, _cancelled: DmpFitted(take))
             self.status("learning the DMP …")
         else:
             self.advance("dmp")

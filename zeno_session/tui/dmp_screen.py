@@ -18,7 +18,7 @@ from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Input, Label, Static
 
-from zeno_session.tui.messages import JobFinished
+from zeno_session.tui.messages import DmpFitted, DmpLoaded, PreviewReady
 from zeno_session.tui.step import JOINTS, JointPlots, StepScreen, guarded
 
 PREVIEW_DELAY = 0.15  # seconds of quiet typing before the live re-plot
@@ -72,7 +72,7 @@ class DmpScreen(StepScreen):
                                      Input(id=f"range-{j}", type="number", compact=True,
                                            placeholder="1"), classes="field")
                 yield Static("", id="fit-error")
-            yield JointPlots(self.zapp.trial.hand, id="plots")
+            yield JointPlots(self.trial.hand, id="plots")
 
     @guarded
     def on_mount(self) -> None:
@@ -89,11 +89,11 @@ class DmpScreen(StepScreen):
         from zeno_session.tui.driver import slow_to_limits
 
         app = self.zapp
-        trial = app.trial
+        trial = self.trial
         chosen = app.rollout_params or (app.pending_edit.params if app.pending_edit else None)
         self.status("loading the DMP …")
 
-        def job(progress: Any, cancel: Any) -> Any:
+        def job(progress: Any, cancel: Any) -> DmpLoaded:
             model = trial.model()
             params, raised = chosen or trial.planned_params, None
             if chosen is None:
@@ -103,15 +103,16 @@ class DmpScreen(StepScreen):
                 fixed = slow_to_limits(trial, params, model=model)
                 if fixed is not None and fixed.tau != params.tau:
                     raised, params = params.tau, fixed
-            return model, model.fit_rmse_deg, params, raised
+            return DmpLoaded(model, model.fit_rmse_deg, params, raised)
 
         app.run_job("dmp-load", job, self)
 
     @guarded
-    def loaded(self, model: Any, rmse: dict[str, float], params: Any,
-               raised_from: float | None) -> None:
+    def on_dmp_loaded(self, event: DmpLoaded) -> None:
         """Fill the fields from the trial (or the proposal being edited) and draw."""
         app = self.zapp
+        model, rmse, params, raised_from = (event.model, event.rmse, event.params,
+                                            event.raised_from)
         self._model = model
         self._learned_width = float(model.params["width"])
         self._note = (f"tau raised from {raised_from:g} to {params.tau:.3g} so the servos' "
@@ -129,7 +130,7 @@ class DmpScreen(StepScreen):
         self.query_one("#tau", Input).value = f"{params.tau:g}"
         self.query_one("#amplitude", Input).value = f"{params.amplitude:g}"
         self.query_one("#width", Input).value = f"{float(model.params['width']):g}"
-        hand = self.zapp.trial.hand
+        hand = self.trial.hand
         for j in JOINTS:
             col = f"{hand}_{j}"
             g = params.goal.get(col)
@@ -164,7 +165,7 @@ class DmpScreen(StepScreen):
         if self._learned_width is not None and \
                 self.query_one("#width", Input).value.strip() == f"{self._learned_width:g}":
             width = self._learned_width  # the field shows the learned width, rounded
-        hand = self.zapp.trial.hand
+        hand = self.trial.hand
         goal, scale = {}, {}
         for j in JOINTS:
             if self.query_one(f"#goal-{j}", Input).value.strip():
@@ -197,45 +198,44 @@ class DmpScreen(StepScreen):
         except ValueError as exc:
             self.status(f"[b yellow]{escape(str(exc))}[/]")
             return
-        trial, model = self.zapp.trial, self._model
+        trial, model = self.trial, self._model
         self._preview_seq = seq = getattr(self, "_preview_seq", 0) + 1
 
-        def job(progress: Any, cancel: Any) -> Any:
+        def job(progress: Any, cancel: Any) -> PreviewReady:
             model_w, traj, violations = preview(trial, params, width, model=model)
             # F7 is offered when the engine's slow-down rule can make this rollout safe
             fixable = bool(violations) and slow_to_limits(trial, params, model=model_w) \
                 is not None
-            return seq, params, width, model_w, traj, violations, fixable
+            return PreviewReady(seq, params, width, model_w, traj, violations, fixable)
 
         self.zapp.run_job("preview", job, self)
 
     @guarded
-    def on_job_finished(self, event: JobFinished) -> None:
-        if event.job == "dmp-load":
-            self.loaded(*event.result)
-        elif event.job == "preview":
-            seq, params, width, model, traj, violations, fixable = event.result
-            if seq != self._preview_seq:
-                return  # an older edit's rollout finished late: the newer one will draw
-            self._violations = violations
-            demo = model.demonstration
-            self.query_one(JointPlots).show([(demo, "original", "cyan"),
-                                             (traj, "learned", "magenta")])
-            if violations:
-                hint = " — [b]F7[/] slows it down to fit" if fixable else ""
-                self.status("[b red]cannot run[/]: " + escape("; ".join(violations)) + hint)
-            elif traj is not None:
-                settle = traj.meta.get("settled_s")
-                # the "tau raised" note holds only while tau is still the raised value
-                noted = self._note_tau
-                note = self._note if noted and abs(params.tau - noted) <= 1e-5 * noted else ""
-                self.status(note + f"rollout {traj.duration:.2f} s"
-                            + (f" (settled at {settle:.2f} s)" if settle else "")
-                            + f", tau {params.tau:.3g}, amplitude {params.amplitude:.3g}, "
-                            f"width {width:g} — within the robot limits; [b]F5[/] to use "
-                            "(tab moves to a field to edit it)")
-        elif event.job == "refit":
-            self.advance("robot")
+    def on_preview_ready(self, event: PreviewReady) -> None:
+        if event.seq != self._preview_seq:
+            return  # an older edit's rollout finished late: the newer one will draw
+        params, traj, violations = event.params, event.trajectory, event.violations
+        self._violations = violations
+        demo = event.model.demonstration
+        self.query_one(JointPlots).show([(demo, "original", "cyan"),
+                                         (traj, "learned", "magenta")])
+        if violations:
+            hint = " — [b]F7[/] slows it down to fit" if event.fixable else ""
+            self.status("[b red]cannot run[/]: " + escape("; ".join(violations)) + hint)
+        elif traj is not None:
+            settle = traj.meta.get("settled_s")
+            # the "tau raised" note holds only while tau is still the raised value
+            noted = self._note_tau
+            note = self._note if noted and abs(params.tau - noted) <= 1e-5 * noted else ""
+            self.status(note + f"rollout {traj.duration:.2f} s"
+                        + (f" (settled at {settle:.2f} s)" if settle else "")
+                        + f", tau {params.tau:.3g}, amplitude {params.amplitude:.3g}, "
+                        f"width {event.width:g} — within the robot limits; [b]F5[/] to use "
+                        "(tab moves to a field to edit it)")
+
+    @guarded
+    def on_dmp_fitted(self, event: DmpFitted) -> None:  # F5 with a new basis width
+        self.advance("robot")
 
     # -- actions -------------------------------------------------------------------------
     @guarded
@@ -252,10 +252,10 @@ class DmpScreen(StepScreen):
             self.status("[b red]cannot run[/]: " + escape("; ".join(self._violations)))
             app.bell()
             return
-        trial = app.trial
+        trial = self.trial
         if app.pending_edit is not None:
             try:
-                app.session.decide(app.pending_edit, "edit", edited=params)
+                self.session.decide(app.pending_edit, "edit", edited=params)
             except InputError as exc:
                 app.show_error("Edited parameters refused", f"{exc.source}: {exc.message}")
                 return
@@ -264,7 +264,8 @@ class DmpScreen(StepScreen):
         if self._learned_width is not None and abs(width - self._learned_width) > 1e-12:
             fit = dataclasses.replace(trial.dmp_take().fit_params(), width=width)
             self.status(f"learning the DMP again with width {width:g} …")
-            app.run_job("refit", lambda p, c: trial.fit(fit, cancel=c), self)
+            app.run_job("refit", lambda p, c: trial.fit(fit, cancel=c), self,
+                        done=lambda take, _cancelled: DmpFitted(take))
             return
         self.advance("robot")
 
@@ -277,7 +278,7 @@ class DmpScreen(StepScreen):
         except ValueError as exc:
             self.status(f"[b red]{escape(str(exc))}[/]")
             return
-        fixed = slow_to_limits(self.zapp.trial, params, width, model=self._model)
+        fixed = slow_to_limits(self.trial, params, width, model=self._model)
         if fixed is None:
             self.status("[b red]slowing down cannot fix this[/]: a joint limit is broken; "
                         "change amplitude or goal")
@@ -291,7 +292,7 @@ class DmpScreen(StepScreen):
         app.rollout_params = None
         self._note = ""
         if self._model is not None:
-            self._fill(app.trial.planned_params, self._model)
+            self._fill(self.trial.planned_params, self._model)
         self.schedule_preview(0.0)
 
     def action_back(self) -> None:

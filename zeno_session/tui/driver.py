@@ -12,7 +12,12 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+if TYPE_CHECKING:
+    from zeno_session.adapt import Proposal
+    from zeno_session.session.session import SessionSummary
+    from zeno_session.session.store import TakeRecord
 
 Progress = Callable[[float, float, str], None]
 Job = Callable[[Progress, threading.Event], Any]
@@ -21,6 +26,20 @@ Job = Callable[[Progress, threading.Event], Any]
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
 #: subject code the embedded default proposes (a pseudonym: letters + digits)
 DEFAULT_SUBJECT = "DEMO01"
+
+
+class ScoredTake(NamedTuple):
+    """What the score job returns: the new score take and the adaptation proposal."""
+
+    take: TakeRecord
+    proposal: Proposal
+
+
+class ExportedFiles(NamedTuple):
+    """What the export job returns: the session workbook and its PDF report."""
+
+    workbook: Path
+    report: Path
 
 
 class Driver:
@@ -90,14 +109,11 @@ class Driver:
         return str(recs[0]) if recs else ""
 
     # -- sessions ----------------------------------------------------------------------
-    def list_sessions(self) -> list[dict[str, Any]]:
+    def list_sessions(self) -> list[SessionSummary]:
         """Earlier sessions under the root, newest first (for the reopen table)."""
         from zeno_session.session import Session
 
-        rows = [{"name": s.session_id, "path": s.folder, "subject_code": s.subject_code,
-                 "created": s.created, "trials": s.n_trials}
-                for s in Session.list(self.sessions_root)]
-        return rows[::-1]
+        return Session.list(self.sessions_root)[::-1]
 
     def create_session(self, subject_code: str, operator: str, robot: str, port: str | None,
                        baud: int | None) -> Any:
@@ -175,22 +191,22 @@ class Driver:
                                 realtime=self.realtime)
         return job
 
-    def score_job(self, trial: Any) -> Job:
+    def score_job(self, trial: Any) -> Callable[[Progress, threading.Event], ScoredTake]:
         """Score the subject against what the robot did (`Trial.score`), then propose."""
-        def job(progress: Progress, cancel: threading.Event) -> Any:
+        def job(progress: Progress, cancel: threading.Event) -> ScoredTake:
             progress(0, 2, "scoring")
             take = trial.score()
             progress(1, 2, "proposal")
             proposal = trial.propose()
             progress(2, 2, "done")
-            return take, proposal
+            return ScoredTake(take, proposal)
         return job
 
-    def export_job(self, session: Any) -> Job:
+    def export_job(self, session: Any) -> Callable[[Progress, threading.Event], ExportedFiles]:
         """session.xlsx (with its charts) and report.pdf, both inside the session folder."""
-        def job(progress: Progress, cancel: threading.Event) -> Any:
+        def job(progress: Progress, cancel: threading.Event) -> ExportedFiles:
             xlsx = session.export_xlsx(progress=self._progress(progress, "export"), cancel=cancel)
-            return xlsx, session.write_report()
+            return ExportedFiles(xlsx, session.write_report())
         return job
 
     def report_job(self, session: Any) -> Job:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import numpy as np
 from textual.app import ComposeResult
@@ -15,8 +15,12 @@ from zeno_session.tui.dialogs import estop_hint
 from zeno_session.tui.plot import LinePlot, Series
 from zeno_session.tui.step import guarded
 
+if TYPE_CHECKING:
+    from zeno_session.session.session import Session
+    from zeno_session.tui.app import ZenoApp
 
-def trial_rows(session: Any) -> list[dict[str, Any]]:
+
+def trial_rows(session: Session) -> list[dict[str, Any]]:
     """One dict per trial: number, gesture, hand, load, takes in use, score, last decision."""
     from zeno_session.session.summary import trial_summary
 
@@ -54,8 +58,9 @@ class HistoryScreen(Screen[None]):
 
     @guarded
     def on_mount(self) -> None:
-        app: Any = self.app
-        session = app.session
+        session = cast("ZenoApp", self.app).session
+        if session is None:  # F2 opens this screen only with a session open
+            return
         self.query_one("#banner", Static).update(
             f"[reverse] History [/]  [b]{session.subject_code}[/b] · session "
             f"{session.session_id} · {session.folder}")

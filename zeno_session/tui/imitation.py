@@ -18,7 +18,7 @@ from textual.widgets import Input, Label, ProgressBar
 
 from zeno_session.tui.dialogs import FilePicker
 from zeno_session.tui.driver import VIDEO_SUFFIXES
-from zeno_session.tui.messages import JobFinished, JobProgress
+from zeno_session.tui.messages import JobProgress, SubjectCaptured
 from zeno_session.tui.pose import PoseView, take_pose
 from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
@@ -61,12 +61,12 @@ class ImitationScreen(StepScreen):
             yield Input(source, placeholder="recording, video file or camera:0", id="source")
         yield ProgressBar(total=100, show_eta=True, id="progress")
         with Horizontal(classes="plots-row"):
-            yield JointPlots(self.zapp.trial.hand, id="plots")
+            yield JointPlots(self.trial.hand, id="plots")
             yield PoseView("subject pose", id="pose")
 
     @guarded
     def on_mount(self) -> None:
-        trial = self.zapp.trial
+        trial = self.trial
         layers = []
         if trial.used_take("robot") is not None:
             layers.append((trial.command(), "robot", "cyan"))
@@ -100,7 +100,8 @@ class ImitationScreen(StepScreen):
         self.query_one(ProgressBar).update(total=None, progress=0)
         what = "F8 finishes the recording, escape cancels" if stop else "escape cancels"
         self.status(f"capturing the subject from [b]{escape(source)}[/] … ({what})")
-        app.run_job(self.JOB, app.driver.subject_job(app.trial, kind, source, stop), self)
+        app.run_job(self.JOB, app.driver.subject_job(self.trial, kind, source, stop), self,
+                    done=SubjectCaptured)
 
     def on_job_progress(self, event: JobProgress) -> None:
         if event.job != self.JOB:
@@ -117,21 +118,19 @@ class ImitationScreen(StepScreen):
             self.status(f"processing … frame {event.done:.0f} (escape cancels)")
 
     @guarded
-    def on_job_finished(self, event: JobFinished) -> None:
-        if event.job != self.JOB:
-            return
-        if event.cancelled or event.result is None:
+    def on_subject_captured(self, event: SubjectCaptured) -> None:
+        if event.cancelled or event.take is None:
             self.query_one(ProgressBar).update(total=100, progress=0)
             self.status("capture cancelled; nothing was saved. F5 captures again")
             return
         self.query_one(ProgressBar).update(total=100, progress=100)
-        self.status(f"subject take {event.result.number} saved; scoring …")
+        self.status(f"subject take {event.take.number} saved; scoring …")
         self.advance("score")
 
     @guarded
     def show_pose(self) -> None:
         """The subject take in use as a stick figure (nothing before the first take)."""
-        found = take_pose(self.zapp.trial, "subject")
+        found = take_pose(self.trial, "subject")
         if found is not None:
             self.query_one(PoseView).show_take([(found[0], "subject", "green")],
                                                note=f"from the {found[1]}")
@@ -169,7 +168,7 @@ class ImitationScreen(StepScreen):
         if self.zapp.job_running(self.JOB):
             self.status("cancel the capture first (escape)")
             return
-        if self.zapp.trial.used_take("subject") is None:
+        if self.trial.used_take("subject") is None:
             self.status("no subject take yet: [b]F5[/] captures one")
             return
         self.zapp.goto("score")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from rich.text import Text
@@ -30,11 +30,14 @@ from zeno_session.tui.pose_draw import (
     skeleton_pose,
 )
 
+if TYPE_CHECKING:
+    from zeno_session.session.trial import Trial
+
 PLAY_INTERVAL = 0.1  # s between animation frames (10 a second is smooth enough in braille)
 _CAPTIONS = {"front": "front (facing)", "side": "side (→ forward)"}
 
 
-def take_pose(trial: Any, step: str) -> tuple[Pose, str] | None:
+def take_pose(trial: Trial, step: str) -> tuple[Pose, str] | None:
     """The figure of `trial`'s take in use of `step` ("trainer" or "subject") and what it
     was drawn from: the take's skeleton, the library gesture's skeleton (a bundled trainer),
     the first trial's (a reused trainer), else — none, or a damaged one — its angles through

@@ -8,7 +8,7 @@ logged so far is kept by the engine.
 from __future__ import annotations
 
 import time
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from rich.markup import escape
@@ -17,23 +17,27 @@ from textual.binding import Binding, BindingType
 from textual.containers import Horizontal
 from textual.widgets import ProgressBar
 
-from zeno_session.tui.messages import JobFinished, JobProgress, RobotSamples
+from zeno_session.session.records import RobotTake
+from zeno_session.tui.messages import JobProgress, ReplayEnded, RobotSamples
 from zeno_session.tui.pose import PoseView, robot_layers, robot_live
 from zeno_session.tui.step import JOINTS, JointPlots, StepScreen, guarded
+
+if TYPE_CHECKING:
+    from zeno_session.session.store import TakeRecord
 
 SAMPLE_INTERVAL = 0.05  # at most 20 live samples a second reach the UI
 REDRAW_INTERVAL = 0.1
 POSE_EVERY = 2  # the live stick figure is redrawn on every 2nd redraw (5 a second)
 
 
-def outcome(manifest: dict[str, Any]) -> str:
+def outcome(take: RobotTake) -> str:
     """A robot take's status and the player's message as one phrase (markup).
 
     The player's message usually starts with the status word ("played 246 frames …");
     it is not said twice.
     """
-    state = str(manifest.get("status", "planned"))
-    msg = str(manifest.get("playback_message") or "").strip()
+    state = str(take.status if take.status is not None else "planned")
+    msg = str(take.playback_message or "").strip()
     if msg.lower().startswith(state.lower()):
         msg = msg[len(state):].lstrip(" :,")
     return f"[b]{escape(state)}[/]" + (f" {escape(msg)}" if msg else "")
@@ -98,12 +102,12 @@ class ReplayScreen(StepScreen):
     def body(self) -> ComposeResult:
         yield ProgressBar(total=100, show_eta=False, id="progress")
         with Horizontal(classes="plots-row"):
-            yield JointPlots(self.zapp.trial.hand, id="plots")
+            yield JointPlots(self.trial.hand, id="plots")
             yield PoseView("robot pose", id="pose")
 
     @guarded
     def on_mount(self) -> None:
-        hand = self.zapp.trial.hand
+        hand = self.trial.hand
         self._live = _Live(tuple(f"{hand}_{j}" for j in JOINTS))
         self._last_sample = 0.0
         self._buffer: list[tuple[float, dict[str, float], dict[str, float]]] = []
@@ -115,8 +119,8 @@ class ReplayScreen(StepScreen):
     @guarded
     def show_recorded(self) -> None:
         """Draw the command (and feedback) of the robot take in use, if any."""
-        trial = self.zapp.trial
-        take = trial.used_take("robot")
+        trial = self.trial
+        take = trial.robot_take()
         if take is None:
             params = self.zapp.rollout_params or trial.planned_params
             self.status(f"ready: tau {params.tau:g}, amplitude {params.amplitude:g} — "
@@ -130,13 +134,13 @@ class ReplayScreen(StepScreen):
                                            note="forward kinematics")
         if trial.robot_fault() is not None:  # never scored: the way on is a robot retake
             self.status(f"[b red]robot take {take.number} ended with a fault[/]: "
-                        f"{outcome(take.manifest)} — [b]p[/] retakes the robot step")
+                        f"{outcome(take)} — [b]p[/] retakes the robot step")
             return
-        warnings = take.manifest.get("warnings") or []
+        warnings = take.warning_list
         note = (f" · [yellow]warning: {escape(str(warnings[0]))}[/]"
                 + (f" (+{len(warnings) - 1} more in take.json)" if len(warnings) > 1 else "")
                 if warnings else "")
-        self.status(f"robot take {take.number}: {outcome(take.manifest)} — "
+        self.status(f"robot take {take.number}: {outcome(take)} — "
                     f"[b]p[/] play again · [b]n[/] subject{note}")
 
     # -- play ----------------------------------------------------------------------------
@@ -167,8 +171,8 @@ class ReplayScreen(StepScreen):
         app.robot_moving = True
         app.refresh_bindings()
         self.status("[b]robot moving[/] — x/F9 EMERGENCY STOP, s stop")
-        app.run_job(self.JOB, app.driver.replay_job(app.trial, robot, self._on_sample, params),
-                    self, cancel=cancel)
+        app.run_job(self.JOB, app.driver.replay_job(self.trial, robot, self._on_sample, params),
+                    self, done=_replay_ended, cancel=cancel)
 
     def _on_sample(self, t: float, cmd: dict[str, float], present: dict[str, float]) -> None:
         """Called in the player thread for every frame: batched, 20 messages a second at most."""
@@ -203,18 +207,15 @@ class ReplayScreen(StepScreen):
             self.query_one(ProgressBar).update(total=event.total, progress=event.done)
 
     @guarded
-    def on_job_finished(self, event: JobFinished) -> None:
-        if event.job != self.JOB:
-            return
+    def on_replay_ended(self, event: ReplayEnded) -> None:
         app = self.zapp
         app.robot_moving = False
         app.refresh_bindings()
-        take = event.result
+        take = event.take
         self.query_one(ProgressBar).update(total=100, progress=100)
         self.show_recorded()
-        status = take.manifest.get("status") if take is not None else None
-        if status == "fault":
-            app.show_error("Robot fault", str(take.manifest.get("playback_message")
+        if take.status == "fault":
+            app.show_error("Robot fault", str(take.playback_message
                                               or "the replay ended with a fault"))
 
     def job_ended(self, job: str) -> None:
@@ -230,7 +231,7 @@ class ReplayScreen(StepScreen):
 
     @guarded
     def action_next(self) -> None:
-        trial = self.zapp.trial
+        trial = self.trial
         if self.zapp.job_running(self.JOB):
             self.status("wait for the replay to end (s stops it)")
             return
@@ -249,3 +250,7 @@ class ReplayScreen(StepScreen):
             return
         self.zapp.goto("dmp")
 
+
+def _replay_ended(take: TakeRecord, cancelled: bool) -> ReplayEnded:
+    """The replay job's message: the robot take it recorded, typed."""
+    return ReplayEnded(RobotTake.from_record(take), cancelled)

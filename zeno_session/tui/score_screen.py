@@ -16,7 +16,7 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import ModalScreen
 from textual.widgets import DataTable, Input, Label, Select, Static
 
-from zeno_session.tui.messages import JobFinished
+from zeno_session.tui.messages import Exported, ReportWritten, Scored
 from zeno_session.tui.setup import LOADS, gesture_options
 from zeno_session.tui.step import JointPlots, StepScreen, guarded
 
@@ -130,13 +130,13 @@ class ScoreScreen(StepScreen):
                 yield Static("", id="score-summary")
             with VerticalScroll(id="proposal-box"):
                 yield Static("", id="proposal")
-        yield JointPlots(self.zapp.trial.hand, id="plots")
+        yield JointPlots(self.trial.hand, id="plots")
 
     @guarded
     def on_mount(self) -> None:
         self.proposal: Any = None
         self.decided: str | None = None
-        trial = self.zapp.trial
+        trial = self.trial
         subject = trial.used_take("subject")
         fault = trial.robot_fault()
         if fault is not None:  # a faulted take is never scored: offer the robot retake
@@ -150,7 +150,9 @@ class ScoreScreen(StepScreen):
             return
         if not trial.score_is_current():  # the engine decides what is stale
             self.status("scoring …")
-            self.zapp.run_job(self.JOB, self.zapp.driver.score_job(trial), self)
+            self.zapp.run_job(self.JOB, self.zapp.driver.score_job(trial), self,
+                              done=lambda scored, _cancelled: Scored(scored.take,
+                                                                     scored.proposal))
         else:
             proposals = trial.proposals()
             self.proposal = proposals[-1] if proposals else None
@@ -160,23 +162,24 @@ class ScoreScreen(StepScreen):
             self.show()
 
     @guarded
-    def on_job_finished(self, event: JobFinished) -> None:
-        if event.job == self.JOB:
-            _take, self.proposal = event.result
-            self.decided = None
-            self.show()
-        elif event.job == "export":
-            xlsx, pdf = event.result
-            self.status(f"exported [b]{escape(xlsx.name)}[/] and [b]{escape(pdf.name)}[/] into "
-                        "the session folder (scores.csv is there too)")
-        elif event.job == "report":
-            self.status(f"wrote the PDF report [b]{escape(event.result.name)}[/] into the "
-                        "session folder")
+    def on_scored(self, event: Scored) -> None:
+        self.proposal = event.proposal
+        self.decided = None
+        self.show()
+
+    def on_exported(self, event: Exported) -> None:
+        self.status(f"exported [b]{escape(event.workbook.name)}[/] and "
+                    f"[b]{escape(event.report.name)}[/] into the session folder (scores.csv is "
+                    "there too)")
+
+    def on_report_written(self, event: ReportWritten) -> None:
+        self.status(f"wrote the PDF report [b]{escape(event.report.name)}[/] into the "
+                    "session folder")
 
     @guarded
     def show(self) -> None:
         """Fill the table, summary, proposal and plots from the score take in use."""
-        trial = self.zapp.trial
+        trial = self.trial
         from zeno_session.session.summary import trial_summary
 
         take = trial.score_take()
@@ -251,7 +254,7 @@ class ScoreScreen(StepScreen):
             self.status("no proposal to decide on yet")
             return
         try:
-            app.session.decide(self.proposal, decision)
+            self.session.decide(self.proposal, decision)
         except InputError as exc:
             app.show_error("Decision refused", f"{exc.source}: {exc.message}")
             return
@@ -272,9 +275,9 @@ class ScoreScreen(StepScreen):
         if self.proposal is None:
             self.status("no proposal to edit yet")
             return
-        app = self.zapp
+        app, t = self.zapp, self.trial
         # the edited parameters are for the next trial of this gesture: open it now
-        app.new_trial(app.trial.gesture, app.trial.hand, app.trial.weight_lb,
+        app.new_trial(t.gesture, t.hand, t.weight_lb,
                       reuse_trainer=True, pending_edit=self.proposal)
 
     # -- what next -------------------------------------------------------------------------
@@ -286,12 +289,12 @@ class ScoreScreen(StepScreen):
 
     @guarded
     def action_next(self) -> None:
-        t = self.zapp.trial
+        t = self.trial
         self.zapp.new_trial(t.gesture, t.hand, t.weight_lb, reuse_trainer=True)
 
     @guarded
     def action_other(self) -> None:
-        t = self.zapp.trial
+        t = self.trial
 
         def chosen(result: tuple[str, str, float] | None) -> None:
             if result is None:
@@ -309,8 +312,10 @@ class ScoreScreen(StepScreen):
 
     def action_export(self) -> None:
         self.status("exporting the session workbook and the PDF report …")
-        self.zapp.run_job("export", self.zapp.driver.export_job(self.zapp.session), self)
+        self.zapp.run_job("export", self.zapp.driver.export_job(self.session), self,
+                          done=lambda files, _cancelled: Exported(files.workbook, files.report))
 
     def action_report(self) -> None:
         self.status("writing the PDF report …")
-        self.zapp.run_job("report", self.zapp.driver.report_job(self.zapp.session), self)
+        self.zapp.run_job("report", self.zapp.driver.report_job(self.session), self,
+                          done=lambda report, _cancelled: ReportWritten(report))

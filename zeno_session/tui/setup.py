@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 from rich.markup import escape
 from textual import on
@@ -22,7 +22,10 @@ from textual.widgets import DataTable, Footer, Input, Label, Select, Static
 
 from zeno_session.tui.dialogs import FilePicker, estop_hint
 from zeno_session.tui.driver import VIDEO_SUFFIXES
-from zeno_session.tui.messages import JobFailed, JobFinished
+from zeno_session.tui.messages import JobFailed, SessionsListed
+
+if TYPE_CHECKING:
+    from zeno_session.tui.app import ZenoApp
 
 GESTURES: tuple[tuple[str, str], ...] = (("Wave", "wave"), ("Tummy rub", "tummy_rub"),
                                          ("Fist bump", "fist_bump"), ("Custom…", "custom"))
@@ -95,7 +98,7 @@ class SetupScreen(Screen[None]):
     ]
 
     def compose(self) -> ComposeResult:
-        app: Any = self.app
+        app = self.zapp
         defaults = app.defaults()
         ports = serial_ports()
         robot = defaults.get("robot") or "sim"
@@ -148,6 +151,10 @@ class SetupScreen(Screen[None]):
                 yield DataTable(id="sessions", cursor_type="row", zebra_stripes=True)
         yield Footer()
 
+    @property
+    def zapp(self) -> ZenoApp:
+        return cast("ZenoApp", self.app)
+
     def on_mount(self) -> None:
         self._kind = str(self._val("#source-kind"))
         self._gesture = str(self._val("#gesture"))
@@ -157,20 +164,19 @@ class SetupScreen(Screen[None]):
 
     def refresh_sessions(self) -> None:
         """List earlier sessions in a worker (it loads the engine), so the form shows at once."""
-        app: Any = self.app
+        app = self.zapp
         table = self.query_one("#sessions", DataTable)
         table.clear(columns=True)
         table.add_columns("session", "subject", "created", "trials")
-        app.run_job("list-sessions", lambda progress, cancel: app.driver.list_sessions(), self)
+        app.run_job("list-sessions", lambda progress, cancel: app.driver.list_sessions(), self,
+                    done=lambda sessions, _cancelled: SessionsListed(sessions))
 
-    def on_job_finished(self, event: JobFinished) -> None:
-        if event.job != "list-sessions":
-            return
+    def on_sessions_listed(self, event: SessionsListed) -> None:
         table = self.query_one("#sessions", DataTable)
-        for row in event.result:
-            created = str(row.get("created", ""))[:16].replace("T", " ")
-            table.add_row(row["name"], row.get("subject_code", "?"), created,
-                          str(row.get("trials", "")), key=str(row["path"]))
+        for s in event.sessions:
+            created = s.created[:16].replace("T", " ")
+            table.add_row(s.session_id, s.subject_code, created, str(s.n_trials),
+                          key=str(s.folder))
 
     def on_job_failed(self, event: JobFailed) -> None:  # a broken folder must not hide the form
         if event.job == "list-sessions":
@@ -180,7 +186,7 @@ class SetupScreen(Screen[None]):
     @on(Select.Changed)
     def _select_changed(self, event: Select.Changed) -> None:
         self._sync_visibility()
-        app: Any = self.app
+        app = self.zapp
         src = self.query_one("#source", Input)
         if event.select.id == "gesture" and str(event.value) not in (self._gesture, "custom"):
             # a new gesture: its bundled demonstration (if any) becomes the trainer source
@@ -272,11 +278,11 @@ class SetupScreen(Screen[None]):
             self._status(f"[b red]{escape(exc.source)}[/]: {escape(exc.message)}")
             self.app.bell()
             return
-        app: Any = self.app
+        app = self.zapp
         app.start_session(choice)
 
     def action_pick_file(self) -> None:
-        app: Any = self.app
+        app = self.zapp
 
         def picked(path: Path | None) -> None:
             if path is None:
@@ -294,7 +300,7 @@ class SetupScreen(Screen[None]):
             self._status("no earlier session to reopen")
             return
         key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
-        app: Any = self.app
+        app = self.zapp
         app.reopen_session(Path(str(key)))
 
     @on(DataTable.RowSelected, "#sessions")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 import threading
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 import numpy as np
 from rich.markup import escape
@@ -14,10 +14,16 @@ from textual.containers import Grid, Horizontal
 from textual.screen import Screen
 from textual.widgets import Footer, Static
 
+from zeno_session.errors import InputError, RobotError, describe_error
 from zeno_session.trajectory import JOINT_PLAIN_NAMES
 from zeno_session.tui.dialogs import estop_hint
 from zeno_session.tui.messages import JobFailed
 from zeno_session.tui.plot import LinePlot, Series
+
+if TYPE_CHECKING:
+    from zeno_session.session.session import Session
+    from zeno_session.session.trial import Trial
+    from zeno_session.tui.app import ZenoApp
 
 JOINTS: tuple[str, ...] = ("alpha", "beta", "gamma", "theta")
 JOINT_NAMES = JOINT_PLAIN_NAMES
@@ -39,13 +45,9 @@ def guarded(fn: F) -> F:
     port) becomes the app's error message instead of an exception that ends the app."""
     @functools.wraps(fn)
     def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
-        from zeno_session.errors import InputError, RobotError
-
         try:
             return fn(self, *args, **kwargs)
         except (InputError, RobotError, OSError) as exc:
-            from zeno_session.tui.app import describe_error
-
             self.app.show_error(*describe_error(exc))
             return None
     return wrapper  # type: ignore[return-value]
@@ -106,8 +108,25 @@ class StepScreen(Screen[None]):
         yield from ()
 
     @property
-    def zapp(self) -> Any:
-        return self.app
+    def zapp(self) -> ZenoApp:
+        """The app, typed (every step screen runs in a `ZenoApp`)."""
+        return cast("ZenoApp", self.app)
+
+    @property
+    def session(self) -> Session:
+        """The app's open session: a step screen is only shown while one is open."""
+        session = self.zapp.session
+        if session is None:
+            raise RuntimeError(f"{type(self).__name__} shown without an open session")
+        return session
+
+    @property
+    def trial(self) -> Trial:
+        """The app's current trial: a step screen is only shown while one is open."""
+        trial = self.zapp.trial
+        if trial is None:
+            raise RuntimeError(f"{type(self).__name__} shown without an open trial")
+        return trial
 
     def banner(self) -> str:
         app = self.zapp
