@@ -91,10 +91,14 @@ def test_thesis_preset_records_what_is_stated_and_what_is_left_open(pair, capsys
     assert main(["score", str(r), str(s), "--preset", "thesis", "--normalize", "none"]) == 0
     text = capsys.readouterr().out
     assert "left open by the thesis" in text and "normalize = none" in text
-    for bad in (["--joints", "all"], ["--window", "5"]):
-        assert main(["score", str(r), str(s), "--preset", "thesis", *bad]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and err[0].startswith(f"error: {bad[0]}: --preset thesis sets")
+
+
+@pytest.mark.parametrize("bad", [["--joints", "all"], ["--window", "5"]], ids=" ".join)
+def test_the_thesis_preset_refuses_an_option_it_sets(pair, capsys, bad):
+    r, s = pair
+    assert main(["score", str(r), str(s), "--preset", "thesis", *bad]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {bad[0]}: --preset thesis sets")
 
 
 def test_table_left_arm_and_options(pair, capsys):

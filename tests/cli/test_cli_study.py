@@ -52,10 +52,15 @@ def test_study_thesis_preset_is_printed_and_in_the_json(tmp_path, capsys):
     assert all(t["decision"] == "t > 1.645" for t in doc["tests"])
     assert main(args) == 0
     assert "left open by the thesis" in capsys.readouterr().out
-    for bad in (["--alpha", "0.01"], ["--select-by-variance"]):
-        assert main([*args, *bad]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "--preset thesis sets" in err[0]
+
+
+@pytest.mark.parametrize("bad", [["--alpha", "0.01"], ["--select-by-variance"]], ids=" ".join)
+def test_the_thesis_preset_refuses_an_option_it_sets(tmp_path, capsys, bad):
+    root = study_sessions(tmp_path / "sessions")
+    args = ["study", str(root), "-o", str(tmp_path / "r.xlsx"), "--preset", "thesis"]
+    assert main([*args, *bad]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--preset thesis sets" in err[0]
 
 
 def test_select_by_variance_without_robot_trajectories_is_one_error_line(tmp_path):

@@ -43,10 +43,14 @@ def test_joint_servo_mapping_round_trips_and_uses_offset_and_direction():
     assert ra.to_servo_deg(90.0) == 150.0
     assert la.to_servo_deg(90.0) == 150.0
     assert la.to_servo_deg(0.0) == 240.0
-    for deg in (-20.0, 0.0, 33.3, 170.0):
-        assert ra.to_joint_deg(ra.to_servo_deg(deg)) == pytest.approx(deg)
-        assert la.to_joint_deg(la.to_servo_deg(deg)) == pytest.approx(deg)
     assert ra.clamp(500.0) == ra.max_deg and ra.clamp(-500.0) == ra.min_deg
+
+
+@pytest.mark.parametrize("deg", [-20.0, 0.0, 33.3, 170.0])
+@pytest.mark.parametrize("joint", ["right_alpha", "left_alpha"])
+def test_joint_to_servo_and_back_is_the_identity(joint, deg):
+    j = load_robot_config().joints[joint]
+    assert j.to_joint_deg(j.to_servo_deg(deg)) == pytest.approx(deg)
 
 
 def test_missing_file_and_bad_toml(tmp_path):

@@ -91,13 +91,14 @@ def test_approach_reads_and_a_tail_after_the_last_goal_are_left_out():
     assert np.abs(rs.trajectory.values).max() < 99.0
 
 
-def test_without_feedback_the_command_over_the_motion_is_scored():
+@pytest.mark.parametrize("case", ["no logs", "empty logs", "feedback all NaN"])
+def test_without_feedback_the_command_over_the_motion_is_scored(case):
     t = np.arange(0, 3.0 + 1e-9, 1 / RATE)
     command = _log(t, _line(t))
     empty = AngleTrajectory(np.zeros(0), COLS, np.zeros((0, 4)))
-    for fb, sent in ((None, None), (empty, empty), (_log(t, np.full((t.size, 4), np.nan)),
-                                                   command)):
-        rs = scored_series(command, sent=sent, feedback=fb, motion_end_s=2.0)
-        assert rs.kind == COMMAND and rs.window_s == (0.0, pytest.approx(2.0))
-        assert rs.trajectory.time_s[-1] == pytest.approx(2.0)
-        np.testing.assert_array_equal(rs.trajectory.values, command.values[t <= 2.0 + 1e-9])
+    fb, sent = {"no logs": (None, None), "empty logs": (empty, empty),
+                "feedback all NaN": (_log(t, np.full((t.size, 4), np.nan)), command)}[case]
+    rs = scored_series(command, sent=sent, feedback=fb, motion_end_s=2.0)
+    assert rs.kind == COMMAND and rs.window_s == (0.0, pytest.approx(2.0))
+    assert rs.trajectory.time_s[-1] == pytest.approx(2.0)
+    np.testing.assert_array_equal(rs.trajectory.values, command.values[t <= 2.0 + 1e-9])

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pytest
 from helpers.paths import REPO
 from helpers.robot import EmulatorProcess
 from textual.worker import WorkerFailed
@@ -23,16 +24,16 @@ from zeno_session.tui.replay import ReplayScreen
 CFG = load_robot_config()
 
 
-def test_the_app_subcommand_checks_its_options_before_the_screen_opens(capsys):
-    for args, needle in ((["--baud", "300000"], "error: --baud: 300000 is not a rate"),
-                         (["--robot", "sim", "--port", "/dev/ttyUSB9"],
-                          "error: --port: only with --robot serial"),
-                         (["--port", "/dev/no-such-adapter"],
-                          "error: /dev/no-such-adapter: no such serial port"),
-                         (["--config", "/nonexistent.toml"], "error: /nonexistent.toml: ")):
-        assert main(["app", *args]) == 2
-        err = capsys.readouterr().err
-        assert err.startswith(needle) and err.count("\n") == 1, err
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--baud", "300000"], "error: --baud: 300000 is not a rate"),
+    (["--robot", "sim", "--port", "/dev/ttyUSB9"], "error: --port: only with --robot serial"),
+    (["--port", "/dev/no-such-adapter"], "error: /dev/no-such-adapter: no such serial port"),
+    (["--config", "/nonexistent.toml"], "error: /nonexistent.toml: ")], ids=lambda v: (
+        " ".join(v) if isinstance(v, list) else "message"))
+def test_the_app_subcommand_checks_its_options_before_the_screen_opens(capsys, args, needle):
+    assert main(["app", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(needle) and err.count("\n") == 1, err
 
 
 async def _settle(pilot: Any, app: ZenoApp) -> None:

@@ -46,19 +46,20 @@ def test_a_recording_whose_clock_does_not_start_at_0_scores_the_same():
     (0.5, 30.0, 15),   # exactly 15
     (0.3, 50.0, 15),   # the same 0.3 s at 50 Hz is 15 samples
 ])
-def test_the_gap_limit_at_its_boundary_in_seconds(max_gap_s, rate, longest_filled):
+@pytest.mark.parametrize("one_more", [False, True], ids=["at-the-limit", "one-sample-more"])
+def test_the_gap_limit_at_its_boundary_in_seconds(max_gap_s, rate, longest_filled, one_more):
     """A run of NaN samples lasting max_gap_s (n = max_gap_s x rate samples) is filled; one
     more sample is not (SPEC §2: gaps up to 0.3 s are interpolated)."""
+    n, filled = (longest_filled + 1, 0) if one_more else (longest_filled, longest_filled)
     robot = trial(rate=rate)
-    for n, filled in ((longest_filled, longest_filled), (longest_filled + 1, 0)):
-        subject = trial(t0=1.2, rate=rate)
-        a = int(1.5 * rate)
-        subject.values[a:a + n, 3] = np.nan
-        sc = score_trial(robot, subject, rate_hz=rate, max_gap_s=max_gap_s)
-        js = sc.joints["right_theta"]
-        assert js.filled == filled, (n, js.filled)
-        assert js.missing == pytest.approx(n / len(subject))
-        assert math.isfinite(js.dtw) and js.path_length is not None
+    subject = trial(t0=1.2, rate=rate)
+    a = int(1.5 * rate)
+    subject.values[a:a + n, 3] = np.nan
+    sc = score_trial(robot, subject, rate_hz=rate, max_gap_s=max_gap_s)
+    js = sc.joints["right_theta"]
+    assert js.filled == filled, (n, js.filled)
+    assert js.missing == pytest.approx(n / len(subject))
+    assert math.isfinite(js.dtw) and js.path_length is not None
 
 
 # -- the command line's exit status ----------------------------------------------------------

@@ -152,12 +152,17 @@ def test_dtaidistance_relations(seed):
     # its default is sqrt of the DTW with squared point costs: a different number
     sq = dtai.distance_fast(a, b)
     assert sq != pytest.approx(dtw_distance(a, b), rel=1e-3)
+
+
+@pytest.mark.parametrize("w", [0, 1, 3, 10])
+@pytest.mark.parametrize("seed", range(4))
+def test_dtaidistance_window_is_ours_plus_one_for_equal_lengths(seed, w):
     # for equal lengths its `window` counts the diagonal itself: our w == its w + 1
-    c = rng.normal(size=60)
-    for w in (0, 1, 3, 10):
-        assert dtw_distance(a, c, w) == pytest.approx(
-            dtai.distance_fast(a, c, window=w + 1, inner_dist="euclidean", use_pruning=False),
-            rel=1e-12)
+    rng = np.random.default_rng(200 + seed)
+    a, _b, c = rng.normal(size=60), rng.normal(size=75), rng.normal(size=60)
+    assert dtw_distance(a, c, w) == pytest.approx(
+        dtai.distance_fast(a, c, window=w + 1, inner_dist="euclidean", use_pruning=False),
+        rel=1e-12)
 
 
 # -- the anti-diagonal distance kernel at its edges ------------------------------------------
