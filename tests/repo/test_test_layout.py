@@ -1,9 +1,11 @@
 """The tests' own layout (docs/testing.md): every test module in one group folder, shared
-data and helpers only in tests/helpers/, and no test module importing another one."""
+data and helpers only in tests/helpers/, no test module importing another one, and every
+test path the docs and scripts name (scripts/mutation.sh's table among them) existing."""
 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -65,3 +67,23 @@ def test_the_check_sees_an_import_of_a_test_module(tmp_path: Path):
     probe = tmp_path / "probe.py"
     probe.write_text("from test_dmp import smooth_demo\n\ndef f():\n    import test_tui\n")
     assert {"test_dmp", "test_tui"} <= _imported(probe)
+
+
+def _named_test_paths() -> list[tuple[str, str]]:
+    """(file, path) for every tests/… .py path the docs, scripts and benchmarks name."""
+    sources = [*REPO.glob("docs/*.md"), *REPO.glob("scripts/*"), *REPO.glob("benchmarks/*.py"),
+               REPO / "README.md", REPO / ".ci" / "run", REPO / "pyproject.toml"]
+    found = []
+    for src in sources:
+        if src.is_file():
+            for m in re.finditer(r"tests/[A-Za-z0-9_/.*]+\.py", src.read_text(errors="replace")):
+                found.append((str(src.relative_to(REPO)), m.group(0)))
+    return found
+
+
+def test_every_test_path_the_docs_and_scripts_name_exists():
+    # a moved or renamed test file must not leave scripts/mutation.sh or a doc pointing nowhere
+    missing = sorted({(src, path) for src, path in _named_test_paths()
+                      if not any(REPO.glob(path))})
+    assert missing == []
+    assert any(src == "scripts/mutation.sh" for src, _ in _named_test_paths())
