@@ -1,6 +1,7 @@
 """Synthetic skeletons whose arm angles are known by construction: one hand-built frame in a
-chosen FK pose (`pose_skeleton`) and a generic skeleton CSV of a right-arm bump
-(`synthetic_recording`), so tests need no recording to know the right answer."""
+chosen FK pose (`pose_skeleton`), such frames played one after another at 30 Hz
+(`frames`), and a generic skeleton CSV of a right-arm bump (`synthetic_recording`), so
+tests need no recording to know the right answer."""
 
 from __future__ import annotations
 
@@ -51,6 +52,13 @@ def pose_skeleton(right: tuple, left: tuple, phi: float = 0.0, shift=(0.0, 0.0, 
         pts[f"{side}_elbow"], pts[f"{side}_wrist"] = e, e + FORE * (to_world @ f)
     pos = np.stack([pts[j] for j in JOINTS])[None]
     return Skeleton(np.zeros(1), JOINTS, pos, np.ones((1, len(JOINTS))))
+
+
+def frames(*skeletons: Skeleton) -> Skeleton:
+    """The frames of `skeletons` (same joints) one after another at 30 Hz, all confident."""
+    pos = np.concatenate([s.positions for s in skeletons])
+    return Skeleton(np.arange(len(pos)) / 30.0, skeletons[0].joints, pos,
+                    np.ones(pos.shape[:2]))
 
 
 def synthetic_recording(path: Path, *, duration: float = 3.0, amplitude: float = 1.0,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers.skeletons import JOINTS, UPPER, pose_skeleton
+from helpers.skeletons import JOINTS, UPPER, frames, pose_skeleton
 from helpers.trajectories import elevation
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -152,10 +152,7 @@ def test_singular_samples_hold_the_last_valid_value():
     # right arm swings from forward-down to straight out sideways and back; alpha is
     # undefined while |beta| is within SINGULAR_DEG of 90
     betas = np.array([30, 60, 80, 87, 89.5, 88, 70, 40.0])
-    frames = [pose_skeleton((40, b, 20, 60), (10, 10, 10, 30)) for b in betas]
-    t = np.arange(len(betas)) / 30.0
-    sk = Skeleton(t, JOINTS, np.concatenate([f.positions for f in frames]),
-                  np.ones((len(betas), len(JOINTS))))
+    sk = frames(*(pose_skeleton((40, b, 20, 60), (10, 10, 10, 30)) for b in betas))
     tr = arm_angles(sk)
     assert tr.meta["singular"]["right_alpha"] == [3, 4, 5]
     # gamma there is computed against the held alpha, not measured: flagged too
@@ -168,8 +165,8 @@ def test_singular_samples_hold_the_last_valid_value():
 
 def test_gamma_held_while_elbow_straight_and_nan_is_not_held():
     thetas = [50, 30, 2, 0.5, 40, 40, 40]
-    frames = [pose_skeleton((20, 10, 35, th), (0, 10, 0, 20)) for th in thetas]
-    pos = np.concatenate([f.positions for f in frames])
+    poses = [pose_skeleton((20, 10, 35, th), (0, 10, 0, 20)) for th in thetas]
+    pos = np.concatenate([f.positions for f in poses])
     pos[5, JOINTS.index("right_wrist")] = np.nan  # tracking loss
     sk = Skeleton(np.arange(7) / 30.0, JOINTS, pos, np.ones((7, len(JOINTS))))
     tr = arm_angles(sk)
@@ -184,9 +181,7 @@ def test_gamma_held_while_elbow_straight_and_nan_is_not_held():
 def test_gamma_held_when_the_forearm_folds_back_onto_the_upper_arm():
     # theta -> 180 is the same singularity as theta -> 0 (|p| = sin theta): held and flagged
     thetas = [150, 170, 178, 179.5, 160]
-    frames = [pose_skeleton((30, 10, 25, th), (0, 10, 0, 20)) for th in thetas]
-    sk = Skeleton(np.arange(5) / 30.0, JOINTS, np.concatenate([f.positions for f in frames]),
-                  np.ones((5, len(JOINTS))))
+    sk = frames(*(pose_skeleton((30, 10, 25, th), (0, 10, 0, 20)) for th in thetas))
     tr = arm_angles(sk)
     assert tr.meta["singular"]["right_gamma"] == [2, 3]
     np.testing.assert_allclose(tr.column("right_gamma"), 25.0, atol=1e-6)
@@ -219,13 +214,11 @@ def test_segment_lengths_do_not_matter():
 
 def test_arm_angles_is_vectorised_per_frame():
     rng = np.random.default_rng(1)
-    frames = [pose_skeleton(tuple(rng.uniform([-150, -60, -150, 10], [150, 60, 150, 170])),
-                            tuple(rng.uniform([-150, -60, -150, 10], [150, 60, 150, 170])),
-                            rng.uniform(-180, 180)) for _ in range(20)]
-    sk = Skeleton(np.arange(20) / 30.0, JOINTS, np.concatenate([f.positions for f in frames]),
-                  np.ones((20, len(JOINTS))))
-    together = arm_angles(sk).values
-    one_by_one = np.concatenate([arm_angles(f).values for f in frames])
+    poses = [pose_skeleton(tuple(rng.uniform([-150, -60, -150, 10], [150, 60, 150, 170])),
+                           tuple(rng.uniform([-150, -60, -150, 10], [150, 60, 150, 170])),
+                           rng.uniform(-180, 180)) for _ in range(20)]
+    together = arm_angles(frames(*poses)).values
+    one_by_one = np.concatenate([arm_angles(f).values for f in poses])
     np.testing.assert_allclose(together, one_by_one, atol=1e-9)
 
 

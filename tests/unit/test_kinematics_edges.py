@@ -10,9 +10,8 @@ import warnings
 
 import numpy as np
 import pytest
-from helpers.skeletons import pose_skeleton
+from helpers.skeletons import frames, pose_skeleton
 
-from zeno_session.capture.skeleton import Skeleton
 from zeno_session.kinematics import (
     _hold,
     _unit,
@@ -104,17 +103,11 @@ def test_hold_on_hand_made_series():
                                   [1.0, nan])
 
 
-def _frames(*skeletons: Skeleton) -> Skeleton:
-    pos = np.concatenate([s.positions for s in skeletons])
-    return Skeleton(np.arange(len(pos)) / 30.0, skeletons[0].joints, pos,
-                    np.ones(pos.shape[:2]))
-
-
 def test_an_untracked_frame_does_not_hide_a_singular_one():
     lost = pose_skeleton((10, 20, 30, 40), (0, 0, 0, 0))
     lost.positions[0, lost.joints.index("right_elbow")] = np.nan  # both u and f lost
     sideways = pose_skeleton((10, 89.0, 30, 40), (0, 0, 0, 0))  # |beta| > 85: alpha held
-    tr = arm_angles(_frames(lost, sideways), "right")
+    tr = arm_angles(frames(lost, sideways), "right")
     assert tr.meta["singular"]["right_alpha"] == [1]
     assert tr.meta["untracked"] == {"right": 1}
 
@@ -171,7 +164,7 @@ def test_angles_are_double_precision_whatever_the_input():
 def test_gamma_of_a_held_alpha_frame_is_measured_against_the_held_alpha():
     """Frame 1 points straight out (alpha unobservable, held at frame 0's): its gamma is
     computed against the held alpha's reference r0, not the frame's own (undefined) alpha."""
-    sk = _frames(pose_skeleton((40, 20, 30, 60), (0, 0, 0, 0)),
+    sk = frames(pose_skeleton((40, 20, 30, 60), (0, 0, 0, 0)),
                  pose_skeleton((10, 88.0, 30, 60), (0, 0, 0, 0)))
     tr = arm_angles(sk, "right")
     assert tr.meta["singular"]["right_alpha"] == [1]
