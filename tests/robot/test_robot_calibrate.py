@@ -1,15 +1,20 @@
-"""The calibration helper reads the servos through the emulator and proposes offsets."""
+"""`zeno-session calibrate` reads the servos through the emulator and proposes offsets."""
 
 from __future__ import annotations
 
 import pytest
 from helpers.servo_emulator import EmulatedServo, ServoEmulator
 
+from zeno_session.cli.main import main as cli_main
 from zeno_session.robot.bus import DynamixelBus
-from zeno_session.robot.calibrate import main, propose_offsets, read_servo_degrees, scan
+from zeno_session.robot.calibrate import propose_offsets, read_servo_degrees, scan
 from zeno_session.robot.config import load_robot_config
 
 CFG = load_robot_config()
+
+
+def main(argv: list[str]) -> int:
+    return cli_main(["calibrate", *argv])
 
 
 @pytest.fixture()
@@ -47,7 +52,7 @@ def test_cli_scan_and_show(emu, capsys):
     assert main(["show", "--once", "--port", emu.port]) == 0
     assert "torso: servo  161.3° joint   11.3°" in capsys.readouterr().out
     assert main(["zero", "--port", "/dev/no-such-port"]) == 2
-    assert capsys.readouterr().err.startswith("error: cannot open /dev/no-such-port")
+    assert capsys.readouterr().err.startswith("error: robot: cannot open /dev/no-such-port")
 
 
 def test_limp_switches_torque_off_before_reading(emu, capsys):
@@ -66,3 +71,26 @@ def test_cli_refuses_a_baud_the_servos_cannot_run_at(capsys):
     err = capsys.readouterr().err
     assert err.startswith("error: --baud: 300000 is not a rate the RX-28 can run at")
     assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["scan", "--max-id", "254"], "argument --max-id: must be a servo id 0..253, not 254"),
+    (["show", "--robot", "sim"], "unrecognized arguments: --robot sim"),  # serial only
+    (["wipe"], "argument action: invalid choice: 'wipe'"),
+])
+def test_cli_usage_errors_are_one_line(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and message in err and err.count("\n") == 1
+
+
+def test_cli_reads_the_port_and_baud_from_config(emu, tmp_path, capsys):
+    from pathlib import Path
+
+    text = Path(CFG.source).read_text(encoding="utf-8")
+    cfg = tmp_path / "zeno.toml"
+    cfg.write_text(text.replace('port = "/dev/ttyUSB0"', f'port = "{emu.port}"'),
+                   encoding="utf-8")
+    assert main(["show", "--once", "--config", str(cfg)]) == 0
+    assert "torso: servo  161.3° joint   11.3°" in capsys.readouterr().out

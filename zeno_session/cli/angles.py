@@ -9,54 +9,15 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import signal
 import sys
 import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
-#: no skeleton source is sampled faster; more would only bloat the CSV (1e6 Hz = 5 M rows)
-MAX_RATE_HZ = 1000.0
+from zeno_session.cli.options import add_processing_options, seconds_arg
+
 FORMAT_CHOICES = ("auto", "kinect2", "msrc12", "msr3d", "utkinect", "generic", "video", "camera")
-
-
-def _rate(text: str) -> float | None:
-    if text.strip().lower() == "native":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be Hz or 'native', not {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive rate in Hz, not {text!r}")
-    if value > MAX_RATE_HZ:
-        raise argparse.ArgumentTypeError(f"at most {MAX_RATE_HZ:g} Hz, not {text!r}")
-    return value
-
-
-def _gap(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be seconds, not {text!r}") from None
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be seconds >= 0, not {text!r}")
-    return value
-
-
-def add_processing_options(p: argparse.ArgumentParser, formats: tuple[str, ...]) -> None:
-    """--format --side --rate --smooth --max-gap: declared once, for `angles` and `batch`."""
-    p.add_argument("--format", choices=formats, default="auto",
-                   help="input format (default: detected from the content)")
-    p.add_argument("--side", choices=("right", "left", "both"), default="both",
-                   help="which arm(s) to write (default both)")
-    p.add_argument("--rate", type=_rate, default=30.0, metavar="HZ|native",
-                   help="resample to HZ, or keep the native frames (default 30)")
-    p.add_argument("--smooth", choices=("none", "savgol", "one-euro"), default="none",
-                   help="position smoothing (default none)")
-    p.add_argument("--max-gap", type=_gap, default=0.3, metavar="S",
-                   help="interpolate tracking gaps up to S seconds; longer stay NaN (default 0.3)")
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -67,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                     "arm joint angle CSV (degrees) plus OUT.meta.json.")
     p.add_argument("source", metavar="SOURCE", help="skeleton file, video file, or camera:N")
     add_processing_options(p, FORMAT_CHOICES)
-    p.add_argument("--duration", type=_gap, default=None, metavar="S",
+    p.add_argument("--duration", type=seconds_arg, default=None, metavar="S",
                    help="cameras: record S seconds (default: until Ctrl-C, which keeps the "
                         "recording)")
     p.add_argument("--skeleton-out", metavar="SKEL.csv",

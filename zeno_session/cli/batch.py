@@ -12,17 +12,7 @@ import sys
 import time
 from typing import Any, TextIO
 
-from zeno_session.cli.angles import add_processing_options
-
-
-def workers_arg(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, not {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, not {value}")
-    return value
+from zeno_session.cli.options import add_processing_options, add_workers_options
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -41,12 +31,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     a.add_argument("root", metavar="ROOT", help="folder of recordings (searched recursively)")
     a.add_argument("-o", "--output", required=True, metavar="OUTDIR",
                    help="folder for the angle CSVs and batch.json")
-    where = a.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=workers_arg, metavar="N",
-                       help="local worker processes, one thread each (default: the cores)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="an existing Dask scheduler, e.g. tcp://host:8786 (its workers "
-                            "need zeno-session installed)")
+    add_workers_options(a, workers_help="local worker processes, one thread each (default: the "
+                                         "cores)",
+                        scheduler_help="an existing Dask scheduler, e.g. tcp://host:8786 (its "
+                                       "workers need zeno-session installed)")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     add_processing_options(a, BATCH_FORMATS)
     a.set_defaults(func=run)

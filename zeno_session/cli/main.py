@@ -18,7 +18,7 @@ from zeno_session.errors import InputError, RobotError, file_problem
 
 #: subcommand name -> module under zeno_session.cli (each owns its parser and handler)
 COMMANDS: tuple[str, ...] = ("app", "angles", "fit", "rollout", "score", "replay", "run",
-                             "export", "study", "report", "batch")
+                             "export", "study", "report", "batch", "calibrate")
 
 
 class NotBuiltError(Exception):

@@ -11,6 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from zeno_session.cli.options import add_robot_options, robot_spec
+
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the `replay` subcommand and its options."""
@@ -20,13 +22,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                     "write the command and feedback logs. Ctrl-C is an emergency stop "
                     "(torque off).")
     p.add_argument("trajectory", metavar="TRAJ.csv", help="angle trajectory (SPEC §3 CSV)")
-    p.add_argument("--robot", choices=("sim", "serial"), default="sim",
-                   help="simulated robot (default) or the real one on a serial port")
-    p.add_argument("--config", metavar="TOML",
-                   help="robot config (default: $ZENO_ASSETS/zeno.toml, else the checkout's "
-                        "assets/zeno.toml)")
-    p.add_argument("--port", help="serial port (default: the config's [bus] port)")
-    p.add_argument("--baud", type=int, help="bus baud rate (default: the config's)")
+    add_robot_options(p)
     p.add_argument("--rate", type=float, metavar="HZ",
                    help="command rate override (default: the robot config's [bus] rate_hz, 50 Hz, "
                         "capped to the bus limit)")
@@ -68,18 +64,17 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.atomic import check_outputs
     from zeno_session.capture.readers import meta_path
     from zeno_session.errors import InputError, RobotError
-    from zeno_session.robot.config import baud_problem, load_robot_config
-    from zeno_session.robot.loop import ReplayLogs, RobotProcess, play, stop_on_signals
+    from zeno_session.robot.factory import open_robot
+    from zeno_session.robot.loop import ReplayLogs, play, stop_on_signals
     from zeno_session.robot.plan import plan_playback
     from zeno_session.robot.stream import DEFAULT_START_SPEED_DPS
     from zeno_session.trajectory import read_angles_csv
 
-    config = load_robot_config(args.config)
+    spec = robot_spec(args)
+    config = spec.load_config()
     traj = read_angles_csv(args.trajectory)
-    if args.fast and args.robot != "sim":
+    if args.fast and spec.kind != "sim":
         raise InputError("--fast", "only with --robot sim (a real robot plays in real time)")
-    if args.baud is not None and baud_problem(args.baud):
-        raise InputError("--baud", str(baud_problem(args.baud)))
     if args.rate is not None and not 0 < args.rate <= 1000:
         raise InputError("--rate", f"must be a rate in Hz above 0 (and at most 1000), "
                                    f"not {args.rate:g}")
@@ -108,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
 
     # the control loop runs in its own process: if this process is killed it stops the robot
     # and writes the logs itself
-    robot = RobotProcess(config, args.robot, args.port or config.bus.port, baud)
+    robot = open_robot(spec, config)
     robot.connect()
     for w in robot.warnings:
         print(f"warning: {w}", file=sys.stderr)

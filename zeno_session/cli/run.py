@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from zeno_session.cli.options import add_robot_options, robot_spec
 from zeno_session.errors import InputError, RobotError
 
 
@@ -47,11 +48,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="pseudonym code, e.g. S01 (letters, digits, - or _; at least one "
                         "digit; default S01)")
     p.add_argument("--operator", default="", help="operator label (free text, one line)")
-    p.add_argument("--robot", choices=("sim", "serial"), default="sim",
-                   help="simulated robot (default) or the real one on --port")
-    p.add_argument("--port", help="serial port (default from the robot config)")
-    p.add_argument("--baud", type=int, help="baud rate (default from the robot config)")
-    p.add_argument("--robot-config", metavar="TOML", help="robot config (default assets/zeno.toml)")
+    add_robot_options(p, config_aliases=("--robot-config",))
     p.add_argument("--fast", action="store_true",
                    help="simulated replay on a virtual clock (no real-time wait)")
     p.add_argument("--adapt", action="store_true",
@@ -179,7 +176,7 @@ def _names_only(text: str, args: argparse.Namespace) -> str:
     the session folder, SPEC §8; a recording's folder may be named after the patient)."""
     from zeno_session.session.store import names_only
 
-    given = [args.trainer, *args.subject, args.robot_config, args.port, args.out, args.root]
+    given = [args.trainer, *args.subject, args.config, args.port, args.out, args.root]
     return names_only(text, tuple(p for p in given if p))
 
 
@@ -195,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
     from zeno_session.session.codes import validate_operator
     from zeno_session.session.summary import trial_summary
 
+    spec = robot_spec(args)
     validate_subject_code(args.subject_id, source="--subject-id")
     validate_operator(args.operator, source="--operator")
     if args.out and args.root:
@@ -218,8 +216,8 @@ def run(args: argparse.Namespace) -> int:
     capture = CaptureSettings(format=args.format, rate_hz=args.rate, smooth=args.smooth)
     score = ScoreParams(joints=joints, normalize=args.normalize)
     session = Session.create(args.root, args.subject_id, operator=args.operator,
-                             robot=args.robot, port=args.port, baud=args.baud,
-                             robot_config=args.robot_config, capture=capture, score=score,
+                             robot=spec.kind, port=spec.port, baud=spec.baud,
+                             robot_config=spec.config, capture=capture, score=score,
                              folder=out)
     if args.preset == "thesis":
         from zeno_session.preset import thesis_run

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from zeno_session.atomic import check_writable
-from zeno_session.cli.batch import workers_arg
+from zeno_session.cli.options import add_workers_options
 from zeno_session.errors import InputError
 
 
@@ -69,12 +69,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="thesis: its IQR rule, one-tailed test of eq. (17) at alpha 0.05 "
                         "decided by t > 1.645, beta+theta weighted scores; what it leaves "
                         "open is named in the output")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=workers_arg, metavar="N",
-                       help="read the session folders in parallel on N local Dask worker "
-                            "processes (same results as the serial read; docs/batch.md)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="read them on an existing Dask scheduler's workers instead")
+    add_workers_options(p, workers_help="read the session folders in parallel on N local Dask "
+                                         "worker processes (same results as the serial read; "
+                                         "docs/batch.md)",
+                        scheduler_help="read them on an existing Dask scheduler's workers "
+                                       "instead")
     p.set_defaults(func=run)
     return p
 

@@ -219,10 +219,11 @@ class Child:
     # -- requests ------------------------------------------------------------------------
     def open(self, req: m.Open) -> bool:
         from zeno_session.errors import InputError, RobotError
-        from zeno_session.robot.loop import make_robot
+        from zeno_session.robot.factory import RobotSpec, open_robot
 
         try:
-            robot = make_robot(req.config, req.kind, req.port, req.baud)
+            robot = open_robot(RobotSpec(req.kind, req.port, req.baud), req.config,
+                               in_process=True)
             robot.connect()
         except (RobotError, InputError) as exc:
             kind = "input" if isinstance(exc, InputError) else "robot"

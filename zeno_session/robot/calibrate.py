@@ -1,23 +1,22 @@
 """Calibration helper for a real Zeno: find the servos, read their angles, propose offsets.
 
-Run `python -m zeno_session.robot.calibrate scan|show|zero [--port P] [--baud B]`.
-It only reads (PING and READ); with `--limp` it switches torque off first so the arms can be
-moved by hand (support them: they drop). It never writes EEPROM. See docs/robot.md.
+Run as `zeno-session calibrate scan|show|zero [--port P] [--baud B] [--config TOML]`
+(`zeno_session.cli.calibrate`). It only reads (PING and READ); with `--limp` it switches
+torque off first so the arms can be moved by hand (support them: they drop). It never
+writes EEPROM. See docs/robot.md.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from zeno_session.errors import InputError, RobotError
 from zeno_session.robot import protocol as p
 from zeno_session.robot.bus import DynamixelBus
-from zeno_session.robot.config import RobotConfig, baud_problem, load_robot_config
+from zeno_session.robot.config import RobotConfig
 from zeno_session.robot.control_table import POSITION_RANGE_DEG, REG, ticks_to_deg
+from zeno_session.robot.factory import RobotSpec
 
 
 @dataclass(frozen=True)
@@ -91,69 +90,48 @@ def propose_offsets(servo_deg: dict[str, float], config: RobotConfig) -> list[st
     return lines
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """The command line of the calibration helper (see the module docstring)."""
-    ap = argparse.ArgumentParser(prog="python -m zeno_session.robot.calibrate",
-                                 description=__doc__.splitlines()[0])
-    ap.add_argument("action", choices=("scan", "show", "zero"))
-    ap.add_argument("--config",
-                    help="robot config (default: $ZENO_ASSETS/zeno.toml or assets/zeno.toml)")
-    ap.add_argument("--port", help="serial port (default: the config's)")
-    ap.add_argument("--baud", type=int, help="baud rate (default: the config's)")
-    ap.add_argument("--limp", action="store_true",
-                    help="switch torque off first so joints can be moved by hand "
-                         "(SUPPORT THE ARMS: they drop)")
-    ap.add_argument("--once", action="store_true", help="show: print one reading and stop")
-    ap.add_argument("--max-id", type=int, default=253, help="scan: highest id to try")
-    args = ap.parse_args(argv)
-    try:
-        config = load_robot_config(args.config)
-        if args.baud is not None and baud_problem(args.baud):
-            raise InputError("--baud", str(baud_problem(args.baud)))
-        bus = DynamixelBus(args.port or config.bus.port, args.baud or config.bus.baud,
-                           timeout_s=0.02, retries=1)
-        bus.open()
-    except (InputError, RobotError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    try:
-        if args.limp:
-            bus.write(p.BROADCAST_ID, REG["torque_enable"].address, b"\x00")
-        if args.action == "scan":
-            found = scan(bus, range(0, args.max_id + 1))
-            for s in found:
-                who = config.joint_for_id(s.id) or "not in the config"
-                print(f"id {s.id:3d} ({who}): model {s.model}, firmware {s.firmware}, "
-                      f"{s.baud_bps:.0f} bps, return delay {s.return_delay_us:.0f} us, "
-                      f"angle limits {s.cw_limit_deg:.1f}..{s.ccw_limit_deg:.1f}°, "
-                      f"status return level {s.status_return_level}"
-                      + (f", errors {', '.join(s.errors)}" if s.errors else ""))
-            missing = [f"{n} (id {j.id})" for n, j in config.joints.items()
-                       if j.id not in {s.id for s in found}]
-            print(f"{len(found)} servo(s) at {bus.baud} bps"
-                  + (f"; missing from the config: {', '.join(missing)}" if missing else ""))
-        elif args.action == "show":
-            while True:
-                deg = read_servo_degrees(bus, config)
-                print("  ".join(f"{n}: servo {d:6.1f}° joint "
-                                f"{config.joints[n].to_joint_deg(d):6.1f}°"
-                                for n, d in deg.items()), flush=True)
-                if args.once:
-                    break
-                time.sleep(0.2)
-        else:
-            print("# offsets with the robot in the zero pose (arms hanging straight down, "
-                  "elbows straight); paste into assets/zeno.toml")
-            print("\n".join(propose_offsets(read_servo_degrees(bus, config), config)))
-    except KeyboardInterrupt:
-        pass
-    except RobotError as exc:
-        print(f"error: robot: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        bus.close()
-    return 0
+def open_bus(spec: RobotSpec, config: RobotConfig) -> DynamixelBus:
+    """The bus of the serial robot `spec` names (short timeouts: most scanned ids are empty)."""
+    bus = DynamixelBus(spec.port or config.bus.port, spec.baud or config.bus.baud,
+                       timeout_s=0.02, retries=1)
+    bus.open()
+    return bus
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+def limp(bus: DynamixelBus) -> None:
+    """Switch every servo's torque off (broadcast) so the joints can be moved by hand."""
+    bus.write(p.BROADCAST_ID, REG["torque_enable"].address, b"\x00")
+
+
+def print_scan(bus: DynamixelBus, config: RobotConfig, max_id: int) -> None:
+    """`calibrate scan`: every servo that answers, with its settings, and what is missing."""
+    found = scan(bus, range(0, max_id + 1))
+    for s in found:
+        who = config.joint_for_id(s.id) or "not in the config"
+        print(f"id {s.id:3d} ({who}): model {s.model}, firmware {s.firmware}, "
+              f"{s.baud_bps:.0f} bps, return delay {s.return_delay_us:.0f} us, "
+              f"angle limits {s.cw_limit_deg:.1f}..{s.ccw_limit_deg:.1f}°, "
+              f"status return level {s.status_return_level}"
+              + (f", errors {', '.join(s.errors)}" if s.errors else ""))
+    missing = [f"{n} (id {j.id})" for n, j in config.joints.items()
+               if j.id not in {s.id for s in found}]
+    print(f"{len(found)} servo(s) at {bus.baud} bps"
+          + (f"; missing from the config: {', '.join(missing)}" if missing else ""))
+
+
+def print_show(bus: DynamixelBus, config: RobotConfig, once: bool) -> None:
+    """`calibrate show`: servo and joint degrees of every joint, 5 times a second (or once)."""
+    while True:
+        deg = read_servo_degrees(bus, config)
+        print("  ".join(f"{n}: servo {d:6.1f}° joint {config.joints[n].to_joint_deg(d):6.1f}°"
+                        for n, d in deg.items()), flush=True)
+        if once:
+            return
+        time.sleep(0.2)
+
+
+def print_zero(bus: DynamixelBus, config: RobotConfig) -> None:
+    """`calibrate zero`: the offsets that make the present pose the zero pose, as TOML."""
+    print("# offsets with the robot in the zero pose (arms hanging straight down, "
+          "elbows straight); paste into assets/zeno.toml")
+    print("\n".join(propose_offsets(read_servo_degrees(bus, config), config)))

@@ -48,20 +48,6 @@ Progress = Callable[[int, int, dict[str, float], dict[str, float] | None], None]
 _live: weakref.WeakSet[RobotProcess] = weakref.WeakSet()
 
 
-def make_robot(config: RobotConfig, kind: str = "sim", port: str | None = None,
-               baud: int | None = None) -> Any:
-    """The one factory of in-process robots: simulated, or serial on `port` at `baud`."""
-    if kind == "serial":
-        from zeno_session.robot.serial_robot import SerialRobot
-
-        return SerialRobot(config, port or config.bus.port, baud or config.bus.baud)
-    if kind != "sim":
-        raise InputError("robot", f"unknown robot kind {kind!r} (sim or serial)")
-    from zeno_session.robot.sim import SimulatedRobot
-
-    return SimulatedRobot(config)
-
-
 def write_replay_logs(result: Any, logs: ReplayLogs, *, summary: bool = False) -> None:
     """Write a replay's command and feedback logs (SPEC §3 CSVs, both or neither) and, with
     `summary` (the loop process, when its parent is gone), the playback summary too."""

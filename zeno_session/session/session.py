@@ -359,13 +359,13 @@ class Session:
     # robot ----------------------------------------------------------------------------
     def make_robot(self) -> Any:
         """The robot this session was created for (simulated, or serial on its port/baud)."""
-        from zeno_session.robot.loop import RobotProcess
+        from zeno_session.robot.factory import RobotSpec, open_robot
 
         r = self.info["robot"]
         if r.get("kind") == "serial":  # the control loop runs in its own process
             port = self._port or store.port_path(r.get("port"))  # reopened: found by name
-            return RobotProcess(self.robot_config, "serial", port, int(r.get("baud")))
-        return RobotProcess(self.robot_config, "sim")
+            return open_robot(RobotSpec("serial", port, int(r.get("baud"))), self.robot_config)
+        return open_robot(RobotSpec("sim"), self.robot_config)
 
     # outputs --------------------------------------------------------------------------
     def write_scores_csv(self) -> Path:
