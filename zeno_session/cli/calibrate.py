@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="switch torque off first so joints can be moved by hand "
                         "(SUPPORT THE ARMS: they drop)")
     p.add_argument("--once", action="store_true", help="show: print one reading and stop")
-    p.add_argument("--max-id", type=_max_id, default=MAX_SERVO_ID,
+    p.add_argument("--max-id", type=_max_id, default=MAX_SERVO_ID, metavar="N",
                    help=f"scan: highest id to try (default {MAX_SERVO_ID})")
     p.set_defaults(func=run)
     return p
