@@ -20,8 +20,9 @@ import hashlib
 import json
 import logging
 import os
+import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,15 @@ CONNECT_TIMEOUT_S = 20.0
 #: formats a batch item can be read as (a camera is not a file)
 BATCH_FORMATS = ("auto", "kinect2", "msrc12", "msr3d", "utkinect", "generic", "video")
 
+#: the thread-pool sizes a batch worker caps at its share of the cores (threads_per_worker):
+#: BLAS/OpenMP/numba in numpy and the kernels, OpenCV's parallel_for pool (the colour
+#: conversion) and its FFmpeg decoder threads, in the worker and in each video's MediaPipe
+#: child. MediaPipe's own inference already runs on one thread (its default); the two
+#: threads of its graph executor (one per online CPU, no setting in the Tasks API) take turns
+#: on one frame at a time. `angles` alone sets none of these.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                    "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMBA_NUM_THREADS",
+                    "OPENCV_FOR_THREADS_NUM", "OPENCV_FFMPEG_THREADS")
 #: heavy modules each worker process imports once (counted so a test can prove "once")
 _WORKER_STATE: dict[str, Any] = {"imports": 0}
 
@@ -229,18 +239,6 @@ def engine_versions() -> dict[str, str | None]:
     return {"zeno_session": __version__, "mediapipe": mediapipe}
 
 
-class WarmImports:
-    """Dask worker plugin: import the engine when a worker starts, not on its first item."""
-
-    name = "zeno-session-warm-imports"
-
-    def setup(self, worker: Any = None) -> None:
-        _engine()
-
-    def teardown(self, worker: Any = None) -> None:
-        pass
-
-
 def file_sha256(path: str | os.PathLike[str]) -> str:
     with open(path, "rb") as fh:
         return hashlib.file_digest(fh, "sha256").hexdigest()
@@ -305,6 +303,52 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def threads_per_worker(workers: int, cores: int | None = None) -> int:
+    """One worker's share of the cores: cores // workers, at least 1."""
+    return max(1, (cores or default_workers()) // max(1, workers))
+
+
+def thread_env(threads: int, environ: Mapping[str, str] | None = None) -> dict[str, str]:
+    """THREAD_VARIABLES set to at most `threads` (a smaller value already in `environ` is
+    kept), for a worker and the processes it starts (the MediaPipe child of each video)."""
+    environ = os.environ if environ is None else environ
+    env = {}
+    for name in THREAD_VARIABLES:
+        try:
+            given = int(environ.get(name, ""))
+        except ValueError:
+            given = 0
+        env[name] = str(given if 1 <= given <= threads else threads)
+    return env
+
+
+def cap_threads(threads: int) -> None:
+    """Cap this worker process at `threads`: the variables for the libraries it loads from
+    now on and for its child processes; OpenCV's pool at once if it is already loaded."""
+    os.environ.update(thread_env(threads))
+    cv2 = sys.modules.get("cv2")
+    if cv2 is not None and hasattr(cv2, "setNumThreads"):
+        cv2.setNumThreads(min(threads, cv2.getNumThreads()))
+
+
+def workers_by_host(client: Any) -> dict[str, int]:
+    """How many workers of the cluster share each host (their threads share its cores)."""
+    from zeno_session.batch_plugin import host_of
+
+    counts: dict[str, int] = {}
+    for address in client.scheduler_info(n_workers=-1).get("workers", {}):
+        host = host_of(address)
+        counts[host] = counts.get(host, 0) + 1
+    return counts
+
+
+def prepare_worker(workers_on_host: int) -> None:
+    """What a batch worker does when it joins: cap its threads at its share of the host's
+    cores, then import the engine (once per worker process, not once per item)."""
+    cap_threads(threads_per_worker(workers_on_host))
+    _engine()
+
+
 @contextlib.contextmanager
 def dask_client(workers: int | None = None, scheduler: str | None = None
                 ) -> Iterator[tuple[Any, str]]:
@@ -325,9 +369,11 @@ def dask_client(workers: int | None = None, scheduler: str | None = None
     n = workers or default_workers()
     if n < 1:
         raise ValueError("workers must be >= 1")
-    # one thread per process: MediaPipe is not shared between threads; the dashboard on any
-    # free port (its default 8787 may be taken by another batch)
+    # one thread per process: MediaPipe is not shared between threads; the libraries' own
+    # pools capped at the worker's share of the cores from the start (see THREAD_VARIABLES);
+    # the dashboard on any free port (its default 8787 may be taken by another batch)
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      env=thread_env(threads_per_worker(n)),
                       dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
             Client(cluster) as client:
         yield client, "local"
@@ -410,8 +456,10 @@ def run_batch(root: str | os.PathLike[str], outdir: str | os.PathLike[str],
         if items:
             from distributed import as_completed
 
+            from zeno_session.batch_plugin import WorkerSetup
+
             with contextlib.suppress(Exception):  # an old scheduler without plugins: lazy then
-                client.register_plugin(WarmImports())
+                client.register_plugin(WorkerSetup(prepare_worker, workers_by_host(client)))
             futures = client.map(run_item, items, [settings] * len(items), pure=False)
             by_key = {f.key: it for f, it in zip(futures, items, strict=True)}
             try:

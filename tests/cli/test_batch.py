@@ -339,6 +339,11 @@ def test_scheduler_address_runs_on_an_existing_cluster(tmp_path, capsys):
         assert code == 1, capsys.readouterr().err  # the damaged file
         doc = json.loads((out / "batch.json").read_text())
         assert doc["scheduler"] == address and doc["workers"] == 1 and doc["done"] == GOOD
+        with Client(address, timeout=30) as c:  # the batch's plugin capped its lone worker
+            from zeno_session.batch import threads_per_worker
+
+            caps = c.run(lambda: os.environ.get("OPENCV_FFMPEG_THREADS"))
+            assert list(caps.values()) == [str(threads_per_worker(1))]
         alone = tmp_path / "alone.csv"
         assert main(["angles", str(root / "sub" / "come.csv"), "-o", str(alone)]) == 0
         assert (out / "sub" / "come.csv").read_bytes() == alone.read_bytes()
@@ -365,6 +370,10 @@ def with_timeout_stop(proc: subprocess.Popen) -> None:
 
 @pytest.mark.slow
 def test_a_video_item_is_the_angles_of_the_video(tmp_path, client):
+    """The batch's MediaPipe child runs with the worker's thread cap; `zeno-session angles`
+    (its own process, none of the cap's variables set, as from a shell) gives the same bytes."""
+    from zeno_session.batch import THREAD_VARIABLES
+
     root, out = tmp_path / "in", tmp_path / "out"
     root.mkdir()
     video = next((REC / "kard-rgb-video").glob("*.mp4"))
@@ -372,8 +381,58 @@ def test_a_video_item_is_the_angles_of_the_video(tmp_path, client):
     report = run_batch(root, out, client=client)
     assert report.done == ["wave.mp4"], report.failed
     alone = tmp_path / "alone.csv"
-    assert main(["angles", str(root / "wave.mp4"), "-o", str(alone)]) == 0
+    env = {k: v for k, v in ENV.items() if k not in THREAD_VARIABLES}
+    done = subprocess.run([sys.executable, "-m", "zeno_session", "angles",
+                           str(root / "wave.mp4"), "-o", str(alone)],
+                          env=env, capture_output=True, timeout=240)
+    assert done.returncode == 0, done.stderr.decode()
     assert (out / "wave.csv").read_bytes() == alone.read_bytes()
+
+
+def test_threads_per_worker_is_a_share_of_the_cores():
+    from zeno_session.batch import threads_per_worker
+
+    assert [threads_per_worker(w, cores=2) for w in (1, 2, 3)] == [2, 1, 1]
+    assert [threads_per_worker(w, cores=8) for w in (1, 3, 4, 16)] == [8, 2, 2, 1]
+    assert threads_per_worker(0, cores=4) == 4  # never a division by zero
+
+
+def test_thread_env_caps_every_pool_and_keeps_a_smaller_setting():
+    from zeno_session.batch import THREAD_VARIABLES, thread_env
+
+    env = thread_env(2, {"OMP_NUM_THREADS": "1", "OPENCV_FFMPEG_THREADS": "8",
+                         "MKL_NUM_THREADS": "lots", "NUMBA_NUM_THREADS": "0"})
+    assert set(env) == set(THREAD_VARIABLES)
+    assert env["OMP_NUM_THREADS"] == "1"  # the user's smaller value stays
+    assert env["OPENCV_FFMPEG_THREADS"] == env["MKL_NUM_THREADS"] == "2"
+    assert env["NUMBA_NUM_THREADS"] == env["OPENCV_FOR_THREADS_NUM"] == "2"
+
+
+def test_local_workers_and_their_children_run_on_their_share_of_the_cores(client):
+    """Two workers: each worker, and a process it starts the way a video's MediaPipe child is
+    started (offline_env of the worker's environment), has OpenCV's pool at cores // 2."""
+    from zeno_session.batch import THREAD_VARIABLES, default_workers, threads_per_worker
+
+    want = threads_per_worker(2)
+
+    def probe() -> tuple[dict[str, str], str]:
+        import os as _os
+        import subprocess as _sp
+        import sys as _sys
+
+        from zeno_session.capture.video import offline_env
+
+        child = _sp.run([_sys.executable, "-c", "import cv2; print(cv2.getNumThreads())"],
+                        env=offline_env(_os.environ), capture_output=True, text=True,
+                        timeout=60)
+        return {k: _os.environ.get(k, "") for k in THREAD_VARIABLES}, child.stdout.strip()
+
+    seen = client.run(probe)
+    assert len(seen) == 2
+    for env, cv2_threads in seen.values():
+        assert all(1 <= int(v) <= want for v in env.values()), env
+        assert env["OPENCV_FOR_THREADS_NUM"] == env["OPENCV_FFMPEG_THREADS"] == str(want)
+        assert int(cv2_threads) == min(want, default_workers()), cv2_threads
 
 
 def test_study_with_workers_reads_the_same_as_serially(tmp_path, client):
