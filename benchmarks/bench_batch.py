@@ -4,12 +4,17 @@ Targets: on 2 cores, 2 local workers take <= 0.6x the wall time of 1 worker; the
 per-item overhead against a bare `angles` call; peak memory per worker (the worker process
 and its MediaPipe children); and a run against a `dask scheduler` + `dask worker
 --nworkers 2` started here on 127.0.0.1. Each run writes a fresh OUTDIR (nothing skipped);
-a last run on a finished OUTDIR measures the resume check (everything skipped). The load
-average is recorded with every figure: the machine is shared, so the times are noisy.
+a last run on a finished OUTDIR measures the resume check (everything skipped).
 
-    nice -n 10 /work/venv/bin/python benchmarks/bench_batch.py [--videos 8] [--repeat 1]
+The 1- and 2-worker runs alternate (1, 2, 1, 2, ...; `--repeat` pairs) so that a change of
+the machine's load hits both; each run records the 1-min load average before and after it
+and the CPU its workers and their MediaPipe children used (CPU s / wall s = the cores it got).
+Run it without `nice` (a niced run measures the other users, not the batch).
 
-Writes benchmarks/results/batch.md.
+    /work/venv/bin/python benchmarks/bench_batch.py [--videos 8] [--repeat 2] [--skip-cli]
+
+About 3-4 minutes on an idle 2-core machine with the defaults. Writes
+benchmarks/results/batch.md and prints the 2-worker / 1-worker ratio on its last line.
 """
 
 from __future__ import annotations
@@ -55,6 +60,18 @@ def build_tree(root: Path, videos: int) -> list[Path]:
     return files
 
 
+def worker_cpu(client) -> float:
+    """CPU seconds used so far by every worker and the children it reaped (MediaPipe)."""
+    def cpu() -> float:
+        import resource
+
+        own = resource.getrusage(resource.RUSAGE_SELF)
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+    return sum(client.run(cpu).values())
+
+
 def worker_peaks(client) -> dict[str, dict[str, float]]:
     """Each worker's peak RSS (MB) and its largest child's (the MediaPipe processes)."""
     def peaks() -> dict[str, float]:
@@ -71,12 +88,15 @@ def timed_batch(client, root: Path, out: Path) -> dict:
     from zeno_session.batch import run_batch
 
     la = load1()
+    cpu0 = worker_cpu(client)
     t0 = time.perf_counter()
     report = run_batch(root, out, client=client)
     wall = time.perf_counter() - t0
+    cpu = worker_cpu(client) - cpu0
     assert not report.failed, report.failed
     items = report.results
     return {"wall_s": wall, "load_before": la, "load_after": load1(), "items": len(items),
+            "cpu_s": cpu,
             "done": len(report.done), "skipped": len(report.skipped),
             "task_s": sum(r.seconds for r in items), "peaks": worker_peaks(client),
             "by_source": {r.source: r.seconds for r in items}}
@@ -160,8 +180,8 @@ def cli_calls(root: Path, tmp: Path, sources: list[str]) -> float:
 
 def row(name: str, r: dict) -> str:
     start = f"{r['cluster_start_s']:.1f} s" if "cluster_start_s" in r else "–"
-    return (f"| {name} | {r['wall_s']:.1f} s | {start} | {r['load_before']:.1f} → "
-            f"{r['load_after']:.1f} | {fmt_peaks(r['peaks'])} |")
+    return (f"| {name} | {r['wall_s']:.1f} s | {r['cpu_s'] / r['wall_s']:.2f} | {start} | "
+            f"{r['load_before']:.1f} → {r['load_after']:.1f} | {fmt_peaks(r['peaks'])} |")
 
 
 def fmt_peaks(peaks: dict[str, dict[str, float]]) -> str:
@@ -172,12 +192,16 @@ def fmt_peaks(peaks: dict[str, dict[str, float]]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--videos", type=int, default=8, help="KARD videos in the tree (of 36)")
+    ap.add_argument("--repeat", type=int, default=2, help="pairs of 1- and 2-worker runs")
     ap.add_argument("--skip-cli", action="store_true", help="no `angles` subprocess loop")
     args = ap.parse_args(argv)
     if not (SHARED / "README.md").is_file():
         print(f"needs the shared recordings at {SHARED}", file=sys.stderr)
         return 2
     sys.path.insert(0, str(REPO))
+    from zeno_session.batch import default_workers, threads_per_worker
+
+    t_start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench_batch_") as t:
         tmp = Path(t)
         root = tmp / "root"
@@ -185,58 +209,79 @@ def main(argv: list[str] | None = None) -> int:
         n_video = sum(1 for f in files if f.suffix == ".mp4")
         print(f"tree: {len(files)} files ({n_video} videos); {uptime()}", flush=True)
         lines_uptime = [uptime()]
-        one = local_run(1, root, tmp / "out1")
-        print(f"1 worker: {one['wall_s']:.1f} s", flush=True)
-        two = local_run(2, root, tmp / "out2")
-        print(f"2 workers: {two['wall_s']:.1f} s", flush=True)
+        ones, twos = [], []
+        for k in range(max(1, args.repeat)):
+            for n, runs in ((1, ones), (2, twos)):
+                runs.append(local_run(n, root, tmp / f"out{n}_{k}"))
+                r = runs[-1]
+                print(f"{n} worker(s), run {k + 1}: {r['wall_s']:.1f} s (load "
+                      f"{r['load_before']:.1f} -> {r['load_after']:.1f})", flush=True)
         lines_uptime.append(uptime())
-        ext = scheduler_run(root, tmp / "out3", tmp)
+        ext = scheduler_run(root, tmp / "out_ext", tmp)
         print(f"scheduler + 2 workers: {ext['wall_s']:.1f} s", flush=True)
-        resume = local_run(2, root, tmp / "out2")
+        resume = local_run(2, root, tmp / "out2_0")
         lines_uptime.append(uptime())
-        sources = sorted(one["by_source"])
-        bare = bare_calls(root, tmp, sources)
+        sources = sorted(ones[0]["by_source"])
         skel = [s for s in sources if not s.endswith(".mp4")]
         vids = [s for s in sources if s.endswith(".mp4")]
+        sample = skel[:: max(1, len(skel) // 4)][:4] + vids[:2]
+        bare = bare_calls(root, tmp, sample)
         cli = None if args.skip_cli else cli_calls(root, tmp, skel[:3] + vids[:1])
         lines_uptime.append(uptime())
-        for a, b in ((tmp / "out1", tmp / "out2"), (tmp / "out1", tmp / "out3")):
-            for csv in a.rglob("*.csv"):
-                assert csv.read_bytes() == (b / csv.relative_to(a)).read_bytes(), csv
-    ratio = two["wall_s"] / one["wall_s"]
+        first = tmp / "out1_0"
+        for other in [tmp / f"out{n}_{k}" for n in (1, 2) for k in range(len(ones))] + \
+                [tmp / "out_ext"]:
+            for csv in first.rglob("*.csv"):
+                assert csv.read_bytes() == (other / csv.relative_to(first)).read_bytes(), csv
+    total_s = time.perf_counter() - t_start
+    pairs = [b["wall_s"] / a["wall_s"] for a, b in zip(ones, twos, strict=True)]
+    best = min(b["wall_s"] for b in twos) / min(a["wall_s"] for a in ones)
+    one = ones[0]
     n = len(sources)
-    bare_total = sum(bare.values())
     outside = (one["wall_s"] - one["task_s"]) / n  # scheduling, transfer, batch.json
     inside = resume["task_s"] / n  # a skipped item's task: the hash and the meta check
+    bare_mean = sum(bare.values()) / len(bare)
+    task_mean = sum(one["by_source"][s] for s in sample) / len(sample)
     cli_text = "–" if cli is None else f"{cli:.1f} s"
-    loaded = max(one["load_before"], two["load_before"], ext["load_before"]) > 2.5
-    verdict = ("not fairly measured: the machine was loaded (load average above 2.5 on 2 "
-               "cores), so a second worker competes with other engineers' processes"
-               if loaded else ("met" if ratio <= 0.6 else "missed"))
+    loads = [r["load_before"] for r in ones + twos] + [r["load_after"] for r in ones + twos]
+    cores = default_workers()
+    loaded = max(loads) > 2.5
+    verdict = ("met" if best <= 0.6 else "missed") + (
+        " — but the machine was loaded (1-min load average above 2.5 on 2 cores during the "
+        "runs): the second worker competed with other users' processes, so this is not a "
+        "fair measurement of the target" if loaded else "")
+    run_rows = "\n".join(
+        [row(f"LocalCluster, 1 worker, run {k + 1}", r) for k, r in enumerate(ones)]
+        + [row(f"LocalCluster, 2 workers, run {k + 1}", r) for k, r in enumerate(twos)])
     text = f"""# batch angles on Dask (benchmarks/bench_batch.py)
 
 Tree: {len(files)} files from ../shared/data: {len(files) - n_video} Kinect skeleton files
-({', '.join(KINECT)}) and {n_video} KARD RGB videos (640x480, ~6 s each). Fresh OUTDIR per run.
-Every output of the three runs is byte-identical (checked).
+({', '.join(KINECT)}) and {n_video} KARD RGB videos (640x480, ~6 s each). Fresh OUTDIR per run;
+1- and 2-worker runs alternate. Every output of every run is byte-identical (checked).
+Thread cap per worker (`threads_per_worker`, cores // workers): 1 worker {threads_per_worker(1)},
+2 workers {threads_per_worker(2)} ({cores} cores). Whole benchmark: {total_s:.0f} s.
 
-| run | wall (engine) | cluster start | load 1-min before → after | peak RSS per worker |
-|---|---|---|---|---|
-{row("LocalCluster, 1 worker", one)}
-{row("LocalCluster, 2 workers", two)}
+| run | wall (engine) | cores used | cluster start | load 1-min before → after | peak RSS |
+|---|---|---|---|---|---|
+{run_rows}
 {row("`dask scheduler` + `dask worker --nworkers 2` on 127.0.0.1", ext)}
 {row(f"resume, 2 workers (all {resume['skipped']} skipped: hash + meta check)", resume)}
 
-- 2 workers / 1 worker: **{ratio:.2f}** (target <= 0.60): {verdict}.
-- Per-item engine overhead, 1 worker: outside the tasks (scheduling, result transfer,
+- 2 workers / 1 worker, each pair (run k of each, adjacent in time):
+  {', '.join(f'**{p:.2f}**' for p in pairs)}; best 2-worker wall / best 1-worker wall:
+  **{best:.2f}** (target <= 0.60): {verdict}.
+- Per-item engine overhead, 1 worker (run 1): outside the tasks (scheduling, result transfer,
   `batch.json`) (wall − Σ task time) / items = ({one['wall_s']:.1f} − {one['task_s']:.1f}) / {n}
   = **{outside * 1000:.0f} ms**; inside a task (SHA-256 of the source, resume check; what a
-  skipped item costs in the resume run) **{inside * 1000:.0f} ms**. For scale: the work itself,
-  a bare in-process `angles` call, averages {bare_total / n * 1000:.0f} ms an item here
-  (Σ {bare_total:.1f} s, measured after the runs, under its own load), the batch's tasks
-  {one['task_s'] / n * 1000:.0f} ms. The cluster start ({one['cluster_start_s']:.1f} s) is
-  paid once per batch.
+  skipped item costs in the resume run) **{inside * 1000:.0f} ms**. For scale: {len(sample)}
+  items ({len(sample) - len(vids[:2])} skeleton files, {len(vids[:2])} videos) as bare
+  in-process `angles` calls average {bare_mean * 1000:.0f} ms, the same items as batch tasks
+  {task_mean * 1000:.0f} ms (measured at different moments, under their own load). The
+  cluster start ({one['cluster_start_s']:.1f} s) is paid once per batch.
 - A bare `zeno-session angles FILE` process (the shell loop) costs
   {cli_text} on average over 3 skeleton files and 1 video (interpreter start, imports, the work).
+- Cores used: CPU seconds of the workers and of the MediaPipe children they reaped during
+  the run, over its wall time (how much of the 2 cores the batch got).
 - Peak memory: the worker processes' own peak RSS; in parentheses the largest child process
   each worker reaped (for a worker that ran a video: its MediaPipe child, one per video; in
   the resume run, which starts none, Python's own helper process).
@@ -248,6 +293,9 @@ Load (`uptime`) during the runs:
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(text)
     print(text)
+    print(f"RATIO 2 workers / 1 worker: best {best:.2f}, pairs "
+          f"{' '.join(f'{p:.2f}' for p in pairs)} (target <= 0.60; load "
+          f"{min(loads):.1f}-{max(loads):.1f}; {total_s:.0f} s)")
     return 0
 
 
