@@ -12,6 +12,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 from helpers.paths import REPO
 
@@ -97,13 +98,10 @@ def test_cli_help_does_not_load_textual() -> None:
 # -- issue 14: typed records across layers, no import cycles, small modules -------------------
 #: manifests are read through `session.records` (typed); these modules still read them by
 #: key or name a take's files, each with its reason; remove an entry when it is fixed
-MANIFEST_READ_EXCEPTIONS = {
-    "zeno_session.report.model": "the report reads a folder of its own (reports engineer); "
-                                 "to move onto session.records / a TrialSummary",
-    "zeno_session.study.robot": "the study reads score.json of many folders by path; to use "
-                                "records.ScoreTake",
-}
+MANIFEST_READ_EXCEPTIONS: dict[str, str] = {}
 MANIFEST_FILES = {"take.json", "score.json", "trial.json"}
+#: the two modules of session/ that know manifest keys and file names (issue 14)
+MANIFEST_OWNERS = {"zeno_session.session.store", "zeno_session.session.records"}
 
 
 def _manifest_reads(path: Path) -> list[str]:
@@ -131,7 +129,7 @@ def _all_modules() -> dict[str, Path]:
 def test_no_manifest_key_is_read_outside_session() -> None:
     offenders = {}
     for mod, path in _all_modules().items():
-        if mod.startswith("zeno_session.session"):
+        if mod.startswith("zeno_session.session."):
             continue
         reads = _manifest_reads(path)
         if reads and mod not in MANIFEST_READ_EXCEPTIONS:
@@ -145,6 +143,112 @@ def test_the_manifest_scan_sees_a_read(tmp_path: Path) -> None:
     probe = tmp_path / "probe.py"
     probe.write_text("def f(take):\n    return take.manifest.get('status'), 'score.json'\n")
     assert len(_manifest_reads(probe)) == 2
+
+
+def _manifest_keys() -> set[str]:
+    """Keys of a take's manifest, score.json and playback.json, from `session.records`
+    (step names left out: every layer names the steps)."""
+    from dataclasses import fields
+
+    from zeno_session.session import records, store
+
+    keys = {"step", "take"}
+    for cls in records.TAKE_TYPES.values():
+        keys |= {records._key(f.name) for f in fields(cls) if f.name not in records._BASE}
+    for cls in (records.ScoreFile, records.Playback):
+        keys |= {f.name for f in fields(cls)}
+    return keys - set(store.STEPS)
+
+
+def _take_file_names() -> set[str]:
+    """Every file name `session.store` declares (take data, manifests, session files)."""
+    from zeno_session.session import store
+
+    return {v for k, v in vars(store).items() if k.endswith("_FILE") and isinstance(v, str)}
+
+
+def _keys_used(path: Path, keys: set[str]) -> dict[str, list[int]]:
+    """`keys` used as a key (`x["k"]`, `x.get("k")`, `{"k": v}`, `"k" in x`, `k in ("k",)`)
+    -> the lines; a docstring or any other text does not count."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    found: dict[str, list[int]] = {}
+
+    def note(node: ast.AST | None) -> None:
+        if isinstance(node, ast.Constant) and node.value in keys:
+            found.setdefault(node.value, []).append(node.lineno)
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Subscript):
+            note(node.slice)
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+              and node.func.attr in ("get", "setdefault", "pop", "has") and node.args):
+            note(node.args[0])
+        elif isinstance(node, ast.Dict):
+            for k in node.keys:
+                note(k)
+        elif isinstance(node, ast.Compare) and any(isinstance(o, (ast.In, ast.NotIn))
+                                                   for o in node.ops):
+            note(node.left)
+            for c in node.comparators:
+                for e in c.elts if isinstance(c, (ast.Tuple, ast.List, ast.Set)) else ():
+                    note(e)
+    return found
+
+
+#: keys of other documents that happen to be spelled as a manifest key, per module of
+#: session/ (each with its document); an entry no longer used must be removed
+OTHER_DOCUMENT_KEYS = {
+    "zeno_session.session.session": (
+        {"format_version", "created", "kind", "source", "library"},
+        "session.json and trial.json (created, format_version, the robot's kind and config "
+        "source, the trial's library gesture), the origin of a trial's params (kind)"),
+    "zeno_session.session.library": (
+        {"created", "provenance", "duration_s", "kind", "source", "source_name", "sha256",
+         "format", "arm", "trainer_take", "dmp_take"},
+        "gesture.json and the provenance it records (the take it came from)"),
+    "zeno_session.session.steps": (
+        {"arm", "arm_from", "arm_to", "format", "settled_s", "robot_series"},
+        "trajectory metadata (a renamed arm, the skeleton's format, the command's settle "
+        "time), the scorer's keyword arguments and its params"),
+    "zeno_session.session.summary": (
+        {"take", "robot_take", "trainer_take", "dmp_take", "robot_series"},
+        "scores.csv column names (the row contract), the score take a row is of"),
+    "zeno_session.session.export": ({"time"}, "events.jsonl (each event's time)"),
+    "zeno_session.session.robot_take": ({"completed"}, "the player's result status"),
+}
+
+
+def test_no_session_module_but_store_and_records_knows_manifest_keys_or_file_names() -> None:
+    keys, names = _manifest_keys(), _take_file_names()
+    assert {"trainer_take", "playback_status", "stretch_factor", "robot_series"} <= keys
+    assert {"take.json", "score.json", "angles.csv", "playback.json"} <= names
+    offenders: dict[str, Any] = {}
+    stale = []
+    for mod, path in _all_modules().items():
+        if not mod.startswith("zeno_session.session.") or mod in MANIFEST_OWNERS:
+            continue
+        allowed = OTHER_DOCUMENT_KEYS.get(mod, (set(), ""))[0]
+        used = _keys_used(path, keys)
+        bad = {k: lines for k, lines in used.items() if k not in allowed}
+        files = [r for r in _manifest_reads(path) if ".manifest" in r]
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        files += [f"line {n.lineno}: {n.value!r}" for n in ast.walk(tree)
+                  if isinstance(n, ast.Constant) and n.value in names]
+        if bad or files:
+            offenders[mod] = {**bad, **({"reads/names": files} if files else {})}
+        stale += [f"{mod}: {k}" for k in sorted(allowed - set(used))]
+    assert not offenders, ("build or read a manifest by key, or name a file of a take (use "
+                           f"session.records / session.store): {offenders}")
+    assert not stale, f"no longer used: remove from OTHER_DOCUMENT_KEYS: {stale}"
+
+
+def test_the_key_scan_sees_a_manifest_built_and_read(tmp_path: Path) -> None:
+    probe = tmp_path / "probe.py"
+    probe.write_text('"""A docstring naming trainer_take is no use of it."""\n'
+                     "def f(m):\n    x = {'step': 'dmp', 'trainer_take': 1}\n"
+                     "    return m['playback_status'], m.get('fault'), 'retake_of' in m, x\n")
+    used = _keys_used(probe, _manifest_keys())
+    assert set(used) == {"step", "trainer_take", "playback_status", "fault", "retake_of"}
 
 
 def _module_imports(mod: str, path: Path, mods: dict[str, Path]) -> set[str]:

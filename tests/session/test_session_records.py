@@ -52,7 +52,59 @@ def test_every_manifest_written_reads_back_into_its_record_and_out_unchanged(pla
         typed = typed_take(rec)
         assert type(typed) is TAKE_TYPES[step] and typed.number == rec.number
         assert typed.to_manifest() == rec.manifest
+        # key for key in the order read: a take written again is the same file
+        assert list(typed.to_manifest()) == list(rec.manifest)
         assert typed.extra == {}, f"keys the record does not know: {sorted(typed.extra)}"
+
+
+def test_trial_json_score_json_and_playback_json_read_back_unchanged(played):
+    from zeno_session.session.records import Playback, ScoreFile, TrialSetup
+
+    s, _, _ = played
+    for t in s.trials:
+        setup = TrialSetup.from_record(t.data)
+        assert setup.to_manifest() == t.data and list(setup.to_manifest()) == list(t.data)
+        assert setup.well_formed() and setup.gesture == t.gesture
+    t1 = s.trials[0]
+    for sc in t1.typed_takes("score"):
+        raw = json.loads(sc.score_file.read_text())
+        assert ScoreFile.read(sc.score_file).to_manifest() == raw
+    for rb in t1.typed_takes("robot"):
+        raw = json.loads(rb.file(store.PLAYBACK_FILE).read_text())
+        pb = rb.playback()
+        assert isinstance(pb, Playback) and pb.to_manifest() == raw and pb.stretch() == 1.0
+
+
+def test_a_new_take_keeps_its_fields_in_the_order_given_and_a_none_given(tmp_path):
+    take = RobotTake.new(3, tmp_path, status="planned", dmp_take=1, settled_s=None)
+    assert take.to_manifest() == {"step": "robot", "take": 3, "status": "planned",
+                                  "dmp_take": 1, "settled_s": None}
+    assert list(take.to_manifest()) == ["step", "take", "status", "dmp_take", "settled_s"]
+    stamped = take.stamped("2026-01-01T00:00:00.000Z")
+    assert list(stamped.to_manifest())[:2] == ["created", "step"]
+    assert stamped.stamped("later").created == "2026-01-01T00:00:00.000Z"
+    played = stamped.played_as("fault", "fault", "servo 3 overheated", "now", False, [],
+                               RobotTake.fault_entry("ttyUSB0", "servo 3 overheated", "fault"))
+    m = played.to_manifest()
+    assert list(m)[-6:] == ["playback_status", "playback_message", "played", "realtime",
+                            "warnings", "fault"]
+    assert played.fault_text() == "ttyUSB0: servo 3 overheated" and take.fault_text() is None
+    again = played.retake_as(4, tmp_path)
+    assert again.to_manifest() == {"step": "robot", "take": 4, "status": "planned",
+                                   "retake_of": 3, "dmp_take": 1, "settled_s": None}
+
+
+def test_a_copied_dmp_keeps_its_manifest_renumbered(played):
+    s, _, _ = played
+    t1, t2 = s.trials[0], s.trials[1]
+    src, copy = t1.dmp_take(), t2.dmp_take()
+    assert copy.from_ == {"trial": 1, "take": src.number} and copy.trainer_take == 1
+    # the copy is the source's manifest but for its number, origin and completion
+    same = {k: v for k, v in src.to_manifest().items() if k not in ("take", "completed")}
+    got = {k: v for k, v in copy.to_manifest().items()
+           if k not in ("take", "completed", "from", "trainer_take")}
+    assert got == {k: v for k, v in same.items() if k != "trainer_take"}
+    assert list(copy.to_manifest())[-3:] == ["take", "from", "completed"]
 
 
 def test_typed_fields_are_the_manifest_values(played):

@@ -17,6 +17,7 @@ from typing import Any
 from zeno_session.adapt import Proposal, RolloutParams
 from zeno_session.errors import InputError
 from zeno_session.session import store
+from zeno_session.session.records import Decision, ScoreFile, TrialSetup, typed_take
 from zeno_session.trajectory import AngleTrajectory, read_angles_csv
 
 
@@ -45,7 +46,7 @@ class TrialReport:
     scored_against: str = ""
     library: str = ""
     proposals: tuple[Proposal, ...] = ()
-    decisions: tuple[dict[str, Any], ...] = ()
+    decisions: tuple[Decision, ...] = ()
     problems: tuple[str, ...] = ()
 
     @property
@@ -54,9 +55,9 @@ class TrialReport:
         load = "" if self.weight_lb is None else f", {self.weight_lb:g} lb"
         return f"{self.gesture}, {self.hand} hand{load}"
 
-    def decision_for(self, proposal: Proposal) -> dict[str, Any] | None:
+    def decision_for(self, proposal: Proposal) -> Decision | None:
         """The last decision recorded on `proposal` (None: not decided)."""
-        found = [d for d in self.decisions if d.get("proposal_id") == proposal.id]
+        found = [d for d in self.decisions if d.proposal_id == proposal.id]
         return found[-1] if found else None
 
 
@@ -76,18 +77,20 @@ class SessionReport:
         return [t for t in self.trials if t.score is not None]
 
 
-def _used(tdir: Path, step: str, used: dict[str, Any]) -> tuple[store.TakeRecord | None, int]:
+def _used(tdir: Path, step: str, used: dict[str, Any]) -> tuple[Any, int]:
+    """The typed take of `step` in use (None) and how many complete takes the step has."""
     takes = store.list_takes(tdir, step)
     n = used.get(step)
-    return next((t for t in takes if t.number == n), None), len(takes)
+    return typed_take(next((t for t in takes if t.number == n), None)), len(takes)
 
 
-def _angles(take: store.TakeRecord | None, name: str, what: str,
-            problems: list[str]) -> AngleTrajectory | None:
-    if take is None or not take.file(name).is_file():
+def _angles(take: Any, file: str, what: str, problems: list[str]) -> AngleTrajectory | None:
+    """The trajectory in the take's `file` (an attribute: `command_file`, ...), if any."""
+    path = getattr(take, file, None)
+    if path is None or not path.is_file():
         return None
     try:
-        return read_angles_csv(take.file(name))
+        return read_angles_csv(path)
     except InputError as exc:
         problems.append(f"{what} (take {take.number}) cannot be read: {exc.message}")
         return None
@@ -100,41 +103,37 @@ def _arm(traj: AngleTrajectory | None, hand: str) -> AngleTrajectory | None:
 
 
 def _records(tdir: Path, kind: str, problems: list[str]) -> list[dict[str, Any]]:
-    d = tdir / "decisions"
-    out = []
-    for p in sorted(d.glob(f"{kind}_[0-9]*.json")) if d.is_dir() else []:
-        try:
-            out.append(store.read_json(p))
-        except InputError as exc:
-            problems.append(f"{kind} {p.stem.split('_')[-1]} cannot be read: {exc.message}")
+    damaged: list[InputError] = []
+    out = store.decision_files(tdir, kind, damaged)
+    for exc in damaged:
+        number = Path(exc.source).stem.split("_")[-1]
+        problems.append(f"{kind} {number} cannot be read: {exc.message}")
     return out
 
 
 def read_trial(n: int, tdir: Path) -> TrialReport:
     """Trial `n` from its folder; `InputError` only when trial.json itself is unreadable."""
-    from zeno_session.score import Score
-
-    trial = store.read_json(tdir / store.TRIAL_FILE)
-    used = trial.get("used") or {}
+    setup = TrialSetup.from_record(store.read_json(tdir / store.TRIAL_FILE))
+    used = setup.used or {}
     if not isinstance(used, dict):
         raise InputError(tdir / store.TRIAL_FILE, "its 'used' is not a mapping of step to take")
     problems: list[str] = []
     takes: dict[str, int | None] = {}
     counts: dict[str, int] = {}
-    rec: dict[str, store.TakeRecord | None] = {}
+    rec: dict[str, Any] = {}
     for step in store.STEPS:
         rec[step], counts[step] = _used(tdir, step, used)
         takes[step] = rec[step].number if rec[step] else None
-    hand = str(trial.get("hand", "right"))
+    hand = str(setup.hand if setup.hand is not None else "right")
     robot = rec["robot"]
     score = None
     scored = against = ""
     if rec["score"] is not None:
         try:
-            doc = store.read_json(rec["score"].file("score.json"))
-            score = Score.from_dict(doc["score"])
-            scored = str(rec["score"].manifest.get("completed", ""))
-            against = str(doc.get("robot_series") or "")
+            doc = ScoreFile.read(rec["score"].score_file)
+            score = doc.score
+            scored = str(rec["score"].completed or "")
+            against = str(doc.robot_series or "")
         except (InputError, KeyError, TypeError, ValueError) as exc:
             why = exc.message if isinstance(exc, InputError) else f"incomplete ({exc})"
             problems.append(f"score (take {rec['score'].number}) cannot be read: {why}")
@@ -144,25 +143,24 @@ def read_trial(n: int, tdir: Path) -> TrialReport:
             proposals.append(Proposal.from_dict(d))
         except (KeyError, TypeError, ValueError) as exc:
             problems.append(f"a proposal is incomplete ({exc})")
-    m = robot.manifest if robot else {}
-    lib = trial.get("library") or {}
-    weight = trial.get("weight_lb")
+    weight = setup.weight_lb
     return TrialReport(
-        number=n, gesture=str(trial.get("gesture", "")), hand=hand,
+        number=n, gesture=str(setup.gesture if setup.gesture is not None else ""), hand=hand,
         weight_lb=None if weight is None else float(weight),
-        created=str(trial.get("created", "")), takes=takes, n_takes=counts,
-        command=_arm(_angles(robot, "command.csv", "robot command", problems), hand),
-        feedback=_arm(_angles(robot, "feedback.csv", "robot feedback", problems), hand),
-        subject=_arm(_angles(rec["subject"], "angles.csv", "subject angles", problems), hand),
+        created=str(setup.created or ""), takes=takes, n_takes=counts,
+        command=_arm(_angles(robot, "command_file", "robot command", problems), hand),
+        feedback=_arm(_angles(robot, "feedback_file", "robot feedback", problems), hand),
+        subject=_arm(_angles(rec["subject"], "angles_file", "subject angles", problems), hand),
         score=score,
-        params=RolloutParams.from_dict(m["params"]) if m.get("params") else None,
-        requested=(RolloutParams.from_dict(m["requested_params"])
-                   if m.get("requested_params") else None),
-        limit_notes=tuple(str(x) for x in m.get("limit_notes") or ()),
-        robot_status=str(m.get("status", "")), robot_message=str(m.get("playback_message") or ""),
-        scored=scored, scored_against=against,
-        library=f"{lib['name']} v{lib.get('version')}" if lib.get("name") else "",
-        proposals=tuple(proposals), decisions=tuple(_records(tdir, "decision", problems)),
+        params=robot.rollout_params() if robot else None,
+        requested=(RolloutParams.from_dict(dict(robot.requested_params))
+                   if robot and robot.requested_params else None),
+        limit_notes=tuple(str(x) for x in (robot.limit_notes if robot else None) or ()),
+        robot_status=str(robot.status or "") if robot else "",
+        robot_message=str(robot.playback_message or "") if robot else "",
+        scored=scored, scored_against=against, library=setup.library_label,
+        proposals=tuple(proposals),
+        decisions=tuple(Decision.from_record(d) for d in _records(tdir, "decision", problems)),
         problems=tuple(problems))
 
 

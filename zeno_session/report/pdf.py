@@ -12,12 +12,15 @@ from __future__ import annotations
 import io
 import math
 import textwrap
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from zeno_session import __version__
 from zeno_session.report import style
 from zeno_session.report.model import SessionReport, TrialReport, problems_of
 from zeno_session.trajectory import JOINT_PLAIN_NAMES, JOINTS, AngleTrajectory, arm_columns
+
+if TYPE_CHECKING:
+    from zeno_session.session.records import Decision
 
 #: page sizes in inches (portrait)
 PAPER: dict[str, tuple[float, float]] = {"a4": (8.27, 11.69), "letter": (8.5, 11.0)}
@@ -65,15 +68,14 @@ def _change(old: float, new: float) -> str:
     return f"{old:.3g} → {new:.3g}" if abs(new - old) > 1e-9 else f"{new:.3g} (kept)"
 
 
-def decision_text(d: dict[str, Any] | None) -> str:
+def decision_text(d: Decision | None) -> str:
     """What the operator decided, in words (notes are left out: free text can name people)."""
     if d is None:
         return "not decided"
-    kind = str(d.get("decision", "?"))
-    if kind == "edit" and d.get("params"):
-        from zeno_session.adapt import RolloutParams
-
-        return f"edited to {_params_text(RolloutParams.from_dict(d['params']))}"
+    kind = d.decision or "?"
+    params = d.rollout_params() if kind == "edit" else None
+    if params is not None:
+        return f"edited to {_params_text(params)}"
     return {"accept": "accepted", "reject": "rejected (parameters kept)"}.get(kind, kind)
 
 
@@ -380,7 +382,7 @@ def _trial_page(fig: Any, report: SessionReport, t: TrialReport, page: int, page
         y = _facts(fig, y, [("Why", p.reason)], max_lines=max(int(room / _LINE / 0.89), 1),
                    small=True)
         y = _facts(fig, y, [("Decision", decision_text(d)
-                             + (f" ({when(str(d.get('time', '')))})" if d else ""))])
+                             + (f" ({when(str(d.time))})" if d else ""))])
     if t.problems:
         _facts(fig, y - 0.006, [("Not shown", "; ".join(t.problems))], max_lines=2, small=True)
 

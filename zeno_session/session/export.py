@@ -26,8 +26,13 @@ from typing import Any
 from zeno_session.atomic import atomic_write_bytes, atomic_write_text
 from zeno_session.errors import InputError
 from zeno_session.session import store
-from zeno_session.session.summary import COLUMNS, type_of_motion  # the scores.csv contract
-from zeno_session.trajectory import JOINTS, read_angles_csv
+from zeno_session.session.records import ScoreFile, TrialSetup, typed_take
+from zeno_session.session.summary import (  # the scores.csv contract
+    COLUMNS,
+    score_row,
+    setup_summary,
+)
+from zeno_session.trajectory import read_angles_csv
 
 Progress = Callable[[float, float], None]
 
@@ -69,16 +74,16 @@ class _Found:
 
 @dataclass
 class _Trial:
-    """One trial's trial.json and complete takes of every step, read once."""
+    """One trial's trial.json and complete takes of every step (typed), read once."""
 
     number: int
     folder: Path
-    data: dict[str, Any]
-    takes: dict[str, dict[int, store.TakeRecord]]
+    setup: TrialSetup
+    takes: dict[str, dict[int, Any]]
 
-    def used(self, step: str) -> store.TakeRecord | None:
-        number = (self.data.get("used") or {}).get(step)
-        return self.takes[step].get(number) if isinstance(number, int) else None
+    def used(self, step: str) -> Any:
+        number = self.setup.used_take(step)
+        return self.takes[step].get(number) if number is not None else None
 
 
 def _read_folder(folder: Path, found: _Found) -> tuple[dict[str, Any], list[_Trial]]:
@@ -94,25 +99,24 @@ def _read_folder(folder: Path, found: _Found) -> tuple[dict[str, Any], list[_Tri
                                 "out, its takes stay in the folder")
             continue
         try:
-            data = store.read_json(tfile)
+            setup = TrialSetup.from_record(store.read_json(tfile))
         except InputError as exc:
             found.error(n, exc, "the trial is left out, its takes stay in the folder")
             continue
-        if not (isinstance(data.get("used", {}), dict)
-                and all(isinstance(data.get(k, ""), str) for k in ("gesture", "hand"))):
+        if not setup.well_formed():
             found.add(n, tfile, "a field holds a value of the wrong kind (not written by this "
                                 "program); the trial is left out, its takes stay in the folder")
             continue
-        takes: dict[str, dict[int, store.TakeRecord]] = {}
+        takes: dict[str, dict[int, Any]] = {}
         for step in store.STEPS:
             damaged: list[InputError] = []
-            takes[step] = {t.number: t for t in store.list_takes(tdir, step, damaged)}
+            takes[step] = {t.number: typed_take(t) for t in store.list_takes(tdir, step, damaged)}
             for exc in damaged:
                 found.error(n, exc, "the take is left out")
             for p in store.incomplete_takes(tdir, step):
                 found.add(n, p, f"incomplete take (no {store.TAKE_FILE}: the step was "
                                 "interrupted); left out")
-        trials.append(_Trial(n, tdir, data, takes))
+        trials.append(_Trial(n, tdir, setup, takes))
     return info, trials
 
 
@@ -157,70 +161,28 @@ def _trial_rows(folder: Path, info: dict[str, Any], td: _Trial,
                 found: _Found) -> list[dict[str, Any]]:
     """The score rows of one trial (see `score_rows`)."""
     rows: list[dict[str, Any]] = []
-    n, trial = td.number, td.data
-    used = trial.get("used", {})
-    hand = trial.get("hand", "right")
-    robot, trainer = td.takes["robot"], td.takes["trainer"]
-    subjects, dmps = td.takes["subject"], td.takes["dmp"]
-    latest: dict[int, store.TakeRecord] = {}
+    n = td.number
+    summary = setup_summary(n, td.setup)
+    session = {"session": info.get("session_id", folder.name),
+               "subject": info.get("subject_code", ""), "app_version": info.get("app_version")}
+    latest: dict[int, Any] = {}
     for sc in td.takes["score"].values():
-        latest[int(sc.manifest.get("subject_take", 0))] = sc  # later takes win
-    lib = trial.get("library") or {}
+        latest[sc.number_of("subject")] = sc  # later takes win
     for sn in sorted(latest):
         sc = latest[sn]
         try:
-            doc = store.read_json(sc.file("score.json"))
+            doc = ScoreFile.read(sc.score_file)
+            robot = td.takes["robot"].get(sc.number_of("robot"))
+            dmp = td.takes["dmp"].get(robot.dmp_take) if robot else None
+            trainer = td.takes["trainer"].get(dmp.trainer_take) if dmp else None
+            rows.append(score_row(session, summary, sc, doc,
+                                  used=td.setup.used_take("subject") == sn, robot=robot,
+                                  dmp=dmp, trainer=trainer,
+                                  subject=td.takes["subject"].get(sn)))
         except InputError as exc:
             found.error(n, exc, f"no row for subject take {sn}")
-            continue
-        try:
-            score = doc.get("score", {})
-            joints = score.get("joints", {})
-            rt = robot.get(int(sc.manifest.get("robot_take", 0)))
-            params = (rt.manifest.get("params") if rt else None) or {}
-            dmp_take = rt.manifest.get("dmp_take") if rt else None
-            dm = dmps.get(dmp_take) if dmp_take is not None else None
-            tr_take = dm.manifest.get("trainer_take") if dm else None
-            tr = trainer.get(tr_take) if tr_take is not None else None
-            sub = subjects.get(sn)
-
-            def jv(j: str, key: str, joints: dict = joints, hand: str = hand) -> Any:
-                return (joints.get(f"{hand}_{j}") or {}).get(key)
-
-            timing = score.get("timing") or {}
-            row = {
-                "session": info.get("session_id", folder.name),
-                "subject": info.get("subject_code", ""),
-                "trial": n, "take": sn, "used": int(used.get("subject") == sn),
-                "gesture": trial.get("gesture", ""), "hand": hand,
-                "Type of Motion": type_of_motion(trial.get("gesture", ""), hand),
-                "Human Weight": trial.get("body_weight_lb"),
-                "Weight Lifted": trial.get("weight_lb"),
-                "Speed": params.get("tau"),
-                "Theta": jv("theta", "dtw"), "Gamma": jv("gamma", "dtw"),
-                "Beta": jv("beta", "dtw"), "Alpha": jv("alpha", "dtw"),
-                "Weighted": score.get("weighted"),
-                "lag_s": timing.get("lag_s"), "duration_ratio": timing.get("duration_ratio"),
-                "amplitude": params.get("amplitude"),
-                "goal": json.dumps(params.get("goal") or {}, sort_keys=True),
-                "range_scale": json.dumps(params.get("range_scale") or {}, sort_keys=True),
-                "robot_take": rt.number if rt else None, "trainer_take": tr_take,
-                "dmp_take": dmp_take, "score_take": sc.number,
-                "library_gesture": lib.get("name"), "library_version": lib.get("version"),
-                "trainer_source": (tr.manifest.get("source_name") if tr else None)
-                or ((tr.manifest.get("library") or {}).get("name") if tr else None),
-                "subject_source": sub.manifest.get("source_name") if sub else None,
-                "normalize": (score.get("params") or {}).get("normalize"),
-                "robot_series": doc.get("robot_series"),
-                "selected_joints": " ".join(score.get("selected_joints") or []),
-                **{f"{j}_per_step": jv(j, "dtw_per_step") for j in JOINTS},
-                "scored": sc.manifest.get("completed"),
-                "app_version": (score.get("params") or {}).get("version")
-                or info.get("app_version"),
-            }
-            rows.append(row)
         except (AttributeError, KeyError, TypeError, ValueError):
-            found.add(n, sc.file("score.json"), "not a score this program wrote (a field holds "
+            found.add(n, sc.score_file, "not a score this program wrote (a field holds "
                       f"a value of the wrong kind); no row for subject take {sn}")
     return rows
 
@@ -237,7 +199,7 @@ def format_scores_csv(rows: list[dict[str, Any]]) -> str:
 def write_scores_csv(session_dir: str | os.PathLike[str]) -> Path:
     """Rebuild `<session>/scores.csv` atomically (no fsync: it is derived, `export` rebuilds it)."""
     folder = Path(session_dir)
-    path = folder / "scores.csv"
+    path = folder / store.SCORES_FILE
     # derived from the folder (rebuilt by `export`), so atomic but not fsync'ed
     atomic_write_text(path, format_scores_csv(score_rows(folder)), fsync=False)
     return path
@@ -269,7 +231,7 @@ def export_xlsx(session_dir: str | os.PathLike[str], path: str | os.PathLike[str
     from openpyxl import Workbook
 
     folder = Path(session_dir)
-    out = Path(path) if path is not None else folder / "session.xlsx"
+    out = Path(path) if path is not None else folder / store.WORKBOOK_FILE
     if out.suffix.lower() != ".xlsx":
         raise InputError(out, "the workbook name must end in .xlsx")
     found = _Found(folder)
@@ -335,45 +297,43 @@ def _cell(v: Any) -> Any:
     return json.dumps(v, ensure_ascii=False)
 
 
-def _trial_data(tr: _Trial, found: _Found) -> tuple[int, dict[str, Any], list]:
-    """A trial's header data and its (label, trajectory) blocks: robot command and subject
+def _trial_data(tr: _Trial, found: _Found) -> tuple[int, TrialSetup, list]:
+    """A trial's set-up and its (label, trajectory) blocks: robot command and subject
     angles of the takes in use; a missing or unreadable file is left out and noted."""
-    trial, n = tr.data, tr.number
-    used = trial.get("used", {})
+    setup, n = tr.setup, tr.number
     blocks = []
-    for step, fname, label in (("robot", "command.csv", "robot"),
-                               ("subject", "angles.csv", "subject")):
-        number = used.get(step)
+    for step, label in (("robot", "robot"), ("subject", "subject")):
+        number = (setup.used or {}).get(step)
         if number is None:
             continue  # the step was not done yet: nothing is missing
         take = tr.used(step)
         if take is None:
-            found.add(n, tr.folder / step / f"take_{number:02d}" if isinstance(number, int)
+            found.add(n, store.take_dir(tr.folder, step, number) if isinstance(number, int)
                       else tr.folder / store.TRIAL_FILE,
                       f"the {label} take in use ({number!r}) is not a complete take; left out "
                       "of the trial's sheet")
             continue
-        if not take.file(fname).is_file():
-            found.add(n, take.file(fname), "missing; left out of the trial's sheet")
+        path = take.command_file if step == "robot" else take.angles_file
+        if not path.is_file():
+            found.add(n, path, "missing; left out of the trial's sheet")
             continue
         try:
-            traj = read_angles_csv(take.file(fname))
+            traj = read_angles_csv(path)
         except InputError as exc:
             found.error(n, exc, "left out of the trial's sheet")
             continue
-        if step == "subject" and trial.get("hand") in traj.arms:
-            traj = traj.arm(trial["hand"])
+        if step == "subject" and setup.hand in traj.arms:
+            traj = traj.arm(setup.hand)
         blocks.append((label, traj))
-    return n, trial, blocks
+    return n, setup, blocks
 
 
-def _trial_sheet(wb: Any, n: int, trial: dict[str, Any], blocks: list) -> None:
+def _trial_sheet(wb: Any, n: int, setup: TrialSetup, blocks: list) -> None:
     """Robot command (take in use) and subject angles (take in use) side by side."""
-    used = trial.get("used", {})
+    used = setup.used or {}
     ws = wb.create_sheet(f"Trial {n:03d}")
-    ws.append([f"trial {n}", trial.get("gesture"), trial.get("hand"),
-               f"load {trial.get('weight_lb')} lb", f"robot take {used.get('robot')}",
-               f"subject take {used.get('subject')}"])
+    ws.append([f"trial {n}", setup.gesture, setup.hand, f"load {setup.weight_lb} lb",
+               f"robot take {used.get('robot')}", f"subject take {used.get('subject')}"])
     header: list[Any] = []
     for label, traj in blocks:
         header += [f"{label} time_s", *(f"{label} {c}" for c in traj.columns), None]
@@ -389,4 +349,4 @@ def _trial_sheet(wb: Any, n: int, trial: dict[str, Any], blocks: list) -> None:
         ws.append(row)
     from zeno_session.session.charts import add_trial_charts
 
-    add_trial_charts(ws, str(trial.get("hand", "right")), blocks)
+    add_trial_charts(ws, str(setup.hand if setup.has("hand") else "right"), blocks)

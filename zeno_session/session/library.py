@@ -22,7 +22,14 @@ from typing import Any
 from zeno_session import __version__
 from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
-from zeno_session.session.store import file_sha256, now_iso, read_json
+from zeno_session.session.store import (  # a gesture keeps a take's files, same names
+    ANGLES_FILE,
+    MODEL_FILE,
+    SKELETON_FILE,
+    file_sha256,
+    now_iso,
+    read_json,
+)
 from zeno_session.trajectory import AngleTrajectory, read_angles_csv, write_angles_csv
 
 GESTURE_FILE = "gesture.json"
@@ -187,14 +194,14 @@ def save_gesture(name: str, angles: AngleTrajectory, model: Any, *, hand: str,
         shutil.rmtree(tmp)
     tmp.mkdir()
     try:
-        write_angles_csv(angles, tmp / "angles.csv")
-        model.save(tmp / "model.json")
+        write_angles_csv(angles, tmp / ANGLES_FILE)
+        model.save(tmp / MODEL_FILE)
         if skeleton is not None:
             from zeno_session.capture import write_skeleton_csv
 
-            write_skeleton_csv(skeleton, tmp / "skeleton.csv", write_meta=False)
+            write_skeleton_csv(skeleton, tmp / SKELETON_FILE, write_meta=False)
         elif skeleton_file is not None and Path(skeleton_file).is_file():
-            shutil.copyfile(skeleton_file, tmp / "skeleton.csv")
+            shutil.copyfile(skeleton_file, tmp / SKELETON_FILE)
         while True:
             existing = [int(m.group(1)) for c in gdir.iterdir()
                         if (m := _VERSION_RE.fullmatch(c.name))]
@@ -223,23 +230,20 @@ def save_gesture_from_trial(trial: Any, name: str, *,
                             library: str | os.PathLike[str] | None = None,
                             description: str = "") -> GestureInfo:
     """A trial's trainer take (in use) and DMP (in use) as a new library gesture version."""
-    trainer = trial.used_take("trainer")
-    dmp_take = trial.used_take("dmp")
+    trainer, dmp_take = trial.trainer_take(), trial.dmp_take()
     if trainer is None or dmp_take is None:
         raise InputError(f"trial {trial.number}", "needs a trainer take and a DMP before it "
                                                   "can be saved as a gesture")
-    angles = read_angles_csv(trainer.file("angles.csv"))
-    m = trainer.manifest
+    angles = read_angles_csv(trainer.angles_file)
     provenance = {"kind": "session", "session_id": trial.session.session_id,
                   "subject_code": trial.session.subject_code,
                   "operator": trial.session.info.get("operator", ""), "trial": trial.number,
                   "trainer_take": trainer.number, "dmp_take": dmp_take.number,
-                  "source_name": m.get("source_name"), "sha256": m.get("sha256"),
-                  "source_format": m.get("format"), "from_library": m.get("library")}
+                  "source_name": trainer.source_name, "sha256": trainer.sha256,
+                  "source_format": trainer.format, "from_library": trainer.library}
     return save_gesture(name, angles, trial.model(), hand=trial.hand, provenance=provenance,
-                        fit_params=dmp_take.manifest.get("params"),
-                        capture=m.get("settings"),
-                        skeleton_file=trainer.file("skeleton.csv"), description=description,
+                        fit_params=dmp_take.params, capture=trainer.settings,
+                        skeleton_file=trainer.skeleton_file, description=description,
                         library=library)
 
 

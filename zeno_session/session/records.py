@@ -3,37 +3,65 @@
 Each take folder holds a manifest (`take.json`, see `store`); the app, the CLI and the
 exports read a take through one of these records instead of by key: `TrainerTake`,
 `DmpTake`, `RobotTake`, `SubjectTake`, `ScoreTake`, and the operator's `Decision`.
-`from_record(store.TakeRecord)` reads a manifest, `to_manifest()` gives it back (keys this
-version does not know are kept in `extra`, so a newer folder's manifest round-trips).
+`from_record(store.TakeRecord)` reads a manifest, `to_manifest()` gives it back in the order
+its keys were read or given (keys this version does not know are kept in `extra`, so a newer
+folder's manifest round-trips); a step makes a new take with `new(number, folder, **fields)`
+(the manifest keeps the fields in the order given) or derives one from another take
+(`reused_as`, `copied_as`, `retake_as`, `played_as`). `ScoreFile` and `Playback` are the
+take's score.json and playback.json, `TrialSetup` a trial's trial.json.
 Only this module and `store` know manifest keys and the file names inside a take.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
-from zeno_session.session.store import TakeRecord, read_json
+from zeno_session.errors import InputError
+from zeno_session.session.store import (  # the file names inside a take (re-exported)
+    ANGLES_FILE,
+    COMMAND_FILE,
+    FEEDBACK_FILE,
+    MODEL_FILE,
+    PLAYBACK_FILE,
+    SCORE_FILE,
+    SENT_FILE,
+    SKELETON_FILE,
+    TakeRecord,
+    read_json,
+)
 
 if TYPE_CHECKING:
     from zeno_session.adapt import RolloutParams
     from zeno_session.dmp import FitParams
     from zeno_session.score import Score, ScoreParams
 
-#: file names inside a take folder
-ANGLES_FILE, SKELETON_FILE, MODEL_FILE = "angles.csv", "skeleton.csv", "model.json"
-COMMAND_FILE, SENT_FILE, FEEDBACK_FILE = "command.csv", "sent.csv", "feedback.csv"
-PLAYBACK_FILE, SCORE_FILE = "playback.json", "score.json"
-
-_BASE = ("number", "folder", "extra", "present")
+#: a robot series a score compares with (score.json's robot_series) -> the robot take's file
+SERIES_FILES = {"command": COMMAND_FILE, "feedback": FEEDBACK_FILE}
+_BASE = ("number", "folder", "extra", "order")
 T = TypeVar("T", bound="_Take")
 
 
 def _key(name: str) -> str:
     """A field's manifest key (`from_` is `from`)."""
     return name.rstrip("_")
+
+
+def _emit(values: dict[str, Any], order: tuple[str, ...] | None, extra: Mapping[str, Any],
+          written: Any) -> dict[str, Any]:
+    """A manifest: with a known key `order`, those keys in that order (a null kept), then
+    any other value set since; without one, the `values` that `written(key, value)`
+    accepts; keys this version does not know (`extra`) where they were, else last."""
+    if order is None:
+        out = {k: v for k, v in values.items() if written(k, v)}
+    else:
+        out = {k: values[k] if k in values else extra[k] for k in order
+               if k in values or k in extra}
+        out.update((k, v) for k, v in values.items() if k not in out and v is not None)
+    out.update((k, v) for k, v in extra.items() if k not in out)
+    return out
 
 
 @dataclass(frozen=True)
@@ -49,9 +77,10 @@ class _Take:
     format_version: int | None = None
     created: str | None = None
     completed: str | None = None
-    extra: Mapping[str, Any] = field(default_factory=dict, compare=False)
-    #: the keys of the manifest it was read from (a key stored as null is written back)
-    present: frozenset[str] | None = field(default=None, compare=False)
+    extra: Mapping[str, Any] = field(default_factory=dict, compare=False, kw_only=True)
+    #: the manifest's keys in order (read, or given to `new`): a key stored as null is
+    #: written back, and the file is written again key for key as it was
+    order: tuple[str, ...] | None = field(default=None, compare=False, kw_only=True)
 
     @classmethod
     def from_record(cls: type[T], rec: TakeRecord) -> T:
@@ -61,22 +90,39 @@ class _Take:
         kw = {n: m[_key(n)] for n in names if _key(n) in m}
         known = {_key(n) for n in names} | {"step", "take"}
         extra = {k: v for k, v in m.items() if k not in known}
-        return cls(number=rec.number, folder=rec.folder, extra=extra, present=frozenset(m),
-                   **kw)
+        return cls(number=rec.number, folder=rec.folder, extra=extra, order=tuple(m), **kw)
+
+    @classmethod
+    def new(cls: type[T], number: int, folder: Path, **values: Any) -> T:
+        """A take a step makes: its manifest holds `values` (fields) in the order given
+        (a None given is written as null), after its step and number."""
+        return cls(number, folder, order=("step", "take", *map(_key, values)), **values)
+
+    def _values(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"step": self.STEP, "take": self.number}
+        out.update((_key(f.name), getattr(self, f.name)) for f in fields(self)
+                   if f.name not in _BASE)
+        return out
+
+    def has(self, key: str) -> bool:
+        """True when the manifest it was read from holds `key` (null included)."""
+        return key in (self.order if self.order is not None else self.to_manifest())
 
     def to_manifest(self) -> dict[str, Any]:
         """The manifest this record stands for (what `store.complete_take` writes)."""
-        out: dict[str, Any] = {"step": self.STEP, "take": self.number}
-        for f in fields(self):
-            if f.name in _BASE:
-                continue
-            v, key = getattr(self, f.name), _key(f.name)
-            if v is None and (key not in self.present if self.present is not None else
-                              f.name in self.OPTIONAL
-                              or f.name in ("format_version", "created", "completed")):
-                continue
-            out[key] = v
-        return {**out, **self.extra}
+        optional = {_key(n) for n in self.OPTIONAL} | {"format_version", "created", "completed"}
+        return _emit(self._values(), self.order, self.extra,
+                     lambda k, v: v is not None or k not in optional)
+
+    def _keys(self) -> tuple[str, ...]:
+        return self.order if self.order is not None else tuple(self.to_manifest())
+
+    def stamped(self: T, now: str) -> T:
+        """The take as its step completes it: created `now` unless it has a time already."""
+        if self.created is not None:
+            return self
+        return replace(self, created=now,
+                       order=("created", *(k for k in self._keys() if k != "created")))
 
     def file(self, name: str) -> Path:
         return self.folder / name
@@ -142,6 +188,22 @@ class TrainerTake(_CaptureTake):
             return None
         return int(src["trial"]), int(src.get("take") or 0)
 
+    def reused_as(self, number: int, folder: Path, trial: int, arm: str) -> TrainerTake:
+        """This take copied into another trial as its take `number` (`arm`: the arm when
+        this one records none); its source (file, hash, format) goes along when known."""
+        known = {k: getattr(self, k) for k in ("source", "source_name", "sha256", "format")
+                 if self.has(k)}
+        return TrainerTake.new(number, folder, kind="reused",
+                               from_={"trial": trial, "take": self.number},
+                               arm=self.arm if self.has("arm") else arm,
+                               library=self.library, **known)
+
+
+def gesture_ref(name: str, version: int, folder: str, bundled: bool) -> dict[str, Any]:
+    """How a take and trial.json name a library gesture (`folder`: relative to its library,
+    an absolute path could name a person)."""
+    return {"name": name, "version": version, "folder": folder, "bundled": bundled}
+
 
 @dataclass(frozen=True)
 class SubjectTake(_CaptureTake):
@@ -174,6 +236,18 @@ class DmpTake(_Take):
         from zeno_session.dmp import FitParams
 
         return FitParams.from_dict(dict(self.params or {}))
+
+    def copied_as(self, number: int, folder: Path, trainer_take: int, trial: int,
+                  arm_to: str) -> DmpTake:
+        """This DMP copied into another trial as its take `number`, learnt from its trainer
+        take `trainer_take`: the manifest as it was (its time of creation too), renumbered,
+        with where it came from (`trial`)."""
+        kept = [k for k in self._keys() if k not in ("take", "completed", "format_version")]
+        order = (*kept, "take", *(k for k in ("trainer_take", "from", "arm_to")
+                                  if k not in kept))
+        return replace(self, number=number, folder=folder, trainer_take=trainer_take,
+                       from_={"trial": trial, "take": self.number}, arm_to=arm_to,
+                       completed=None, format_version=None, order=order)
 
 
 @dataclass(frozen=True)
@@ -208,6 +282,14 @@ class RobotTake(_Take):
     def feedback_file(self) -> Path:
         return self.file(FEEDBACK_FILE)
 
+    @property
+    def sent_file(self) -> Path:
+        return self.file(SENT_FILE)
+
+    def series_file(self, series: str) -> Path:
+        """The file of a robot series a score compared with ("command" or "feedback")."""
+        return self.file(SERIES_FILES[series])
+
     def rollout_params(self) -> RolloutParams | None:
         """The params the robot ran (or will run), None when not recorded."""
         from zeno_session.adapt import RolloutParams
@@ -217,6 +299,49 @@ class RobotTake(_Take):
     @property
     def warning_list(self) -> list[str]:
         return list(self.warnings or [])
+
+    @staticmethod
+    def fault_entry(robot: str, message: str, playback_status: str) -> dict[str, Any]:
+        """The manifest's `fault` entry: the robot (its port), the message, how it ended."""
+        return {"robot": robot, "message": message, "playback_status": playback_status}
+
+    def fault_record(self) -> dict[str, Any] | None:
+        """The take's fault entry when its replay faulted, else None; a take written before
+        faults were recorded as such has only `status: "fault"` and the player's message."""
+        if self.status != "fault":
+            return None
+        if isinstance(self.fault, dict):
+            return self.fault
+        return self.fault_entry("robot", str(self.playback_message or "fault"),
+                                self.playback_status if self.has("playback_status")
+                                else "fault")
+
+    def fault_text(self) -> str | None:
+        """"<robot>: <message>" of a take whose replay faulted, else None."""
+        rec = self.fault_record()
+        return None if rec is None else f"{rec['robot']}: {rec['message']}"
+
+    def retake_as(self, number: int, folder: Path) -> RobotTake:
+        """A new planned take `number` of this take's command (a replay of a played take)."""
+        same = {k: getattr(self, k) for k in self._keys()
+                if k in ("dmp_take", "params", "duration_s", "settled_s")}
+        return RobotTake.new(number, folder, status="planned", retake_of=self.number, **same)
+
+    def played_as(self, status: str, playback_status: str, message: str, played: str,
+                  realtime: bool, warnings: list[str],
+                  fault: Mapping[str, Any] | None) -> RobotTake:
+        """This take once its replay ended (`status`: played, stopped or fault)."""
+        new = ("playback_status", "playback_message", "played", "realtime", "warnings",
+               "fault")
+        keys = self._keys()
+        return replace(self, status=status, playback_status=playback_status,
+                       playback_message=message, played=played, realtime=realtime,
+                       warnings=warnings, fault=fault,
+                       order=(*keys, *(k for k in new if k not in keys)))
+
+    def playback(self) -> Playback | None:
+        """The take's playback.json (None before replay, or when it cannot be read)."""
+        return Playback.read(self.file(PLAYBACK_FILE))
 
 
 @dataclass(frozen=True)
@@ -238,18 +363,177 @@ class ScoreTake(_Take):
 
     def score(self) -> Score:
         """The `score.Score` saved with the take (`InputError` if it cannot be read)."""
-        from zeno_session.score import Score
-
-        return Score.from_dict(read_json(self.score_file)["score"])
+        return ScoreFile.read(self.score_file).score  # type: ignore[return-value]
 
     def score_params(self) -> ScoreParams:
         from zeno_session.score import ScoreParams
 
         return ScoreParams.from_dict(dict(self.params or {}))
 
+    def number_of(self, step: str) -> int:
+        """The number of the `step` ("subject", "robot") take it compares, 0 when it records
+        none (TypeError or ValueError when not a number: not written by this program)."""
+        return int(getattr(self, f"{step}_take") if self.has(f"{step}_take") else 0)
+
     def made_from(self, subject_take: int | None, robot_take: int | None) -> bool:
         """True when this score compares exactly these subject and robot takes."""
         return self.subject_take == subject_take and self.robot_take == robot_take
+
+
+@dataclass(frozen=True)
+class ScoreFile:
+    """A score take's score.json: the `score.Score`, the takes it compares and the robot
+    series it compared with (`robot`: `robot.series.RobotSeries.to_dict()`)."""
+
+    score: Score | None  # None only when read with `score=False` from a file without one
+    subject_take: int | None = None
+    robot_take: int | None = None
+    robot_series: str | None = None
+    robot: Mapping[str, Any] | None = None
+
+    def to_manifest(self) -> dict[str, Any]:
+        return {"score": self.score.to_dict() if self.score is not None else None,
+                "subject_take": self.subject_take,
+                "robot_take": self.robot_take, "robot_series": self.robot_series,
+                "robot": self.robot}
+
+    @classmethod
+    def read(cls, path: Path, *, score: bool = True) -> ScoreFile:
+        """`InputError` if the file cannot be read; KeyError, TypeError or ValueError if it
+        is not a score this program wrote (a field missing or of the wrong kind). With
+        `score=False` a file without its score (only which takes it compared) is read too."""
+        from zeno_session.score import Score
+
+        doc = read_json(path)
+        result = (Score.from_dict(doc["score"]) if score or doc.get("score") is not None
+                  else None)
+        return cls(result, doc.get("subject_take"), doc.get("robot_take"),
+                   doc.get("robot_series"), doc.get("robot"))
+
+
+@dataclass(frozen=True)
+class Playback:
+    """A robot take's playback.json: how its replay ended and how the loop kept time."""
+
+    status: str | None = None
+    message: str | None = None
+    realtime: bool | None = None
+    rate_hz: float | None = None
+    warnings: list[str] = field(default_factory=list)
+    stretch_factor: float | None = None
+    timing: Mapping[str, Any] | None = None
+    robot: str | None = None
+    time: str | None = None
+
+    def to_manifest(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @staticmethod
+    def log_meta(realtime: bool, robot: str) -> dict[str, Any]:
+        """What the replay's logs (sent.csv, feedback.csv) record about it in their meta."""
+        return {"realtime": realtime, "robot": robot}
+
+    @classmethod
+    def read(cls, path: Path) -> Playback | None:
+        """The file's record, None when it is missing or cannot be read."""
+        try:
+            d = read_json(path)
+        except InputError:  # an unreadable summary is as good as none
+            return None
+        return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})
+
+    def stretch(self) -> float:
+        """The player's own time stretch (1 when none or not a number)."""
+        try:
+            return float(self.stretch_factor or 1.0)
+        except (TypeError, ValueError):
+            return 1.0
+
+
+@dataclass(frozen=True)
+class TrialSetup:
+    """A trial's trial.json: its set-up (gesture, hand, loads, planned params, library
+    gesture) and which take of each step is in use (`used`) or was ever seen (`known_takes`)."""
+
+    format_version: int | None = None
+    trial: int | None = None
+    gesture: str | None = None
+    hand: str | None = None
+    weight_lb: float | None = None
+    body_weight_lb: float | None = None
+    created: str | None = None
+    planned_params: Mapping[str, Any] | None = None
+    params_origin: Mapping[str, Any] | None = None
+    library: Mapping[str, Any] | None = None
+    used: Mapping[str, int | None] | None = None
+    known_takes: Mapping[str, list[int]] | None = None
+    note: str | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict, compare=False, kw_only=True)
+    order: tuple[str, ...] | None = field(default=None, compare=False, kw_only=True)
+
+    @classmethod
+    def from_record(cls, d: Mapping[str, Any]) -> TrialSetup:
+        names = [f.name for f in fields(cls) if f.name not in ("extra", "order")]
+        kw = {n: d[n] for n in names if n in d}
+        return cls(**kw, extra={k: v for k, v in d.items() if k not in names},
+                   order=tuple(d))
+
+    def to_manifest(self) -> dict[str, Any]:
+        values = {f.name: getattr(self, f.name) for f in fields(self)
+                  if f.name not in ("extra", "order")}
+        return _emit(values, self.order, self.extra, lambda k, v: True)
+
+    def has(self, key: str) -> bool:
+        """True when the trial.json it was read from holds `key` (null included)."""
+        return key in (self.order if self.order is not None else self.to_manifest())
+
+    def well_formed(self) -> bool:
+        """False when a field holds a value of the wrong kind (not written by this program):
+        `used` not a mapping, or the gesture or hand not text."""
+        return ((not self.has("used") or isinstance(self.used, dict))
+                and all(not self.has(k) or isinstance(getattr(self, k), str)
+                        for k in ("gesture", "hand")))
+
+    def used_take(self, step: str) -> int | None:
+        """The number of the take of `step` in use (None: none, or not a number)."""
+        n = (self.used or {}).get(step)
+        return n if isinstance(n, int) and not isinstance(n, bool) else None
+
+    def rollout_params(self) -> RolloutParams:
+        """The rollout params it was set up with (ideal when none are recorded)."""
+        from zeno_session.adapt import RolloutParams
+
+        return RolloutParams.from_dict(self.planned_params)
+
+    @property
+    def library_label(self) -> str:
+        """"wave v2" for a trial on a library gesture, else ""."""
+        lib = self.library or {}
+        return f"{lib['name']} v{lib.get('version')}" if lib.get("name") else ""
+
+    def using(self, step: str, number: int) -> TrialSetup:
+        """The set-up with take `number` of `step` in use (and known)."""
+        known = {k: list(v) for k, v in (self.known_takes or {}).items()}
+        seen = known.setdefault(step, [])
+        if number not in seen:
+            seen.append(number)
+        return replace(self, used={**(self.used or {}), step: number}, known_takes=known)
+
+    def reconciled(self, complete: Mapping[str, list[int]]) -> TrialSetup | None:
+        """After a crash: each complete take (`complete`: step -> numbers, oldest first) not
+        yet known becomes known and the one in use; None when nothing changes."""
+        known = {k: list(v) for k, v in (self.known_takes or {}).items()}
+        used = dict(self.used or {})
+        changed = False
+        for step, numbers in complete.items():
+            seen = known.setdefault(step, [])
+            was = set(seen)
+            for n in numbers:
+                if n not in was:
+                    seen.append(n)
+                    used[step] = n
+                    changed = True
+        return replace(self, used=used, known_takes=known) if changed else None
 
 
 @dataclass(frozen=True)
@@ -299,5 +583,7 @@ def typed_take(rec: TakeRecord | None) -> Any:
     return None if rec is None else TAKE_TYPES[rec.step].from_record(rec)
 
 
-__all__ = ["TAKE_TYPES", "Decision", "DmpTake", "RobotTake", "ScoreTake", "SubjectTake",
-           "TrainerTake", "typed_take"]
+__all__ = ["ANGLES_FILE", "COMMAND_FILE", "FEEDBACK_FILE", "MODEL_FILE", "PLAYBACK_FILE",
+           "SCORE_FILE", "SENT_FILE", "SERIES_FILES", "SKELETON_FILE", "TAKE_TYPES", "Decision",
+           "DmpTake", "Playback", "RobotTake", "ScoreFile", "ScoreTake", "SubjectTake",
+           "TrainerTake", "TrialSetup", "gesture_ref", "typed_take"]

@@ -12,9 +12,12 @@ recorded with the take as warnings (`outside_alarms`).
 from __future__ import annotations
 
 from collections.abc import Iterable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from zeno_session.errors import InputError
+
+if TYPE_CHECKING:
+    from zeno_session.session.records import RobotTake
 
 #: the take statuses a replay can leave (the player's "completed" is recorded as "played")
 PLAYED, STOPPED, FAULT = "played", "stopped", "fault"
@@ -40,35 +43,27 @@ def take_status(playback_status: str) -> str:
 
 def fault_record(playback_status: str, message: str, robot: Any) -> dict[str, Any] | None:
     """The manifest's `fault` entry for a replay that faulted, else None."""
+    from zeno_session.session.records import RobotTake
+
     if take_status(playback_status) != FAULT:
         return None
-    return {"robot": robot_label(robot), "message": str(message),
-            "playback_status": playback_status}
+    return RobotTake.fault_entry(robot_label(robot), str(message), playback_status)
 
 
-def fault_of(take: Any) -> dict[str, Any] | None:
-    """The fault record of a robot take (a `TakeRecord`), or None if it did not fault.
-
-    Takes written before faults were recorded as such have only `status: "fault"` and the
-    player's message; they count as faulted all the same.
-    """
-    if take is None or take.manifest.get("status") != FAULT:
-        return None
-    rec = take.manifest.get("fault")
-    if isinstance(rec, dict):
-        return rec
-    return {"robot": "robot", "message": str(take.manifest.get("playback_message") or "fault"),
-            "playback_status": take.manifest.get("playback_status", FAULT)}
+def fault_of(take: RobotTake | None) -> dict[str, Any] | None:
+    """The fault record of a robot take, or None if it did not fault (`RobotTake.fault_record`:
+    a take written before faults were recorded as such counts as faulted all the same)."""
+    return None if take is None else take.fault_record()
 
 
-def refuse_faulted(trial_number: int, take: Any, what: str) -> None:
+def refuse_faulted(trial_number: int, take: RobotTake, what: str) -> None:
     """`InputError` when the robot take in use faulted: it is not scored nor adapted from."""
-    rec = fault_of(take)
-    if rec is None:
+    text = take.fault_text()
+    if text is None:
         return
     raise InputError(f"trial {trial_number}",
                      f"cannot {what}: robot take {take.number} ended with a fault "
-                     f"({rec['robot']}: {rec['message']}); retake the robot step (replay) first")
+                     f"({text}); retake the robot step (replay) first")
 
 
 def outside_alarms(robot: Any, joints: Iterable[str]) -> list[str]:
@@ -99,26 +94,19 @@ def outside_alarms(robot: Any, joints: Iterable[str]) -> list[str]:
     return out
 
 
-def scored_series_of(take: Any) -> Any:
+def scored_series_of(take: RobotTake) -> Any:
     """The `robot.series.RobotSeries` a score of this robot take compares with the subject:
     its feedback over the motion, or the command when it has no feedback (never played)."""
-    import json
-
     from zeno_session.robot.series import scored_series
     from zeno_session.trajectory import read_angles_csv
 
-    command = read_angles_csv(take.file("command.csv"))
+    command = read_angles_csv(take.command_file)
     sent = feedback = None
-    if take.file("sent.csv").is_file() and take.file("feedback.csv").is_file():
-        sent = read_angles_csv(take.file("sent.csv"))
-        feedback = read_angles_csv(take.file("feedback.csv"))
+    if take.sent_file.is_file() and take.feedback_file.is_file():
+        sent = read_angles_csv(take.sent_file)
+        feedback = read_angles_csv(take.feedback_file)
     phase_end = (command.meta.get("dmp_rollout") or {}).get("phase_end_s")
-    stretch = 1.0
-    if take.file("playback.json").is_file():
-        try:  # the player's own time stretch (none in a session replay) scales the window
-            stretch = float(json.loads(take.file("playback.json").read_text())
-                            .get("stretch_factor") or 1.0)
-        except (OSError, ValueError, TypeError):
-            stretch = 1.0
+    playback = take.playback()  # the player's own time stretch (none in a session replay)
+    stretch = playback.stretch() if playback is not None else 1.0
     end = None if phase_end is None else float(phase_end) * stretch
     return scored_series(command, sent=sent, feedback=feedback, motion_end_s=end)

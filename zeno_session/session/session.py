@@ -218,7 +218,7 @@ class Session:
             from zeno_session.robot.config import parse_robot_config
 
             raw = dict(self.info["robot"]["config"])
-            src = raw.pop("source", "session.json")
+            src = raw.pop("source", store.SESSION_FILE)
             self._robot_config = parse_robot_config(_config_as_toml_data(raw), src)
         return self._robot_config
 
@@ -353,7 +353,7 @@ class Session:
         with self._lock:
             trial._write_decision(record)
         self.log("decision", trial=trial.number, proposal_id=proposal.id, decision=decision,
-                 params=record["params"], note=note)
+                 params=params.to_dict() if params else None, note=note)
         return record
 
     # robot ----------------------------------------------------------------------------

@@ -23,7 +23,23 @@ from zeno_session.atomic import atomic_write_json
 from zeno_session.errors import InputError
 from zeno_session.session import robot_take as rt
 from zeno_session.session import store
-from zeno_session.session.store import TakeRecord
+from zeno_session.session.records import (
+    DmpTake,
+    Playback,
+    RobotTake,
+    ScoreFile,
+    ScoreTake,
+    SubjectTake,
+    TrainerTake,
+    gesture_ref,
+)
+from zeno_session.session.store import (
+    ANGLES_FILE,
+    COMMAND_FILE,
+    MODEL_FILE,
+    SKELETON_FILE,
+    TakeRecord,
+)
 from zeno_session.trajectory import AngleTrajectory, read_angles_csv, write_angles_csv
 
 if TYPE_CHECKING:
@@ -59,47 +75,34 @@ def capture_trainer(trial: Trial, source: str | os.PathLike[str] | int | None = 
     if gesture_name is not None:
         return _trainer_from_library(trial, gesture_name, version, library, arm)
     settings = settings or trial.session.capture_settings
-    take = _capture(trial, "trainer", source, settings, progress, cancel,
-                         extra={"arm": arm or trial.hand}, stop=stop)
+    take, typed = _capture(trial, TrainerTake, source, settings, progress, cancel, stop,
+                           arm=arm or trial.hand)
     trial.session.log("trainer_captured", trial=trial.number, take=take.number,
-                     source=take.manifest["source_name"], sha256=take.manifest.get("sha256"))
+                     source=typed.source_name, sha256=typed.sha256)
     return take
 
 
 def reuse_trainer(trial: Trial, other: Trial) -> TakeRecord:
     """Use another trial's trainer demonstration and DMP (no re-recording, no refit)."""
-    src_trainer = other._need("trainer")
-    src_dmp = other._need("dmp")
+    src_trainer: TrainerTake = other._need("trainer")
+    src_dmp: DmpTake = other._need("dmp")
     n, folder = store.new_take_dir(trial.folder, "trainer")
-    for name in ("angles.csv", "angles.meta.json"):
+    for name in (ANGLES_FILE, store.meta_file(ANGLES_FILE)):
         if src_trainer.file(name).is_file():
             shutil.copyfile(src_trainer.file(name), folder / name)
-    manifest = {"step": "trainer", "take": n, "kind": "reused",
-                "from": {"trial": other.number, "take": src_trainer.number},
-                "arm": src_trainer.manifest.get("arm", other.hand),
-                "library": src_trainer.manifest.get("library")}
-    for k in ("source", "source_name", "sha256", "format"):
-        if k in src_trainer.manifest:
-            manifest[k] = src_trainer.manifest[k]
-    take = trial._finish("trainer", folder, n, manifest)
-    if manifest["library"]:
-        trial._update(library=manifest["library"])
+    reused = src_trainer.reused_as(n, folder, other.number, other.hand)
+    take = trial._finish(reused)
+    if reused.library:
+        trial._update(library=reused.library)
     dn, dfolder = store.new_take_dir(trial.folder, "dmp")
-    shutil.copyfile(src_dmp.file("model.json"), dfolder / "model.json")
-    dm = {**{k: v for k, v in src_dmp.manifest.items()
-             if k not in ("take", "completed", "format_version")},
-          "take": dn, "trainer_take": n,
-          "from": {"trial": other.number, "take": src_dmp.number}}
-    dm["arm_to"] = trial.hand
-    if src_dmp.manifest.get("arm_to") not in (None, trial.hand):
+    shutil.copyfile(src_dmp.model_file, dfolder / MODEL_FILE)
+    if src_dmp.arm_to not in (None, trial.hand):
         # the model was learned for the other arm: the angles are mirror-symmetric
         # (SPEC §3), so learn it again for this trial's arm from the copied angles
         shutil.rmtree(dfolder)
-        from zeno_session.dmp import FitParams
-
-        fit(trial, FitParams.from_dict(src_dmp.manifest.get("params")))
+        fit(trial, src_dmp.fit_params())
     else:
-        trial._finish("dmp", dfolder, dn, dm)
+        trial._finish(src_dmp.copied_as(dn, dfolder, n, other.number, trial.hand))
     trial.session.log("trainer_reused", trial=trial.number, take=n, from_trial=other.number)
     return take
 
@@ -110,20 +113,19 @@ def fit(trial: Trial, params: FitParams | None = None, *, progress: Progress | N
     from zeno_session.dmp import DMP, FitParams
 
     params = params or FitParams()
-    trainer = trial._need("trainer")
-    arm_from = trainer.manifest.get("arm") or trial.hand
-    traj = read_angles_csv(trainer.file("angles.csv"))
+    trainer: TrainerTake = trial._need("trainer")
+    arm_from = trainer.arm or trial.hand
+    traj = read_angles_csv(trainer.angles_file)
     if arm_from not in traj.arms:
-        raise InputError(trainer.file("angles.csv"), f"has no {arm_from} arm to learn from")
+        raise InputError(trainer.angles_file, f"has no {arm_from} arm to learn from")
     traj = _rename_arm(traj, arm_from, trial.hand)
     _check_cancel(cancel, "fit")
     model = DMP.fit(traj, **params.to_dict())
     n, folder = store.new_take_dir(trial.folder, "dmp")
-    model.save(folder / "model.json")
-    take = trial._finish("dmp", folder, n, {"step": "dmp", "take": n, "kind": "fit",
-                                          "trainer_take": trainer.number,
-                                          "params": params.to_dict(), "arm_from": arm_from,
-                                          "arm_to": trial.hand})
+    model.save(folder / MODEL_FILE)
+    take = trial._finish(DmpTake.new(n, folder, kind="fit", trainer_take=trainer.number,
+                                     params=params.to_dict(), arm_from=arm_from,
+                                     arm_to=trial.hand))
     if progress:
         progress(1, 1)
     trial.session.log("dmp_fitted", trial=trial.number, take=n, trainer_take=trainer.number,
@@ -143,7 +145,7 @@ def rollout(trial: Trial, params: RolloutParams | None = None, *,
     from zeno_session.adapt import safe_command
 
     requested = params or trial.planned_params
-    dmp_take = trial._need("dmp")
+    dmp_take: DmpTake = trial._need("dmp")
     model = trial.model()
     command, params, notes, refusals = safe_command(model, requested,
                                                     trial.session.robot_config,
@@ -154,12 +156,12 @@ def rollout(trial: Trial, params: RolloutParams | None = None, *,
         raise InputError(f"trial {trial.number} rollout",
                          "refused, it breaks the robot limits: " + "; ".join(refusals))
     n, folder = store.new_take_dir(trial.folder, "robot")
-    write_angles_csv(command, folder / "command.csv")
-    manifest = {"step": "robot", "take": n, "status": "planned", "dmp_take": dmp_take.number,
-                "params": params.to_dict(), "requested_params": requested.to_dict(),
-                "limit_notes": notes, "duration_s": command.duration,
-                "settled_s": command.meta.get("settled_s")}
-    take = trial._finish("robot", folder, n, manifest)
+    write_angles_csv(command, folder / COMMAND_FILE)
+    take = trial._finish(RobotTake.new(n, folder, status="planned", dmp_take=dmp_take.number,
+                                       params=params.to_dict(),
+                                       requested_params=requested.to_dict(), limit_notes=notes,
+                                       duration_s=command.duration,
+                                       settled_s=command.meta.get("settled_s")))
     trial.session.log("rollout", trial=trial.number, take=n, params=params.to_dict(),
                      requested_params=requested.to_dict(), limit_notes=notes,
                      dmp_take=dmp_take.number)
@@ -180,18 +182,14 @@ def replay(trial: Trial, robot: Any = None, *, progress: Progress | None = None,
     """
     from zeno_session.robot.loop import ReplayLogs, play
 
-    take = trial._need("robot")
-    if take.manifest.get("status") != "planned":
+    take: RobotTake = trial._need("robot")
+    if take.status != "planned":
         n, folder = store.new_take_dir(trial.folder, "robot")
-        shutil.copyfile(take.file("command.csv"), folder / "command.csv")
-        if take.file("command.meta.json").is_file():
-            shutil.copyfile(take.file("command.meta.json"), folder / "command.meta.json")
-        m = {k: v for k, v in take.manifest.items()
-             if k in ("dmp_take", "params", "duration_s", "settled_s")}
-        take = trial._finish("robot", folder, n, {"step": "robot", "take": n,
-                                                "status": "planned", "retake_of": take.number,
-                                                **m})
-    command = read_angles_csv(take.file("command.csv"))
+        for name in (COMMAND_FILE, store.meta_file(COMMAND_FILE)):
+            if name == COMMAND_FILE or take.file(name).is_file():
+                shutil.copyfile(take.file(name), folder / name)
+        take = RobotTake.from_record(trial._finish(take.retake_as(n, folder)))
+    command = read_angles_csv(take.command_file)
     own = robot is None
     if own:
         robot = trial.session.make_robot()
@@ -201,9 +199,8 @@ def replay(trial: Trial, robot: Any = None, *, progress: Progress | None = None,
     robot_name = getattr(robot, "robot_name", type(robot).__name__)
     # the loop writes sent.csv, feedback.csv and playback.json as soon as the replay ends,
     # even if this process is gone by then
-    logs = ReplayLogs(take.folder / "sent.csv", take.folder / "feedback.csv",
-                      take.folder / "playback.json",
-                      {"realtime": realtime, "robot": robot_name}, skip_empty=True)
+    logs = ReplayLogs(take.sent_file, take.feedback_file, take.file(store.PLAYBACK_FILE),
+                      Playback.log_meta(realtime, robot_name), skip_empty=True)
     try:
         result = play(robot, command, trial.session.robot_config, rate_hz=rate_hz,
                       realtime=realtime, progress=progress, stop_event=stop_event,
@@ -215,23 +212,22 @@ def replay(trial: Trial, robot: Any = None, *, progress: Progress | None = None,
     finally:
         if own:
             robot.close()
-    playback = {"status": result.status, "message": result.message, "realtime": realtime,
-                "rate_hz": result.rate_hz, "warnings": warnings,
-                "stretch_factor": result.stretch_factor, "timing": result.timing.to_dict(),
-                "robot": robot_name, "time": store.now_iso()}
+    playback = Playback(result.status, result.message, realtime, result.rate_hz, warnings,
+                        result.stretch_factor, result.timing.to_dict(), robot_name,
+                        store.now_iso())
     if result.status == "refused":
         trial.session.log("replay_refused", trial=trial.number, take=take.number,
                          message=result.message)
         raise InputError(f"trial {trial.number} replay", f"refused: {result.message}")
-    atomic_write_json(take.folder / "playback.json", playback)
-    manifest = {**take.manifest, "status": rt.take_status(result.status),
-                "playback_status": result.status, "playback_message": result.message,
-                "played": store.now_iso(), "realtime": realtime, "warnings": warnings,
-                "fault": rt.fault_record(result.status, result.message, robot)}
+    atomic_write_json(take.file(store.PLAYBACK_FILE), playback.to_manifest())
+    played = take.played_as(rt.take_status(result.status), result.status, result.message,
+                            store.now_iso(), realtime, warnings,
+                            rt.fault_record(result.status, result.message, robot))
+    manifest = played.to_manifest()
     store.complete_take(take.folder, manifest)
     trial.session.log("replay_finished", trial=trial.number, take=take.number,
                      status=result.status, message=result.message,
-                     fault=manifest["fault"], warnings=warnings)
+                     fault=played.fault, warnings=warnings)
     return store.TakeRecord("robot", take.number, take.folder, manifest)
 
 
@@ -246,9 +242,9 @@ def capture_subject(trial: Trial, source: str | os.PathLike[str] | int, *,
     ends a live camera recording and keeps the frames so far.
     """
     settings = settings or trial.session.capture_settings
-    take = _capture(trial, "subject", source, settings, progress, cancel, extra={}, stop=stop)
+    take, typed = _capture(trial, SubjectTake, source, settings, progress, cancel, stop)
     trial.session.log("subject_captured", trial=trial.number, take=take.number,
-                     source=take.manifest["source_name"], sha256=take.manifest.get("sha256"))
+                     source=typed.source_name, sha256=typed.sha256)
     return take
 
 
@@ -261,31 +257,26 @@ def score(trial: Trial, params: ScoreParams | None = None) -> TakeRecord:
     from zeno_session.score import score_trial
 
     params = params or trial.session.score_params
-    robot_take = trial._need("robot")
+    robot_take: RobotTake = trial._need("robot")
     rt.refuse_faulted(trial.number, robot_take, "score")
-    subject_take = trial._need("subject")
+    subject_take: SubjectTake = trial._need("subject")
     series = rt.scored_series_of(robot_take)
     robot = series.trajectory
-    subject = read_angles_csv(subject_take.file("angles.csv"))
+    subject = read_angles_csv(subject_take.angles_file)
     if trial.hand not in subject.arms:
-        raise InputError(subject_take.file("angles.csv"), f"has no {trial.hand} arm")
+        raise InputError(subject_take.angles_file, f"has no {trial.hand} arm")
     kw: dict[str, Any] = {"arm": trial.hand, **params.kwargs()}
-    result = score_trial(robot, subject, robot_name=str(robot_take.file(
-        f"{series.kind}.csv")), subject_name=str(subject_take.file("angles.csv")), **kw)
+    result = score_trial(robot, subject, robot_name=str(robot_take.series_file(series.kind)),
+                         subject_name=str(subject_take.angles_file), **kw)
     result = dataclasses.replace(result, params={**result.params,
                                                  "robot_series": series.kind})
     n, folder = store.new_take_dir(trial.folder, "score")
-    atomic_write_json(folder / "score.json", {"score": result.to_dict(),
-                                              "subject_take": subject_take.number,
-                                              "robot_take": robot_take.number,
-                                              "robot_series": series.kind,
-                                              "robot": series.to_dict()})
-    take = trial._finish("score", folder, n, {"step": "score", "take": n,
-                                            "subject_take": subject_take.number,
-                                            "robot_take": robot_take.number,
-                                            "robot_series": series.kind,
-                                            "params": params.to_dict(),
-                                            "weighted": result.weighted})
+    take = ScoreTake.new(n, folder, subject_take=subject_take.number,
+                         robot_take=robot_take.number, robot_series=series.kind,
+                         params=params.to_dict(), weighted=result.weighted)
+    atomic_write_json(take.score_file, ScoreFile(result, subject_take.number, robot_take.number,
+                                                 series.kind, series.to_dict()).to_manifest())
+    take = trial._finish(take)
     trial.session.write_scores_csv()
     trial.session.log("scored", trial=trial.number, take=n, subject_take=subject_take.number,
                      robot_take=robot_take.number, weighted=result.weighted)
@@ -297,9 +288,9 @@ def propose(trial: Trial, config: AdaptConfig | None = None) -> Proposal:
     from zeno_session.adapt import propose
 
     config = config or trial.session.adapt_config
-    robot_take = trial._need("robot")
+    robot_take: RobotTake = trial._need("robot")
     rt.refuse_faulted(trial.number, robot_take, "propose from it")
-    current = RolloutParams.from_dict(robot_take.manifest.get("params"))
+    current = robot_take.rollout_params() or RolloutParams()
     history = [t.score_result() for t in trial.session.trials
                if t.number < trial.number and t.gesture == trial.gesture
                and t.hand == trial.hand and t.used_take("score")]
@@ -309,12 +300,11 @@ def propose(trial: Trial, config: AdaptConfig | None = None) -> Proposal:
                        subject_end=_end_pose(trial.subject_angles(), trial.hand),
                        robot_end=_end_pose(trial.command(), trial.hand))
     with trial.session._lock:
-        d, k = trial._next_record("proposal")
+        path, k = store.next_decision_file(trial.folder, "proposal")
         proposal = proposal.with_id(f"{trial.number}-{k}")
-        atomic_write_json(d / f"proposal_{k:02d}.json", proposal.to_dict())
+        atomic_write_json(path, proposal.to_dict())
         if proposal.preview is not None:
-            write_angles_csv(proposal.preview, d / f"proposal_{k:02d}_preview.csv",
-                             write_meta=False)
+            write_angles_csv(proposal.preview, store.preview_file(path), write_meta=False)
     trial.session.log("proposal", trial=trial.number, proposal_id=proposal.id,
                      status=proposal.status, phase=proposal.phase,
                      params=proposal.params.to_dict(), reasons=proposal.reasons)
@@ -332,10 +322,12 @@ def save_gesture(trial: Trial, name: str, *, library: str | os.PathLike[str] | N
     return info
 
 
-def _capture(trial: Trial, step: str, source: str | os.PathLike[str] | int,
-             settings: CaptureSettings, progress: Progress | None,
-             cancel: threading.Event | None, extra: dict[str, Any],
-             stop: threading.Event | None = None) -> TakeRecord:
+def _capture(trial: Trial, take_type: type[TrainerTake] | type[SubjectTake],
+             source: str | os.PathLike[str] | int, settings: CaptureSettings,
+             progress: Progress | None, cancel: threading.Event | None,
+             stop: threading.Event | None, **more: Any) -> tuple[TakeRecord, Any]:
+    """A capture of `source` as a new take of `take_type`'s step (`more`: its own fields); the
+    take as stored and as typed."""
     from zeno_session.capture import angles_from_source, camera_index, write_skeleton_csv
 
     cam = camera_index(source)
@@ -352,17 +344,17 @@ def _capture(trial: Trial, step: str, source: str | os.PathLike[str] | int,
         skeleton = dataclasses.replace(skeleton, meta=_path_to_name(skeleton.meta, src))
         angles = AngleTrajectory(angles.time_s, angles.columns, angles.values,
                                  _path_to_name(angles.meta, src))
-    n, folder = store.new_take_dir(trial.folder, step)
-    write_skeleton_csv(skeleton, folder / "skeleton.csv")
-    write_angles_csv(angles, folder / "angles.csv")
-    manifest = {"step": step, "take": n, "kind": "recording" if cam is None else "camera",
-                "source": src.name if src is not None else f"camera:{cam}",
-                "source_name": src.name if src is not None else f"camera:{cam}",
-                "sha256": store.file_sha256(src) if src is not None and src.is_file() else None,
-                "format": skeleton.meta.get("format"), "settings": settings.to_dict(),
-                "frames": len(angles), "duration_s": angles.duration,
-                "nan_fraction": angles.nan_fraction(), **extra}
-    return trial._finish(step, folder, n, manifest)
+    n, folder = store.new_take_dir(trial.folder, take_type.STEP)
+    write_skeleton_csv(skeleton, folder / SKELETON_FILE)
+    write_angles_csv(angles, folder / ANGLES_FILE)
+    name = src.name if src is not None else f"camera:{cam}"
+    take = take_type.new(n, folder, kind="recording" if cam is None else "camera", source=name,
+                    source_name=name,
+                    sha256=store.file_sha256(src) if src is not None and src.is_file() else None,
+                    format=skeleton.meta.get("format"), settings=settings.to_dict(),
+                    frames=len(angles), duration_s=angles.duration,
+                    nan_fraction=angles.nan_fraction(), **more)
+    return trial._finish(take), take
 
 
 def _trainer_from_library(trial: Trial, name: str, version: int | None,
@@ -372,23 +364,18 @@ def _trainer_from_library(trial: Trial, name: str, version: int | None,
 
     g = find_gesture(name, version=version, library=library)
     n, folder = store.new_take_dir(trial.folder, "trainer")
-    shutil.copyfile(g.folder / "angles.csv", folder / "angles.csv")
+    shutil.copyfile(g.folder / ANGLES_FILE, folder / ANGLES_FILE)
     # the gesture's folder relative to its library: an absolute path could name a person
-    lib = {"name": g.name, "version": g.version, "folder": f"{g.name}/{g.folder.name}",
-           "bundled": g.bundled}
+    lib = gesture_ref(g.name, g.version, f"{g.name}/{g.folder.name}", g.bundled)
     arm_from = arm or g.hand or trial.hand
-    take = trial._finish("trainer", folder, n, {"step": "trainer", "take": n,
-                                              "kind": "library", "library": lib,
-                                              "arm": arm_from,
-                                              "provenance": g.provenance})
+    take = trial._finish(TrainerTake.new(n, folder, kind="library", library=lib, arm=arm_from,
+                                         provenance=g.provenance))
     trial._update(library=lib)
     if arm_from == trial.hand and g.hand == trial.hand:
         dn, dfolder = store.new_take_dir(trial.folder, "dmp")
-        shutil.copyfile(g.folder / "model.json", dfolder / "model.json")
-        trial._finish("dmp", dfolder, dn, {"step": "dmp", "take": dn, "kind": "library",
-                                          "trainer_take": n, "library": lib,
-                                          "params": g.fit_params, "arm_from": g.hand,
-                                          "arm_to": trial.hand})
+        shutil.copyfile(g.folder / MODEL_FILE, dfolder / MODEL_FILE)
+        trial._finish(DmpTake.new(dn, dfolder, kind="library", trainer_take=n, library=lib,
+                                  params=g.fit_params, arm_from=g.hand, arm_to=trial.hand))
     else:
         from zeno_session.dmp import FitParams
 

@@ -33,10 +33,19 @@ SESSION_FILE = "session.json"
 EVENTS_FILE = "events.jsonl"
 TRIAL_FILE = "trial.json"
 TAKE_FILE = "take.json"
+SCORES_FILE = "scores.csv"
+WORKBOOK_FILE = "session.xlsx"
+#: the data files inside a take folder (`records` gives each take's own)
+ANGLES_FILE, SKELETON_FILE, MODEL_FILE = "angles.csv", "skeleton.csv", "model.json"
+COMMAND_FILE, SENT_FILE, FEEDBACK_FILE = "command.csv", "sent.csv", "feedback.csv"
+PLAYBACK_FILE, SCORE_FILE = "playback.json", "score.json"
+#: a trial's proposals and the operator's decisions: decisions/proposal_NN.json, decision_NN.json
+DECISIONS_DIR = "decisions"
 FORMAT_VERSION = 1
 
 _TRIAL_RE = re.compile(r"trial_(\d{3,})")
 _TAKE_RE = re.compile(r"take_(\d{2,})")
+_TRIAL_NAME, _TAKE_NAME = "trial_{:03d}", "take_{:02d}"
 
 
 def now_iso() -> str:
@@ -107,6 +116,53 @@ def list_takes(trial_dir: Path, step: str,
     return sorted(out, key=lambda t: t.number)
 
 
+def meta_file(name: str) -> str:
+    """The sidecar of a data file (`command.csv` -> `command.meta.json`, as `trajectory`
+    writes it)."""
+    return f"{name.removesuffix('.csv')}.meta.json"
+
+
+def take_dir(trial_dir: Path, step: str, number: int) -> Path:
+    """Where take `number` of `step` is (or would be) in a trial folder."""
+    return trial_dir / step / _TAKE_NAME.format(number)
+
+
+def trial_dir(session_dir: Path, number: int) -> Path:
+    """Where trial `number` is (or would be) in a session folder."""
+    return session_dir / _TRIAL_NAME.format(number)
+
+
+def decision_files(trial_folder: Path, kind: str,
+                   damaged: list[InputError] | None = None) -> list[dict[str, Any]]:
+    """A trial's `kind` records ("proposal" or "decision"), oldest first; one that cannot
+    be read is skipped (its error appended to `damaged` when a list is given)."""
+    d = trial_folder / DECISIONS_DIR
+    out = []
+    for p in sorted(d.glob(f"{kind}_[0-9]*.json")) if d.is_dir() else []:
+        try:
+            out.append(read_json(p))
+        except InputError as exc:
+            if damaged is not None:
+                damaged.append(exc)
+    return out
+
+
+def next_decision_file(trial_folder: Path, kind: str) -> tuple[Path, int]:
+    """The next free `decisions/<kind>_NN.json` of a trial and its number NN (the folder
+    made if needed)."""
+    d = trial_folder / DECISIONS_DIR
+    d.mkdir(exist_ok=True)
+    k = len(list(d.glob(f"{kind}_*.json"))) + 1
+    while (d / f"{kind}_{k:02d}.json").exists():
+        k += 1
+    return d / f"{kind}_{k:02d}.json", k
+
+
+def preview_file(proposal_file: Path) -> Path:
+    """The rollout preview saved beside a proposal (`proposal_NN_preview.csv`)."""
+    return proposal_file.with_name(f"{proposal_file.stem}_preview.csv")
+
+
 def incomplete_takes(trial_dir: Path, step: str) -> list[Path]:
     """Take folders left without a manifest (a step interrupted by a crash)."""
     step_dir = trial_dir / step
@@ -122,7 +178,7 @@ def new_take_dir(trial_dir: Path, step: str) -> tuple[int, Path]:
         raise ValueError(f"unknown step {step!r}")
     step_dir = trial_dir / step
     step_dir.mkdir(parents=True, exist_ok=True)
-    return _reserve(step_dir, _TAKE_RE, "take_{:02d}")
+    return _reserve(step_dir, _TAKE_RE, _TAKE_NAME)
 
 
 def complete_take(folder: Path, manifest: dict[str, Any]) -> dict[str, Any]:
@@ -146,7 +202,7 @@ def trial_dirs(session_dir: Path, *, all_numbered: bool = False) -> list[tuple[i
 
 def new_trial_dir(session_dir: Path) -> tuple[int, Path]:
     """Reserve the next trial number (never reusing a folder, even a broken one)."""
-    return _reserve(session_dir, _TRIAL_RE, "trial_{:03d}")
+    return _reserve(session_dir, _TRIAL_RE, _TRIAL_NAME)
 
 
 def _reserve(parent: Path, pattern: re.Pattern[str], name: str) -> tuple[int, Path]:

@@ -11,24 +11,12 @@ arm joint's variance (deg²) and range W_j (deg, thesis eq. 9) over it.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from zeno_session.errors import InputError
-
-#: score.json's robot_series -> the robot take's file
-SERIES_FILES = {"command": "command.csv", "feedback": "feedback.csv"}
-
-
-@dataclass(frozen=True)
-class _Take:
-    """The one thing `scored_series_of` needs of a take: its files."""
-
-    folder: Path
-
-    def file(self, name: str) -> Path:
-        return self.folder / name
+from zeno_session.session import store
+from zeno_session.session.records import SERIES_FILES, RobotTake, ScoreFile
 
 
 @dataclass(frozen=True)
@@ -52,37 +40,39 @@ def robot_motion(session: Path, trial: int, score_take: int | None, robot_take: 
     from zeno_session.score import joint_range, robot_variances
     from zeno_session.trajectory import JOINTS, read_angles_csv
 
-    trial_dir = session / f"trial_{trial:03d}"
+    trial_dir = store.trial_dir(session, trial)
     series = "command"
     if score_take is not None:
-        doc_path = trial_dir / "score" / f"take_{score_take:02d}" / "score.json"
+        doc_path = store.take_dir(trial_dir, "score", score_take) / store.SCORE_FILE
         try:
-            doc = json.loads(doc_path.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise InputError(doc_path, f"unreadable ({exc})") from None
-        series = str(doc.get("robot_series") or "command")
-        robot_take = int(doc.get("robot_take", robot_take or 0)) or robot_take
+            doc = ScoreFile.read(doc_path, score=False)
+        except InputError as exc:
+            raise InputError(doc_path, f"unreadable ({exc.message})") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(doc_path, f"not a score this program wrote ({exc})") from None
+        series = str(doc.robot_series or "command")
+        robot_take = int(doc.robot_take if doc.robot_take is not None
+                         else robot_take or 0) or robot_take
         recorded = _recorded(doc, hand) if from_score else None
         if recorded is not None:
             return RobotMotion(*recorded, str(doc_path))
     if robot_take is None:
         raise InputError(trial_dir, "no robot take recorded for this score")
-    name = SERIES_FILES.get(series)
-    if name is None:
+    if series not in SERIES_FILES:
         raise InputError(trial_dir, f"unknown robot_series {series!r}")
-    take = trial_dir / "robot" / f"take_{robot_take:02d}"
-    path = take / name
+    take = RobotTake(robot_take, store.take_dir(trial_dir, "robot", robot_take))
+    path = take.series_file(series)
     if not path.is_file():
         raise InputError(path, "missing (the robot series this score was computed against)")
-    if series == "command" and not (take / "feedback.csv").is_file():
+    if series == "command" and not take.feedback_file.is_file():
         traj = read_angles_csv(path)  # a dry run: the command as scored
     else:  # rebuilt exactly as the scorer did (feedback over the motion)
         from zeno_session.session.robot_take import scored_series_of
 
-        scored = scored_series_of(_Take(take))
+        scored = scored_series_of(take)
         if scored.kind != series:
-            raise InputError(take, f"scored against its {series}, but it now gives the "
-                                   f"{scored.kind} (files changed since)")
+            raise InputError(take.folder, f"scored against its {series}, but it now gives the "
+                                          f"{scored.kind} (files changed since)")
         traj = scored.trajectory
     cols = [f"{hand}_{j}" for j in JOINTS]
     missing = [c for c in cols if c not in traj.columns]
@@ -93,17 +83,18 @@ def robot_motion(session: Path, trial: int, score_take: int | None, robot_take: 
                        {j: joint_range(v) for j, v in values.items()}, str(path))
 
 
-def _recorded(doc: object, hand: str) -> tuple[dict[str, float], dict[str, float]] | None:
+def _recorded(doc: ScoreFile, hand: str) -> tuple[dict[str, float], dict[str, float]] | None:
     """(variances, ranges) per arm joint from a score.json's joints, or None if absent."""
     from zeno_session.trajectory import JOINTS
 
-    joints = ((doc.get("score") or {}).get("joints") or {}) if isinstance(doc, dict) else {}
+    if doc.score is None:
+        return None
     var, rng = {}, {}
     for j in JOINTS:
-        entry = joints.get(f"{hand}_{j}")
-        if not isinstance(entry, dict):
+        entry = doc.score.joints.get(f"{hand}_{j}")
+        if entry is None:
             return None
-        v, r = entry.get("robot_variance"), entry.get("range")
+        v, r = entry.robot_variance, entry.range
         if not isinstance(v, (int, float)) or not isinstance(r, (int, float)):
             return None
         var[j], rng[j] = float(v), float(r)
