@@ -8,7 +8,8 @@ its keys were read or given (keys this version does not know are kept in `extra`
 folder's manifest round-trips); a step makes a new take with `new(number, folder, **fields)`
 (the manifest keeps the fields in the order given) or derives one from another take
 (`reused_as`, `copied_as`, `retake_as`, `played_as`). `ScoreFile` and `Playback` are the
-take's score.json and playback.json, `TrialSetup` a trial's trial.json.
+take's score.json and playback.json; `TrialSetup` (a trial's trial.json, kept in `store`
+beside the folder layout) is re-exported here.
 Only this module and `store` know manifest keys and the file names inside a take.
 """
 
@@ -30,6 +31,8 @@ from zeno_session.session.store import (  # the file names inside a take (re-exp
     SENT_FILE,
     SKELETON_FILE,
     TakeRecord,
+    TrialSetup,
+    emit_manifest,
     read_json,
 )
 
@@ -47,21 +50,6 @@ T = TypeVar("T", bound="_Take")
 def _key(name: str) -> str:
     """A field's manifest key (`from_` is `from`)."""
     return name.rstrip("_")
-
-
-def _emit(values: dict[str, Any], order: tuple[str, ...] | None, extra: Mapping[str, Any],
-          written: Any) -> dict[str, Any]:
-    """A manifest: with a known key `order`, those keys in that order (a null kept), then
-    any other value set since; without one, the `values` that `written(key, value)`
-    accepts; keys this version does not know (`extra`) where they were, else last."""
-    if order is None:
-        out = {k: v for k, v in values.items() if written(k, v)}
-    else:
-        out = {k: values[k] if k in values else extra[k] for k in order
-               if k in values or k in extra}
-        out.update((k, v) for k, v in values.items() if k not in out and v is not None)
-    out.update((k, v) for k, v in extra.items() if k not in out)
-    return out
 
 
 @dataclass(frozen=True)
@@ -111,7 +99,7 @@ class _Take:
     def to_manifest(self) -> dict[str, Any]:
         """The manifest this record stands for (what `store.complete_take` writes)."""
         optional = {_key(n) for n in self.OPTIONAL} | {"format_version", "created", "completed"}
-        return _emit(self._values(), self.order, self.extra,
+        return emit_manifest(self._values(), self.order, self.extra,
                      lambda k, v: v is not None or k not in optional)
 
     def _keys(self) -> tuple[str, ...]:
@@ -448,92 +436,6 @@ class Playback:
             return float(self.stretch_factor or 1.0)
         except (TypeError, ValueError):
             return 1.0
-
-
-@dataclass(frozen=True)
-class TrialSetup:
-    """A trial's trial.json: its set-up (gesture, hand, loads, planned params, library
-    gesture) and which take of each step is in use (`used`) or was ever seen (`known_takes`)."""
-
-    format_version: int | None = None
-    trial: int | None = None
-    gesture: str | None = None
-    hand: str | None = None
-    weight_lb: float | None = None
-    body_weight_lb: float | None = None
-    created: str | None = None
-    planned_params: Mapping[str, Any] | None = None
-    params_origin: Mapping[str, Any] | None = None
-    library: Mapping[str, Any] | None = None
-    used: Mapping[str, int | None] | None = None
-    known_takes: Mapping[str, list[int]] | None = None
-    note: str | None = None
-    extra: Mapping[str, Any] = field(default_factory=dict, compare=False, kw_only=True)
-    order: tuple[str, ...] | None = field(default=None, compare=False, kw_only=True)
-
-    @classmethod
-    def from_record(cls, d: Mapping[str, Any]) -> TrialSetup:
-        names = [f.name for f in fields(cls) if f.name not in ("extra", "order")]
-        kw = {n: d[n] for n in names if n in d}
-        return cls(**kw, extra={k: v for k, v in d.items() if k not in names},
-                   order=tuple(d))
-
-    def to_manifest(self) -> dict[str, Any]:
-        values = {f.name: getattr(self, f.name) for f in fields(self)
-                  if f.name not in ("extra", "order")}
-        return _emit(values, self.order, self.extra, lambda k, v: True)
-
-    def has(self, key: str) -> bool:
-        """True when the trial.json it was read from holds `key` (null included)."""
-        return key in (self.order if self.order is not None else self.to_manifest())
-
-    def well_formed(self) -> bool:
-        """False when a field holds a value of the wrong kind (not written by this program):
-        `used` not a mapping, or the gesture or hand not text."""
-        return ((not self.has("used") or isinstance(self.used, dict))
-                and all(not self.has(k) or isinstance(getattr(self, k), str)
-                        for k in ("gesture", "hand")))
-
-    def used_take(self, step: str) -> int | None:
-        """The number of the take of `step` in use (None: none, or not a number)."""
-        n = (self.used or {}).get(step)
-        return n if isinstance(n, int) and not isinstance(n, bool) else None
-
-    def rollout_params(self) -> RolloutParams:
-        """The rollout params it was set up with (ideal when none are recorded)."""
-        from zeno_session.adapt import RolloutParams
-
-        return RolloutParams.from_dict(self.planned_params)
-
-    @property
-    def library_label(self) -> str:
-        """"wave v2" for a trial on a library gesture, else ""."""
-        lib = self.library or {}
-        return f"{lib['name']} v{lib.get('version')}" if lib.get("name") else ""
-
-    def using(self, step: str, number: int) -> TrialSetup:
-        """The set-up with take `number` of `step` in use (and known)."""
-        known = {k: list(v) for k, v in (self.known_takes or {}).items()}
-        seen = known.setdefault(step, [])
-        if number not in seen:
-            seen.append(number)
-        return replace(self, used={**(self.used or {}), step: number}, known_takes=known)
-
-    def reconciled(self, complete: Mapping[str, list[int]]) -> TrialSetup | None:
-        """After a crash: each complete take (`complete`: step -> numbers, oldest first) not
-        yet known becomes known and the one in use; None when nothing changes."""
-        known = {k: list(v) for k, v in (self.known_takes or {}).items()}
-        used = dict(self.used or {})
-        changed = False
-        for step, numbers in complete.items():
-            seen = known.setdefault(step, [])
-            was = set(seen)
-            for n in numbers:
-                if n not in was:
-                    seen.append(n)
-                    used[step] = n
-                    changed = True
-        return replace(self, used=used, known_takes=known) if changed else None
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,8 @@
 A take folder is complete only once its `take.json` exists; it is written last (atomically),
 so a crash mid-step leaves an incomplete folder that is ignored on reopen and whose number
 is never reused. Nothing here deletes data; only stale temporary files are removed.
+`TrialSetup` is trial.json typed (read, and written back key for key); the takes' own
+records are in `records`.
 """
 
 from __future__ import annotations
@@ -19,13 +21,17 @@ import hashlib
 import json
 import os
 import re
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from zeno_session.atomic import _nan_to_none, append_line, atomic_write_json
 from zeno_session.errors import InputError
 from zeno_session.inputfile import parse_json
+
+if TYPE_CHECKING:
+    from zeno_session.adapt import RolloutParams
 
 #: the steps of a trial, in SPEC §1 order; each has its own numbered takes
 STEPS: tuple[str, ...] = ("trainer", "dmp", "robot", "subject", "score")
@@ -89,6 +95,107 @@ class TakeRecord:
 
     def file(self, name: str) -> Path:
         return self.folder / name
+
+
+def emit_manifest(values: dict[str, Any], order: tuple[str, ...] | None, extra: Mapping[str, Any],
+          written: Any) -> dict[str, Any]:
+    """A manifest: with a known key `order`, those keys in that order (a null kept), then
+    any other value set since; without one, the `values` that `written(key, value)`
+    accepts; keys this version does not know (`extra`) where they were, else last."""
+    if order is None:
+        out = {k: v for k, v in values.items() if written(k, v)}
+    else:
+        out = {k: values[k] if k in values else extra[k] for k in order
+               if k in values or k in extra}
+        out.update((k, v) for k, v in values.items() if k not in out and v is not None)
+    out.update((k, v) for k, v in extra.items() if k not in out)
+    return out
+
+
+@dataclass(frozen=True)
+class TrialSetup:
+    """A trial's trial.json: its set-up (gesture, hand, loads, planned params, library
+    gesture) and which take of each step is in use (`used`) or was ever seen (`known_takes`)."""
+
+    format_version: int | None = None
+    trial: int | None = None
+    gesture: str | None = None
+    hand: str | None = None
+    weight_lb: float | None = None
+    body_weight_lb: float | None = None
+    created: str | None = None
+    planned_params: Mapping[str, Any] | None = None
+    params_origin: Mapping[str, Any] | None = None
+    library: Mapping[str, Any] | None = None
+    used: Mapping[str, int | None] | None = None
+    known_takes: Mapping[str, list[int]] | None = None
+    note: str | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict, compare=False, kw_only=True)
+    order: tuple[str, ...] | None = field(default=None, compare=False, kw_only=True)
+
+    @classmethod
+    def from_record(cls, d: Mapping[str, Any]) -> TrialSetup:
+        names = [f.name for f in fields(cls) if f.name not in ("extra", "order")]
+        kw = {n: d[n] for n in names if n in d}
+        return cls(**kw, extra={k: v for k, v in d.items() if k not in names},
+                   order=tuple(d))
+
+    def to_manifest(self) -> dict[str, Any]:
+        values = {f.name: getattr(self, f.name) for f in fields(self)
+                  if f.name not in ("extra", "order")}
+        return emit_manifest(values, self.order, self.extra, lambda k, v: True)
+
+    def has(self, key: str) -> bool:
+        """True when the trial.json it was read from holds `key` (null included)."""
+        return key in (self.order if self.order is not None else self.to_manifest())
+
+    def well_formed(self) -> bool:
+        """False when a field holds a value of the wrong kind (not written by this program):
+        `used` not a mapping, or the gesture or hand not text."""
+        return ((not self.has("used") or isinstance(self.used, dict))
+                and all(not self.has(k) or isinstance(getattr(self, k), str)
+                        for k in ("gesture", "hand")))
+
+    def used_take(self, step: str) -> int | None:
+        """The number of the take of `step` in use (None: none, or not a number)."""
+        n = (self.used or {}).get(step)
+        return n if isinstance(n, int) and not isinstance(n, bool) else None
+
+    def rollout_params(self) -> RolloutParams:
+        """The rollout params it was set up with (ideal when none are recorded)."""
+        from zeno_session.adapt import RolloutParams
+
+        return RolloutParams.from_dict(self.planned_params)
+
+    @property
+    def library_label(self) -> str:
+        """"wave v2" for a trial on a library gesture, else ""."""
+        lib = self.library or {}
+        return f"{lib['name']} v{lib.get('version')}" if lib.get("name") else ""
+
+    def using(self, step: str, number: int) -> TrialSetup:
+        """The set-up with take `number` of `step` in use (and known)."""
+        known = {k: list(v) for k, v in (self.known_takes or {}).items()}
+        seen = known.setdefault(step, [])
+        if number not in seen:
+            seen.append(number)
+        return replace(self, used={**(self.used or {}), step: number}, known_takes=known)
+
+    def reconciled(self, complete: Mapping[str, list[int]]) -> TrialSetup | None:
+        """After a crash: each complete take (`complete`: step -> numbers, oldest first) not
+        yet known becomes known and the one in use; None when nothing changes."""
+        known = {k: list(v) for k, v in (self.known_takes or {}).items()}
+        used = dict(self.used or {})
+        changed = False
+        for step, numbers in complete.items():
+            seen = known.setdefault(step, [])
+            was = set(seen)
+            for n in numbers:
+                if n not in was:
+                    seen.append(n)
+                    used[step] = n
+                    changed = True
+        return replace(self, used=used, known_takes=known) if changed else None
 
 
 def list_takes(trial_dir: Path, step: str,
