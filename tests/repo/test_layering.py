@@ -199,9 +199,9 @@ def _keys_used(path: Path, keys: set[str]) -> dict[str, list[int]]:
 #: session/ (each with its document); an entry no longer used must be removed
 OTHER_DOCUMENT_KEYS = {
     "zeno_session.session.session": (
-        {"format_version", "created", "kind", "source", "library"},
-        "session.json and trial.json (created, format_version, the robot's kind and config "
-        "source, the trial's library gesture), the origin of a trial's params (kind)"),
+        {"format_version", "created", "kind", "source"},
+        "session.json (created, format_version, the robot's kind and its config's source), "
+        "the origin of a trial's params (kind)"),
     "zeno_session.session.library": (
         {"created", "provenance", "duration_s", "kind", "source", "source_name", "sha256",
          "format", "arm", "trainer_take", "dmp_take"},

@@ -269,13 +269,11 @@ class Session:
             planned, origin = self.next_params(gesture, hand)
         with self._lock:
             n, folder = store.new_trial_dir(self.folder)
-            data = {"format_version": store.FORMAT_VERSION, "trial": n, "gesture": gesture,
-                    "hand": hand, "weight_lb": weight, "body_weight_lb": body,
-                    "created": store.now_iso(), "planned_params": planned.to_dict(),
-                    "params_origin": origin, "library": None,
-                    "used": {step: None for step in store.STEPS},
-                    "known_takes": {step: [] for step in store.STEPS}, "note": note}
-            atomic_write_json(folder / store.TRIAL_FILE, data)
+            setup = store.TrialSetup(store.FORMAT_VERSION, n, gesture, hand, weight, body,
+                                     store.now_iso(), planned.to_dict(), origin, None,
+                                     {step: None for step in store.STEPS},
+                                     {step: [] for step in store.STEPS}, note)
+            atomic_write_json(folder / store.TRIAL_FILE, setup.to_manifest())
         self.log("trial_created", trial=n, gesture=gesture, hand=hand, weight_lb=weight,
                  body_weight_lb=body, planned_params=planned.to_dict(), params_origin=origin)
         return Trial(self, n, folder)
@@ -292,11 +290,11 @@ class Session:
         """
         best: tuple[str, int, RolloutParams, dict[str, Any]] | None = None
         for t in self.trials:
-            data = t.data
-            if data.get("gesture") != gesture or data.get("hand") != hand:
+            setup = t.setup
+            if setup.gesture != gesture or setup.hand != hand:
                 continue
-            planned = t.played_params() or RolloutParams.from_dict(data.get("planned_params"))
-            events = [(str(data.get("created", "")), 0, planned,
+            planned = t.played_params() or setup.rollout_params()
+            events = [(str(setup.created or ""), 0, planned,
                        {"kind": "carried", "trial": t.number})]
             for k, d in enumerate(t.decision_records(), start=1):
                 ran = d.rollout_params() if d.decision in ("accept", "edit") else None

@@ -2,8 +2,10 @@
 
 A `Trial` knows which take of each step is in use, which are stale (`stale_steps`), what
 is due next, and loads the data of the takes in use; the steps themselves (capture, fit,
-rollout, replay, score, propose) are functions in `session.steps`, called by the methods
-of the same names here. Writes to trial.json go through the session's lock.
+rollout, replay, score, propose) are functions in `session.steps`, which are also the
+methods of the same names here (`trial.fit()` is `steps.fit(trial)`). Takes are read and
+made as typed records (`session.records`); writes to trial.json go through the session's
+lock.
 """
 
 from __future__ import annotations
