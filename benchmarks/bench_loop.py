@@ -72,7 +72,9 @@ def _emulator_main(conn) -> None:
         conn.send(emu.port)
         while True:
             cmd = conn.recv()
-            if cmd == "take":
+            if cmd == "count":
+                conn.send(len(emu.frames))
+            elif cmd == "take":
                 conn.send(([(f.arrived, f.on_wire) for f in emu.frames], list(emu.torque_offs),
                            [s.torque_on for s in emu.servos.values()]))
                 emu.frames.clear()
@@ -88,6 +90,17 @@ class Emulator:
         self.proc = ctx.Process(target=_emulator_main, args=(child,), daemon=True)
         self.proc.start()
         self.port = self.conn.recv()
+
+    def streaming(self, frames: int = 50, timeout: float = 30.0) -> bool:
+        """Wait until `frames` goal frames have come since the last `take` (connect and the
+        approach take longer on a loaded machine than any fixed sleep)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.conn.send("count")
+            if self.conn.recv() >= frames:
+                return True
+            time.sleep(0.05)
+        return False
 
     def take(self) -> tuple[np.ndarray, list[float], list[bool]]:
         self.conn.send("take")
@@ -154,11 +167,11 @@ def cli_runs(emu: Emulator, tmp: Path) -> dict:
         lat = []
         for i in range(3):
             proc = replay_cli(traj, emu.port, tmp / f"{name}{i}")
-            time.sleep(3.0)  # connect, approach, then streaming
+            emu.streaming()  # connect, approach, then a second of frames
             t_sig = time.monotonic()
             proc.send_signal(sig)
             proc.communicate(timeout=30)
-            time.sleep(0.3)
+            time.sleep(1.2)  # (the latency is the emulator's stamp; this only waits for it)
             _, offs, torque = emu.take()
             after = [t for t in offs if t >= t_sig]
             lat.append((after[0] - t_sig) * 1e3 if after else float("nan"))
@@ -276,7 +289,7 @@ def tmux_runs(emu: Emulator, tmp: Path, tries: int = 10) -> dict | None:
             time.sleep(0.5)
             if i:
                 keys("p")  # re-arm after the e-stop: pressed twice
-            time.sleep(3.0)
+            emu.streaming()  # the approach, then a second of frames
             key = "F9" if i % 2 else "x"
             t_key = time.monotonic()
             with trace.open("a") as f:

@@ -16,6 +16,7 @@ import gc
 
 _owners: set[int] = set()
 _saved: tuple[int, int, int] | None = None
+_frozen = False
 
 
 def pause(owner: object, paused: bool) -> None:
@@ -41,7 +42,11 @@ def paused() -> bool:
 
 
 def freeze_startup_heap() -> None:
-    """Move every object alive now out of the collector's reach (`gc.freeze`): modules,
-    classes and the first screens live as long as the process, and each later full
-    collection would otherwise walk them all again."""
-    gc.freeze()
+    """Move every object alive now out of the collector's reach (`gc.freeze`), once per
+    process: modules, classes and the first screens live as long as the process, and each
+    later full collection would otherwise walk them all again. (Once: a process that starts
+    many apps, a test run, would otherwise keep each finished app out of reach too.)"""
+    global _frozen
+    if not _frozen:
+        _frozen = True
+        gc.freeze()

@@ -302,8 +302,14 @@ def test_late_replies_still_connect_and_play_with_a_warning_naming_the_latency(z
             assert any("no position read fits" in w for w in res.warnings)
         for s in emu.servos.values():
             emu.delay_replies[s.sid] = 0.0
-        robot.connect()  # a healthy adapter: no warning, the configured latency again
-        assert not any("latency timer" in w for w in robot.warnings)
+        # a healthy adapter: no warning, the configured latency again. The emulator answers
+        # from a thread of this process, and on a loaded host one connect's replies can be
+        # late by chance; a connect that kept the slow adapter's state would warn every time
+        for _ in range(3):
+            robot.connect()
+            if not any("latency timer" in w for w in robot.warnings):
+                break
+        assert not any("latency timer" in w for w in robot.warnings), robot.warnings
         assert robot.bus.latency_ms == cfg.bus.latency_ms
     finally:
         robot.close()

@@ -251,6 +251,20 @@ def test_collection_is_paused_while_any_owner_needs_it_and_restored_after():
         gc_pause.pause(b, False)
 
 
+def test_the_start_up_heap_is_frozen_once_per_process():
+    """A test run starts many apps: freezing at each mount would keep every finished app
+    (all cycles) out of the collector's reach for good."""
+    import gc
+
+    from zeno_session import gc_pause
+
+    gc_pause.freeze_startup_heap()
+    frozen = gc.get_freeze_count()
+    later = [[] for _ in range(1000)]  # alive when a second app would mount
+    gc_pause.freeze_startup_heap()
+    assert gc.get_freeze_count() == frozen and later
+
+
 def test_the_app_pauses_collection_exactly_while_the_robot_moves(tmp_path):
     import gc
 
