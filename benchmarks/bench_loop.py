@@ -238,7 +238,7 @@ def app_runs(emu: Emulator, tmp: Path) -> dict:
 
 
 #: the e-stop path's hops in order (zeno_session.robot.estop_trace), then the emulator's
-HOPS = ("send", "sent", "key_read", "key_parsed", "estop_written", "child_read",
+HOPS = ("send", "sent", "key_read", "key_scanned", "key_parsed", "estop_written", "child_read",
         "child_locked", "bus_locked", "torque_written", "bus")
 
 
@@ -379,8 +379,9 @@ def tmux_lines(tm: dict | None) -> list[str]:
         f"- `kill -9` of the app in the tmux pane mid-replay: {tm['kill9']:.1f} ms; limp: "
         f"{tm['kill9_limp']}.", "",
         "Each key's hops, ms after `tmux send-keys` was started (`sent`: the tmux client "
-        "returned; `key_read`: the app's input thread read the bytes; `key_parsed`: the "
-        "parser gave the key to the e-stop hook; `estop_written`: the byte is on the loop's "
+        "returned; `key_read`: the app's input thread read the bytes; `key_scanned`: it found "
+        "the e-stop key in them; `key_parsed`: the parser gave the key to the e-stop hook (a "
+        "second e-stop); `estop_written`: the first byte is on the loop's "
         "e-stop pipe; `child_read`: the loop process read it; `child_locked` / `bus_locked`: "
         "its e-stop and bus locks taken; `torque_written`: the broadcast torque-off written "
         "to the port; `bus`: the emulator parsed it):", "",

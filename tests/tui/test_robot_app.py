@@ -133,3 +133,67 @@ def test_the_terminal_drivers_input_thread_sends_the_estop_before_the_event_loop
         driver.process_message(events.Key("x", "x"))
         assert robot.estopped
     assert [m.key for m in driver.passed] == ["x", "f9", "x"]  # the app still gets every key
+
+
+@pytest.mark.parametrize(("data", "moving", "stop"), [
+    (b"x", True, True),
+    (b"x", False, False),  # idle: x is just a key (it may be typed into a field)
+    (b"\x1b[20~", False, True),  # F9 at any time
+    (b"\x1b[20;2~", False, True),  # shift+F9
+    (b"\x1bx", True, True),  # Esc then x in one read: the parser would say alt+x, 0.1 s later
+    (b"ab\x03", True, True),  # ctrl+c (raw mode) while moving
+    (b"\x1b[<0;12;5M", True, False),  # a mouse report
+    (b"\x1b[21~", True, False),  # F10
+])
+def test_estop_keys_are_found_in_the_terminals_raw_bytes(data, moving, stop):
+    from zeno_session.tui.estop_keys import estop_in_bytes
+
+    assert estop_in_bytes(data, moving) is stop
+
+
+def test_the_linux_drivers_input_thread_stops_on_the_raw_bytes_before_its_parser():
+    """Textual's own Linux driver, its input thread reading a pipe: Esc + x in one chunk
+    (which its parser holds back and then calls alt+x) e-stops the loop while the robot
+    moves; every byte still reaches the parser."""
+    import os
+    import sys
+    import threading
+    import time
+
+    from textual.drivers.linux_driver import LinuxDriver
+
+    from zeno_session.tui.app import estop_driver
+
+    class AppState:
+        robot_moving = True
+
+    module = sys.modules[LinuxDriver.run_input_thread.__module__]
+    r, w = os.pipe()
+    async def make() -> Any:  # a driver is made inside a running event loop
+        return estop_driver(LinuxDriver, AppState())(app=object())  # type: ignore[arg-type]
+
+    driver = asyncio.run(make())
+    driver.fileno = r
+    parsed: list[str] = []
+    driver.process_message = lambda m: parsed.append(getattr(m, "key", ""))  # type: ignore
+    with RobotProcess(CFG, "sim") as robot:
+        thread = threading.Thread(target=driver.run_input_thread, daemon=True)
+        try:
+            thread.start()
+            time.sleep(0.2)
+            assert not robot.estopped
+            os.write(w, b"\x1bx")
+            deadline = time.monotonic() + 10.0
+            while not robot.estopped and time.monotonic() < deadline:
+                time.sleep(0.005)
+            assert robot.estopped and not parsed  # stopped before the parser said anything
+            deadline = time.monotonic() + 10.0
+            while not parsed and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert parsed == ["alt+x"]  # the key still goes on to the app
+        finally:
+            driver.exit_event.set()
+            thread.join(5)
+            module.os = os
+            os.close(r)
+            os.close(w)

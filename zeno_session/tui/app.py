@@ -446,18 +446,26 @@ class ZenoApp(App[int]):
 
 def estop_driver(base: Any, app: ZenoApp) -> Any:
     """`base` (the terminal driver) whose input thread sends the e-stop byte to every robot
-    loop the moment it parses F9 (or x / ctrl+c while the robot moves), before the key goes
-    to the app's event loop: a busy or stalled UI cannot delay the stop. The app then handles
-    the key as usual (notice, log, stop event); a second torque-off is harmless."""
+    loop the moment it reads F9 (or x / ctrl+c while the robot moves) in the terminal's raw
+    bytes (`estop_keys`), and again when it parses the key, before the key goes to the app's
+    event loop: a busy or stalled UI cannot delay the stop, nor can the parser's wait after an
+    Esc. The app then handles the key as usual (notice, log, stop event); a second torque-off
+    is harmless."""
     from zeno_session.robot import estop_trace
     from zeno_session.robot.loop import estop_all
+    from zeno_session.tui.estop_keys import estop_in_bytes, scan_terminal_reads
+
+    def on_read(data: bytes) -> None:
+        if estop_in_bytes(data, app.robot_moving):
+            estop_trace.mark("key_scanned")
+            estop_all()
 
     class EstopDriver(base):  # type: ignore[misc, valid-type]
         def run_input_thread(self) -> None:
             if estop_trace.enabled():
                 estop_trace.mark(f"input_thread:{threading.get_native_id()}")
                 estop_trace.trace_gc()
-                _trace_reads(base, self.fileno)
+            scan_terminal_reads(base, self.fileno, on_read)
             super().run_input_thread()
 
         def process_message(self, message: Any) -> None:
@@ -470,29 +478,6 @@ def estop_driver(base: Any, app: ZenoApp) -> Any:
 
     EstopDriver.__name__ = f"Estop{base.__name__}"
     return EstopDriver
-
-
-def _trace_reads(base: Any, fileno: int) -> None:
-    """With ZENO_ESTOP_TRACE: mark each read of the terminal in `base`'s input thread (the
-    driver's module sees an `os` whose `read` of `fileno` is timestamped)."""
-    import sys
-
-    from zeno_session.robot import estop_trace
-
-    module = sys.modules[base.__module__]
-
-    class TracedOs:
-        def __getattr__(self, name: str) -> Any:
-            return getattr(os, name)
-
-        @staticmethod
-        def read(fd: int, n: int) -> bytes:
-            data = os.read(fd, n)
-            if fd == fileno:
-                estop_trace.mark(f"key_read:{data!r}".replace(" ", ""))
-            return data
-
-    module.os = TracedOs()  # type: ignore[attr-defined]
 
 
 def run_app(config: AppConfig | None = None) -> int:
