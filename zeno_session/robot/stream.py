@@ -216,6 +216,7 @@ class Stream:
         self.period = 1.0 / plan.rate_hz
         self.watchdog: Watchdog | None = None
         self.k = -1  # the frame being (or last) handled
+        self._last = n - 1  # index of the final frame (never dropped: it ends on the pose)
         self._t0 = 0.0
         self._rr = 0
         self._missed = dict.fromkeys(plan.joints, 0)
@@ -255,54 +256,57 @@ class Stream:
         """Frame k: wait for its deadline (or drop it when a period late), send, read back."""
         self.k = k
         plan, clock, stats, watchdog = self.plan, self.clock, self.stats, self.watchdog
-        assert watchdog is not None, "update() before setup()"
+        if watchdog is None:
+            raise RuntimeError("Stream.update() before setup()")
         target = self._t0 + plan.times[k]
         self.targets[k] = target
-        n = len(plan.times)
-        if not clock.virtual and k < n - 1 and clock.now() > target + self.period:
+        if not clock.virtual and k < self._last and clock.now() > target + self.period:
             stats.frames_skipped += 1  # too late: drop it rather than burst to catch up
             watchdog.pet()
             return
         clock.sleep_until(target)
         self.check_stop()
         joints = plan.joints
-        goals = {j: float(plan.goals[k, i]) for i, j in enumerate(joints)}
-        speeds = {j: float(plan.speeds[k, i]) for i, j in enumerate(joints)}
+        row, speed_row = plan.goals[k], plan.speeds[k]
+        goals = {j: float(row[i]) for i, j in enumerate(joints)}
+        speeds = {j: float(speed_row[i]) for i, j in enumerate(joints)}
         t_send = clock.now()
         self.robot.write_goals(goals, speeds)
         self.sent[k] = t_send
         watchdog.pet()
-        self.cmd[k] = plan.goals[k]
+        self.cmd[k] = row
         stats.frames_sent += 1
         present = self._read_back(k, target + self.period - READ_GUARD_S) \
             if plan.reads_per_frame else None
         if self.progress is not None:
-            self.progress(k, n, goals, present)
+            self.progress(k, self._last + 1, goals, present)
 
     def _read_back(self, k: int, frame_end: float) -> dict[str, float]:
         """Read joints round-robin while a read's whole timeout fits before `frame_end`."""
         robot, clock, stats, joints = self.robot, self.clock, self.stats, self.plan.joints
+        missed, last_ok, fb_row = self._missed, self._last_ok, self.fb[k]
+        virtual, timeout = clock.virtual, self._read_timeout
         present: dict[str, float] = {}
         for _ in range(self.plan.reads_per_frame):
             t_read = max(time.monotonic(), robot.bus_free_at())
-            if not clock.virtual and t_read + self._read_timeout > frame_end:
+            if not virtual and t_read + timeout > frame_end:
                 break
-            j = joints[self._rr]
-            self._rr = (self._rr + 1) % len(joints)
-            got = robot.read_present([j], deadline=None if clock.virtual else frame_end)
+            i = self._rr
+            j = joints[i]
+            self._rr = (i + 1) % len(joints)
+            got = robot.read_present([j], deadline=None if virtual else frame_end)
             if j in got:
-                present[j] = got[j]
-                self._missed[j] = 0
-                self._last_ok[j] = clock.now()
+                present[j] = fb_row[i] = got[j]
+                missed[j] = 0
+                last_ok[j] = clock.now()
                 stats.reads_ok += 1
-                self.fb[k, joints.index(j)] = got[j]
                 continue
-            self._missed[j] += 1
+            missed[j] += 1
             stats.reads_failed += 1
-            silent = clock.now() - self._last_ok[j]
-            if self._missed[j] >= MAX_MISSED_READS and silent >= MISSED_FOR_S:
+            silent = clock.now() - last_ok[j]
+            if missed[j] >= MAX_MISSED_READS and silent >= MISSED_FOR_S:
                 raise RobotError(f"{j}: servo id {self.config.joints[j].id} missed "
-                                 f"{self._missed[j]} reads in a row ({silent:.2f} s without "
+                                 f"{missed[j]} reads in a row ({silent:.2f} s without "
                                  "an answer)")
         return present
 
