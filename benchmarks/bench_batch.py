@@ -13,7 +13,8 @@ Run it without `nice` (a niced run measures the other users, not the batch).
 
     /work/venv/bin/python benchmarks/bench_batch.py [--videos 8] [--repeat 2] [--skip-cli]
 
-About 3-4 minutes on an idle 2-core machine with the defaults. Writes
+About 3-4 minutes on an idle 2-core machine with the defaults (estimated; 6-9 minutes at
+load 4-19). Writes
 benchmarks/results/batch.md and prints the 2-worker / 1-worker ratio on its last line.
 """
 
