@@ -133,17 +133,34 @@ def status(app) -> str:
     return str(app.screen.query_one("#status").render())
 
 
-async def key_latency(app, key: str, expect: str, n: int, busy) -> list[float]:
-    """Clear the status line, send `key`, time until the screen's status says `expect`."""
+def _worker(app, job: str | None):
+    entry = app._jobs.get(job) if job else None
+    return entry[0] if entry else None
+
+
+async def key_latency(app, key: str, expect: str, n: int, job: str | None = None) -> list[float]:
+    """Clear the status line, send `key`, time until the screen's status says `expect`.
+
+    While job `job` runs, it may end between the check and the key: the key then does what
+    it does on an idle screen (starts the job again, or the screen has moved on), so that
+    press is not counted and the series ends.
+    """
     out = []
     for _ in range(n):
-        if busy is not None and not busy():
+        if job is not None and not app.job_running(job):
             break
         app.screen.query_one("#status").update("")
         await asyncio.sleep(0.02)
-        t0 = time.perf_counter()
+        screen, worker, t0 = app.screen, _worker(app, job), time.perf_counter()
         send_key(app, key)
-        await until(lambda: expect in status(app))
+
+        def ended(screen=screen, worker=worker) -> bool:
+            return job is not None and (app.screen is not screen or not app.job_running(job)
+                                        or _worker(app, job) is not worker)
+
+        await until(lambda: ended() or expect in status(app))
+        if ended() and expect not in status(app):
+            break  # the job ended around the key press (see above)
         out.append(time.perf_counter() - t0)
         await asyncio.sleep(0.05)
     return out
@@ -187,7 +204,7 @@ async def latencies() -> tuple[dict[str, list[float]], dict[str, list[float]]]:
             app.goto("robot")
             await pilot.pause(0.5)
             label = "idle (robot replay screen, s: 'not playing')"
-            keys[label] = await key_latency(app, "s", "not playing", 20, None)
+            keys[label] = await key_latency(app, "s", "not playing", 20)
             helps["idle"] = await help_cycle(app, 10, None)
             app.goto("subject")
             await pilot.pause(0.5)
@@ -197,7 +214,7 @@ async def latencies() -> tuple[dict[str, list[float]], dict[str, list[float]]]:
                 await until(lambda: "frame" in status(app), 30)  # MediaPipe is running
                 busy = lambda: app.job_running("subject")  # noqa: E731
                 label = "while a video is processed (MediaPipe child; f5: 'already running')"
-                keys[label] = await key_latency(app, "f5", "already running", 20, busy)
+                keys[label] = await key_latency(app, "f5", "already running", 20, "subject")
                 helps["video processed"] = await help_cycle(app, 10, busy)
                 while app.job_running("subject"):
                     await asyncio.sleep(0.05)
@@ -210,7 +227,7 @@ async def latencies() -> tuple[dict[str, list[float]], dict[str, list[float]]]:
             await asyncio.sleep(0.3)
             busy = lambda: app.robot_moving  # noqa: E731
             label = "while the robot streams (sim, real time; p: 'already playing')"
-            keys[label] = await key_latency(app, "p", "already playing", 20, busy)
+            keys[label] = await key_latency(app, "p", "already playing", 20, "replay")
             helps["robot streams"] = await help_cycle(app, 10, busy)
             app.action_estop()
             while app.job_running("replay"):

@@ -297,7 +297,7 @@ class ZenoApp(App[int]):
 
     def job_running(self, job: str) -> bool:
         entry = self._jobs.get(job)
-        return bool(entry) and entry[0].state in (WorkerState.PENDING, WorkerState.RUNNING)
+        return entry is not None and entry[0].state in (WorkerState.PENDING, WorkerState.RUNNING)
 
     def cancel_job(self, job: str) -> bool:
         """Ask a running job to stop (cooperatively); True if there was one."""

@@ -261,8 +261,10 @@ class DmpScreen(StepScreen):
                 return
             app.pending_edit = None
         app.rollout_params = params
-        if self._learned_width is not None and abs(width - self._learned_width) > 1e-12:
-            fit = dataclasses.replace(trial.dmp_take().fit_params(), width=width)
+        dmp = trial.dmp_take()  # the DMP in use: the fields were filled from it
+        if (dmp is not None and self._learned_width is not None
+                and abs(width - self._learned_width) > 1e-12):
+            fit = dataclasses.replace(dmp.fit_params(), width=width)
             self.status(f"learning the DMP again with width {width:g} …")
             app.run_job("refit", lambda p, c: trial.fit(fit, cancel=c), self,
                         done=lambda take, _cancelled: DmpFitted(take))

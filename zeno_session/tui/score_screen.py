@@ -7,7 +7,7 @@ gesture or load, export.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from rich.markup import escape
 from textual.app import ComposeResult
@@ -19,6 +19,9 @@ from textual.widgets import DataTable, Input, Label, Select, Static
 from zeno_session.tui.messages import Exported, ReportWritten, Scored
 from zeno_session.tui.setup import LOADS, gesture_options
 from zeno_session.tui.step import JointPlots, StepScreen, guarded
+
+if TYPE_CHECKING:
+    from zeno_session.adapt import Proposal
 
 
 def _fmt(v: Any, spec: str = ".2f") -> str:
@@ -134,13 +137,14 @@ class ScoreScreen(StepScreen):
 
     @guarded
     def on_mount(self) -> None:
-        self.proposal: Any = None
+        self.proposal: Proposal | None = None
         self.decided: str | None = None
         trial = self.trial
         subject = trial.used_take("subject")
-        fault = trial.robot_fault()
-        if fault is not None:  # a faulted take is never scored: offer the robot retake
-            self.status(f"[b red]robot take {trial.used_take('robot').number} ended with a "
+        fault, robot = trial.robot_fault(), trial.robot_take()
+        # a faulted take is never scored: offer the robot retake
+        if fault is not None and robot is not None:
+            self.status(f"[b red]robot take {robot.number} ended with a "
                         f"fault[/] ({escape(str(fault['robot']))}: "
                         f"{escape(str(fault['message']))}) — it is not scored; [b]p[/] retakes "
                         "the robot step")
