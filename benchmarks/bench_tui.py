@@ -216,7 +216,10 @@ async def latencies() -> tuple[dict[str, list[float]], dict[str, list[float]]]:
                 label = "while a video is processed (MediaPipe child; f5: 'already running')"
                 keys[label] = await key_latency(app, "f5", "already running", 20, "subject")
                 helps["video processed"] = await help_cycle(app, 10, busy)
-                while app.job_running("subject"):
+                # the capture's end starts the score job (DTW, its first use compiles): the
+                # robot phase below is measured with no other job running
+                await pilot.pause(0.5)
+                while app.job_running("subject") or app.job_running("score"):
                     await asyncio.sleep(0.05)
                 await pilot.pause(0.5)
             app.goto("robot")
