@@ -63,6 +63,16 @@ def test_missing_cells_of_one_file_are_one_note_cut_after_20_subjects():
     shown = ", ".join(f"S{i}" for i in range(2, 22))
     assert p.message == (f"wave (right): no value at 2.5 lb for subjects {shown} (+2 more) "
                          "(missing cell); the column is analysed without them")
+    # 21: one more
+    t = table({0.0: {f"S{i}": 1.0 for i in range(1, 23)}, 5.0: {"S1": 1.0}})
+    problems = []
+    _missing_cells([t], [obs(f"S{i}", 0, 1.0) for i in range(1, 23)], problems)
+    assert f"subjects {shown} (+1 more) (missing cell)" in problems[0].message
+    # two: plural
+    t = table({0.0: {"S1": 1.0, "S2": 1.0, "S3": 1.0}, 5.0: {"S1": 1.0}})
+    problems = []
+    _missing_cells([t], [obs(f"S{i}", 0, 1.0) for i in range(1, 4)], problems)
+    assert "no value at 5 lb for subjects S2, S3 (missing cell)" in problems[0].message
     # exactly 20: no "more"
     t = table({0.0: {f"S{i}": 1.0 for i in range(1, 22)}, 5.0: {"S1": 1.0}})
     problems = []
@@ -102,7 +112,7 @@ def test_clean_table_keeps_fences_removed_values_and_refusals():
     t = table({0.0: {"S1": 1.0, "S2": 2.0, "S3": 3.0},
                5.0: {"S1": 10.0, "S2": 11.0, "S3": 12.0, "S4": 13.0, "S10": 90.0, "S9": -60.0}})
     refused = []
-    removed = clean_table(t, refused, k=1.5)
+    removed = clean_table(t, refused)                 # the thesis' k = 1.5 by default
     # 5 lb sorted: -60, 10, 11, 12, 13, 90 (n = 6): Q1 at 1.75 = -60 + 0.75 * 70 = -7.5,
     # Q3 at 5.25 = 13 + 0.25 * 77 = 32.25; IQR 39.75; fences -67.125 and 91.875: none out
     assert removed == [] and t.removed[5.0] == set()
@@ -149,11 +159,15 @@ def test_welch_table_tests_each_load_against_0_lb_or_says_why_not():
     # constant is not
     assert len(refused) == 1 and out[1][4].t == pytest.approx(
         (7 - 2.5) / (sps.tvar([1, 2, 3, 4]) / 4) ** 0.5, rel=1e-12)
-    t, refused = _cleaned({0.0: {s: 3.0 for s in base}, 5.0: {s: 3.0 for s in base}})
-    assert welch_table(t, refused) == []
+    t, refused = _cleaned({0.0: {s: 3.0 for s in base}, 5.0: {s: 3.0 for s in base},
+                           10.0: high}, )
+    t.joint = "theta"
+    # 5 lb refused (both constant), 10 lb after it still tested
+    assert [row[3] for row in welch_table(t, refused)] == [10.0]
     [r] = refused
-    assert (r.weight_lb, r.message) == (5.0, "not tested: both groups are constant; the t "
-                                             "statistic is undefined")
+    assert (r.gesture, r.hand, r.joint, r.weight_lb, r.message) == (
+        "wave", "right", "theta", 5.0,
+        "not tested: both groups are constant; the t statistic is undefined")
 
 
 def test_welch_table_without_a_usable_baseline():
@@ -216,17 +230,30 @@ def test_select_by_variance_by_hand():
 
 def test_select_by_variance_leaves_unselected_groups_and_incomplete_rows_alone():
     d = {"alpha": 1.0, "beta": 2.0, "gamma": 3.0, "theta": 4.0}
-    rows = [obs("S1", 0, d[j], joint=j, row=1) for j in d]
+    # row 2 lacks beta and theta, row 4's robot does not move them: both come first in the
+    # group and are passed over, rows 1 and 5 after them are rebuilt
+    rows = [obs("S2", 0, 5.0, joint="alpha", row=2), obs("S2", 0, 99.0, joint="weighted", row=2)]
+    rows += [obs("S4", 0, d[j], joint=j, row=4) for j in d]
+    rows += [obs("S1", 0, d[j], joint=j, row=1) for j in d]
     rows.append(obs("S1", 0, 99.0, joint="weighted", row=1))
-    rows += [obs("S2", 0, 5.0, joint="alpha", row=2), obs("S2", 0, 99.0, joint="weighted", row=2)]
+    rows += [obs("S5", 0, d[j], joint=j, row=5) for j in d]
     rows += [obs("S3", 0, 1.0, joint=j, gesture="rub", row=3) for j in d]
     rows.append(obs("S3", 0, 77.0, joint="weighted", gesture="rub", row=3))   # no robot: kept
-    robot = {("a.csv", 1): _motion((1, 5, 1, 9), (1, 2, 1, 2)),
-             ("a.csv", 2): _motion((1, 5, 1, 9), (1, 2, 1, 2))}   # row 2 lacks beta, theta
-    kept, chosen = select_by_variance(Inputs(observations=rows, robot=robot), keep=2)
+    robot = {("a.csv", 2): _motion((1, 5, 1, 9), (1, 2, 1, 2)),
+             ("a.csv", 4): _motion((1, 5, 1, 9), (1, 0, 1, 0)),
+             ("a.csv", 1): _motion((1, 5, 1, 9), (1, 2, 1, 2)),
+             # ranges below 1 degree still weigh: (0.25 * 2 + 0.5 * 4) / 0.75
+             ("a.csv", 5): _motion((1, 5, 1, 9), (1, 0.25, 1, 0.5))}
+    kept, chosen = select_by_variance(Inputs(observations=rows, robot=robot))   # keep 2
     assert [(s.gesture, s.selected) for s in chosen] == [("wave", ("beta", "theta"))]
     weighted = sorted((o.row, o.dtw) for o in kept if o.joint == "weighted")
-    assert weighted == [(1, pytest.approx((2 * 2 + 2 * 4) / 4)), (3, 77.0)]
+    assert weighted == [(1, pytest.approx((2 * 2 + 2 * 4) / 4)), (3, 77.0),
+                        (5, pytest.approx((0.25 * 2 + 0.5 * 4) / 0.75))]
+    # keep 1: theta alone, each row's weighted score is its theta value
+    kept, chosen = select_by_variance(Inputs(observations=rows, robot=robot), keep=1)
+    assert chosen[0].selected == ("theta",)
+    assert sorted((o.row, o.dtw) for o in kept if o.joint == "weighted") == [
+        (1, 4.0), (3, 77.0), (5, 4.0)]
 
 
 def test_analyse_asks_for_the_robot_series_by_file():
@@ -252,3 +279,13 @@ def test_a_removed_value_is_traced_to_every_file_and_row():
     assert any(p.kind == "averaged" and p.source == "b.csv" for p in res.problems)
     [t] = res.tests
     assert (t.n, t.n_0) == (5, 4)
+
+
+def test_the_averaged_note_names_the_file_of_the_first_value():
+    rows = [obs("S1", 0, 1.0, source="a.csv", row=3), obs("S1", 0, 3.0, source="b.csv", row=8)]
+    res = analyse(Inputs(observations=rows, files=["a.csv", "b.csv"]))
+    [p] = [p for p in res.problems if p.kind == "averaged"]
+    assert p.source == "a.csv" and p.column == "beta"
+    assert p.message == ("subject S1 has 2 values for wave (right) at 0 lb (a.csv row 3; "
+                         "b.csv row 8); their mean is used")
+    assert res.tables[0].values[0.0] == {"S1": 2.0}
