@@ -116,6 +116,8 @@ def test_clean_table_keeps_fences_removed_values_and_refusals():
     # 5 lb sorted: -60, 10, 11, 12, 13, 90 (n = 6): Q1 at 1.75 = -60 + 0.75 * 70 = -7.5,
     # Q3 at 5.25 = 13 + 0.25 * 77 = 32.25; IQR 39.75; fences -67.125 and 91.875: none out
     assert removed == [] and t.removed[5.0] == set()
+    f = t.fences[5.0]
+    assert (f.k, f.low, f.high) == (1.5, pytest.approx(-67.125), pytest.approx(91.875))
     assert t.fences[0.0] is None and t.cleaned(0.0) is None
     [r] = refused
     assert (r.gesture, r.hand, r.joint, r.weight_lb) == ("wave", "right", "beta", 0.0)
@@ -226,6 +228,9 @@ def test_select_by_variance_by_hand():
     assert (rebuilt.subject, rebuilt.gesture, rebuilt.hand, rebuilt.source) == (
         "S2", "wave", "right", "a.csv")
     assert len(kept) == 4 * 5 + 4
+    # the study keeps two joints unless told otherwise
+    res = analyse(inputs, select_variance=True)
+    assert [s.selected for s in res.selection] == [sel.selected for sel in chosen]
 
 
 def test_select_by_variance_leaves_unselected_groups_and_incomplete_rows_alone():
@@ -258,9 +263,11 @@ def test_select_by_variance_leaves_unselected_groups_and_incomplete_rows_alone()
 
 def test_analyse_asks_for_the_robot_series_by_file():
     o = [obs("S1", 0, 1.0)]
-    with pytest.raises(InputError, match="needs the robot trajectories") as err:
+    with pytest.raises(InputError) as err:
         analyse(Inputs(observations=o, files=["x/scores.csv"]), select_variance=True)
     assert err.value.source == "x/scores.csv"
+    assert err.value.message == ("--select-by-variance needs the robot trajectories of the "
+                                 "scored takes, and none was found in the session folders")
     with pytest.raises(InputError) as err:
         analyse(Inputs(observations=o), select_variance=True)
     assert str(err.value).startswith("study: ")
