@@ -309,6 +309,16 @@ def test_a_selected_joint_with_one_valid_sample_is_refused_by_name():
         score_trial(robot, one, max_missing=1.0, subject_name="s.csv")
     assert (err.value.source, err.value.message) == (
         "s.csv", "right_theta: fewer than 2 valid samples; cannot score this joint")
+    # the robot's theta with one valid sample: the robot's file is named; with two (and the
+    # subject's one) the subject's is
+    for keep, who in ((1, "r.csv"), (2, "s.csv")):
+        rv = robot.values.copy()
+        rv[keep:, 3] = np.nan
+        with pytest.raises(InputError) as err:
+            score_trial(AngleTrajectory(robot.time_s, RIGHT, rv), one if keep == 2 else subject,
+                        max_missing=1.0, robot_name="r.csv", subject_name="s.csv")
+        assert err.value.source == who
+        assert err.value.message.startswith("right_theta: fewer than 2 valid samples")
     with pytest.raises(InputError) as err:
         score_trial(robot, AngleTrajectory([0.0], RIGHT, np.zeros((1, 4))))
     assert err.value.source == "subject"
