@@ -70,7 +70,7 @@ def test_score_params_round_trip_and_kwargs():
     assert q.kwargs() == {"joints": "auto", "normalize": "zscore", "window": 3}
 
 
-# -- refusals, word for word ------------------------------------------------------------------------
+# -- refusals, word for word -----------------------------------------------------------------
 def test_refusal_messages():
     with pytest.raises(ValueError, match=r"^arm must be one of right, left, not 'up'$"):
         parse_joints("up", "beta")
@@ -301,7 +301,7 @@ def test_a_joint_not_scored_is_still_described():
 
 
 def test_a_selected_joint_with_one_valid_sample_is_refused_by_name():
-    robot, subject, ramp = _trial_with_an_unscorable_joint()
+    robot, subject, _ = _trial_with_an_unscorable_joint()
     vals = subject.values.copy()
     vals[1:, 3] = np.nan                             # subject theta: one valid sample
     one = AngleTrajectory(subject.time_s, RIGHT, vals)
