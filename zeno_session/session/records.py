@@ -15,8 +15,9 @@ Only this module and `store` know manifest keys and the file names inside a take
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
@@ -52,6 +53,22 @@ def _key(name: str) -> str:
     return name.rstrip("_")
 
 
+_STEP_TAKE = ("step", "take")
+
+
+@functools.cache
+def _field_keys(cls: type) -> dict[str, str]:
+    """A take class's fields (but the base ones) -> their manifest keys, worked out once."""
+    return {f.name: _key(f.name) for f in fields(cls) if f.name not in _BASE}
+
+
+@functools.cache
+def _defaults(cls: type) -> dict[str, Any]:
+    """A take class's field defaults (each field but number and folder has one)."""
+    return {f.name: f.default if f.default_factory is MISSING else f.default_factory()
+            for f in fields(cls) if f.name not in _BASE}
+
+
 @dataclass(frozen=True)
 class _Take:
     """What every take has: its number and folder, when it was made, and unknown keys."""
@@ -73,12 +90,15 @@ class _Take:
     @classmethod
     def from_record(cls: type[T], rec: TakeRecord) -> T:
         """The typed take of a `store.TakeRecord` (its manifest read by key here only)."""
-        names = [f.name for f in fields(cls) if f.name not in _BASE]
+        keys, defaults = _field_keys(cls), _defaults(cls)
         m = rec.manifest
-        kw = {n: m[_key(n)] for n in names if _key(n) in m}
-        known = {_key(n) for n in names} | {"step", "take"}
-        extra = {k: v for k, v in m.items() if k not in known}
-        return cls(number=rec.number, folder=rec.folder, extra=extra, order=tuple(m), **kw)
+        extra = {k: v for k, v in m.items() if k not in keys.values() and k not in _STEP_TAKE}
+        # filled in without the dataclass __init__ (a frozen one sets each of its ~20 fields
+        # through object.__setattr__; reading every take of a folder is the hot path)
+        take = object.__new__(cls)
+        take.__dict__.update(defaults, number=rec.number, folder=rec.folder, extra=extra,
+                             order=tuple(m), **{n: m[k] for n, k in keys.items() if k in m})
+        return take
 
     @classmethod
     def new(cls: type[T], number: int, folder: Path, **values: Any) -> T:

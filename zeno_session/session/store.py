@@ -135,14 +135,13 @@ class TrialSetup:
 
     @classmethod
     def from_record(cls, d: Mapping[str, Any]) -> TrialSetup:
-        names = [f.name for f in fields(cls) if f.name not in ("extra", "order")]
+        names = _SETUP_FIELDS
         kw = {n: d[n] for n in names if n in d}
         return cls(**kw, extra={k: v for k, v in d.items() if k not in names},
                    order=tuple(d))
 
     def to_manifest(self) -> dict[str, Any]:
-        values = {f.name: getattr(self, f.name) for f in fields(self)
-                  if f.name not in ("extra", "order")}
+        values = {n: getattr(self, n) for n in _SETUP_FIELDS}
         return emit_manifest(values, self.order, self.extra, lambda k, v: True)
 
     def has(self, key: str) -> bool:
@@ -196,6 +195,10 @@ class TrialSetup:
                     used[step] = n
                     changed = True
         return replace(self, used=used, known_takes=known) if changed else None
+
+
+#: trial.json's keys, the fields of `TrialSetup` (worked out once)
+_SETUP_FIELDS = tuple(f.name for f in fields(TrialSetup) if f.name not in ("extra", "order"))
 
 
 def list_takes(trial_dir: Path, step: str,

@@ -112,9 +112,20 @@ class Trial:
                 return t
         return None
 
+    def _typed_used(self) -> dict[str, Any]:
+        """Step -> the typed take in use (None = not done yet), trial.json read once."""
+        setup = self.setup
+        out: dict[str, Any] = {}
+        for step in store.STEPS:
+            n = setup.used_take(step)
+            rec = None if n is None else next((t for t in self.takes(step) if t.number == n),
+                                              None)
+            out[step] = typed_take(rec)
+        return out
+
     def status(self) -> dict[str, int | None]:
         """Step -> number of the take in use (None = not done yet)."""
-        return {step: (t.number if (t := self.used_take(step)) else None) for step in store.STEPS}
+        return {step: (t.number if t else None) for step, t in self._typed_used().items()}
 
     def stale_steps(self) -> list[str]:
         """Steps whose take in use was made from an input that is no longer the one in use.
@@ -122,8 +133,7 @@ class Trial:
         E.g. a trainer retake makes the DMP stale; a subject retake, or a new robot take,
         makes the score stale. Stale takes stay valid records; redo the step to refresh.
         """
-        used = {step: self.used_take(step) for step in store.STEPS}
-        return stale_steps_of({step: typed_take(t) for step, t in used.items()})
+        return stale_steps_of(self._typed_used())
 
     def score_is_current(self) -> bool:
         """True when a score take is in use and it compares the subject and robot takes
@@ -136,16 +146,16 @@ class Trial:
         A step is due when it has no take in use or its take is stale (`stale_steps`);
         "replay" is due while the robot take in use has not been played to the end.
         """
-        st = self.status()
-        stale = set(self.stale_steps())
+        used = self._typed_used()  # one reading of the folder for every step's answer
+        stale = set(stale_steps_of(used))
         for step in ("trainer", "dmp", "robot"):
-            if st[step] is None or step in stale:
+            if used[step] is None or step in stale:
                 return step
-        robot = self.robot_take()
-        if robot is None or robot.status != rt.PLAYED:
+        robot = used["robot"]
+        if robot.status != rt.PLAYED:
             return "replay"
         for step in ("subject", "score"):
-            if st[step] is None or step in stale:
+            if used[step] is None or step in stale:
                 return step
         return None
 
