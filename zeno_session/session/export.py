@@ -74,16 +74,20 @@ class _Found:
 
 @dataclass
 class _Trial:
-    """One trial's trial.json and complete takes of every step (typed), read once."""
+    """One trial's trial.json and complete takes of every step, read once (typed as used)."""
 
     number: int
     folder: Path
     setup: TrialSetup
-    takes: dict[str, dict[int, Any]]
+    takes: dict[str, dict[int, store.TakeRecord]]
+
+    def take(self, step: str, number: Any) -> Any:
+        """The typed take `number` of `step`, None if there is none."""
+        return typed_take(self.takes[step].get(number))
 
     def used(self, step: str) -> Any:
         number = self.setup.used_take(step)
-        return self.takes[step].get(number) if number is not None else None
+        return self.take(step, number) if number is not None else None
 
 
 def _read_folder(folder: Path, found: _Found) -> tuple[dict[str, Any], list[_Trial]]:
@@ -107,10 +111,10 @@ def _read_folder(folder: Path, found: _Found) -> tuple[dict[str, Any], list[_Tri
             found.add(n, tfile, "a field holds a value of the wrong kind (not written by this "
                                 "program); the trial is left out, its takes stay in the folder")
             continue
-        takes: dict[str, dict[int, Any]] = {}
+        takes: dict[str, dict[int, store.TakeRecord]] = {}
         for step in store.STEPS:
             damaged: list[InputError] = []
-            takes[step] = {t.number: typed_take(t) for t in store.list_takes(tdir, step, damaged)}
+            takes[step] = {t.number: t for t in store.list_takes(tdir, step, damaged)}
             for exc in damaged:
                 found.error(n, exc, "the take is left out")
             for p in store.incomplete_takes(tdir, step):
@@ -166,19 +170,19 @@ def _trial_rows(folder: Path, info: dict[str, Any], td: _Trial,
     session = {"session": info.get("session_id", folder.name),
                "subject": info.get("subject_code", ""), "app_version": info.get("app_version")}
     latest: dict[int, Any] = {}
-    for sc in td.takes["score"].values():
+    for sc in map(typed_take, td.takes["score"].values()):
         latest[sc.number_of("subject")] = sc  # later takes win
     for sn in sorted(latest):
         sc = latest[sn]
         try:
             doc = ScoreFile.read(sc.score_file)
-            robot = td.takes["robot"].get(sc.number_of("robot"))
-            dmp = td.takes["dmp"].get(robot.dmp_take) if robot else None
-            trainer = td.takes["trainer"].get(dmp.trainer_take) if dmp else None
+            robot = td.take("robot", sc.number_of("robot"))
+            dmp = td.take("dmp", robot.dmp_take) if robot else None
+            trainer = td.take("trainer", dmp.trainer_take) if dmp else None
             rows.append(score_row(session, summary, sc, doc,
                                   used=td.setup.used_take("subject") == sn, robot=robot,
                                   dmp=dmp, trainer=trainer,
-                                  subject=td.takes["subject"].get(sn)))
+                                  subject=td.take("subject", sn)))
         except InputError as exc:
             found.error(n, exc, f"no row for subject take {sn}")
         except (AttributeError, KeyError, TypeError, ValueError):

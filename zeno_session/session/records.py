@@ -63,6 +63,12 @@ def _field_keys(cls: type) -> dict[str, str]:
 
 
 @functools.cache
+def _field_names(cls: type) -> dict[str, str]:
+    """A take class's manifest keys -> their fields (`from` -> `from_`), worked out once."""
+    return {k: n for n, k in _field_keys(cls).items()}
+
+
+@functools.cache
 def _defaults(cls: type) -> dict[str, Any]:
     """A take class's field defaults (each field but number and folder has one)."""
     return {f.name: f.default if f.default_factory is MISSING else f.default_factory()
@@ -90,14 +96,20 @@ class _Take:
     @classmethod
     def from_record(cls: type[T], rec: TakeRecord) -> T:
         """The typed take of a `store.TakeRecord` (its manifest read by key here only)."""
-        keys, defaults = _field_keys(cls), _defaults(cls)
+        names, defaults = _field_names(cls), _defaults(cls)
         m = rec.manifest
-        extra = {k: v for k, v in m.items() if k not in keys.values() and k not in _STEP_TAKE}
+        values = dict(defaults)
+        extra = {}
+        for k, v in m.items():
+            if k in names:
+                values[names[k]] = v
+            elif k not in _STEP_TAKE:
+                extra[k] = v
         # filled in without the dataclass __init__ (a frozen one sets each of its ~20 fields
         # through object.__setattr__; reading every take of a folder is the hot path)
         take = object.__new__(cls)
-        take.__dict__.update(defaults, number=rec.number, folder=rec.folder, extra=extra,
-                             order=tuple(m), **{n: m[k] for n, k in keys.items() if k in m})
+        take.__dict__.update(values, number=rec.number, folder=rec.folder, extra=extra,
+                             order=tuple(m))
         return take
 
     @classmethod
