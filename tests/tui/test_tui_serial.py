@@ -25,7 +25,10 @@ def test_estop_while_a_serial_robot_streams_switches_every_servo_off(tmp_path: P
     def serial_robot(session: Any) -> SerialRobot:
         emu = centred_emulator(session.robot_config).__enter__()
         emulators.append(emu)
-        return SerialRobot(session.robot_config, emu.port, 1_000_000, timeout_s=0.05)
+        # the emulator answers from a thread of this test process, which late in a full run
+        # holds a large heap (a garbage collection can delay a reply by tens of ms): a
+        # generous read timeout, since what this test checks is the e-stop, not the timeouts
+        return SerialRobot(session.robot_config, emu.port, 1_000_000, timeout_s=0.5)
 
     async def go() -> tuple[Path, bool, int]:
         app = make_app(tmp_path, assets, realtime=True, robot_factory=serial_robot)
@@ -33,7 +36,7 @@ def test_estop_while_a_serial_robot_streams_switches_every_servo_off(tmp_path: P
             await settle(pilot, app)
             await press(pilot, app, "f5", "a")
             await press(pilot, app, "f5")
-            assert isinstance(app.screen, ReplayScreen)
+            assert isinstance(app.screen, ReplayScreen), app.errors_shown
             assert isinstance(app.robot, SerialRobot)
             await pilot.press("p")
             deadline = time.monotonic() + 60.0  # the approach to the start pose, then frames
