@@ -212,9 +212,14 @@ def list_takes(trial_dir: Path, step: str,
     step_dir = trial_dir / step
     if not step_dir.is_dir():
         return out
-    for child in step_dir.iterdir():
-        m = _TAKE_RE.fullmatch(child.name)
-        if not m or not child.is_dir() or not (child / TAKE_FILE).is_file():
+    # os.scandir: the entry's type comes with the listing (no stat per folder); the folders
+    # of every take are listed each time a session is read
+    for entry in os.scandir(step_dir):
+        m = _TAKE_RE.fullmatch(entry.name)
+        if not m or not entry.is_dir():
+            continue
+        child = step_dir / entry.name
+        if not (child / TAKE_FILE).is_file():
             continue
         try:
             manifest = read_json(child / TAKE_FILE)
@@ -278,8 +283,9 @@ def incomplete_takes(trial_dir: Path, step: str) -> list[Path]:
     step_dir = trial_dir / step
     if not step_dir.is_dir():
         return []
-    return sorted(c for c in step_dir.iterdir()
-                  if _TAKE_RE.fullmatch(c.name) and c.is_dir() and not (c / TAKE_FILE).is_file())
+    return sorted(step_dir / e.name for e in os.scandir(step_dir)
+                  if _TAKE_RE.fullmatch(e.name) and e.is_dir()
+                  and not os.path.isfile(os.path.join(e.path, TAKE_FILE)))
 
 
 def new_take_dir(trial_dir: Path, step: str) -> tuple[int, Path]:
