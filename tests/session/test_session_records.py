@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
+from helpers.session import scored_trial
 from helpers.skeletons import synthetic_recording
 
 from zeno_session.session import Session, store
@@ -193,13 +194,7 @@ def test_a_damaged_score_file_gives_a_summary_without_a_score(played, tmp_path):
     from zeno_session.session.summary import trial_summary
 
     s, trainer, subject = played
-    t = s.new_trial("raise", "left", 0.0)
-    t.capture_trainer(trainer)
-    t.fit()
-    t.rollout()
-    t.replay(realtime=False)
-    t.capture_subject(subject)
-    t.score()
+    t = scored_trial(s, trainer, subject, hand="left", weight_lb=0.0)
     t.score_take().score_file.write_text("{ not json")
     sm = trial_summary(t)
     assert sm.weighted is None and sm.robot_take == t.robot_take().number
