@@ -327,3 +327,73 @@ def test_a_selected_joint_with_one_valid_sample_is_refused_by_name():
         score_trial(still, subject)
     assert err.value.message == ("the robot does not move in the selected joints (right_beta, "
                                  "right_theta): all ranges W_j are 0")
+
+
+# -- options that must reach every step (issue 18: score.py's last six survivors) ------------
+def test_auto_min_std_deg_reaches_the_auto_selection():
+    """Robot beta std 30 deg, theta std 7.5 deg (0.25 x beta: above auto_rel_std 0.2), alpha
+    and gamma still: the auto floor of 1 deg keeps both, a floor of 10 deg keeps beta only."""
+    t = np.arange(90) / 30.0
+    wave = np.sin(2 * np.pi * t / 3.0) * math.sqrt(2)      # std 1 over whole periods
+    r = arm(t, 30 * wave, 7.5 * wave)
+    assert score_trial(r, r, joints="auto").selected_joints == ["right_beta", "right_theta"]
+    assert score_trial(r, r, joints="auto", auto_min_std_deg=10.0).selected_joints == [
+        "right_beta"]
+    assert score_trial(r, r, joints="auto", auto_min_std_deg=7.4).selected_joints == [
+        "right_beta", "right_theta"]
+
+
+def test_max_missing_is_inclusive_at_its_value():
+    """A joint missing exactly `max_missing` of its samples is scored; one just above, not."""
+    t = np.arange(30) / 30.0
+    beta = 40 * np.clip(t - 0.2, 0, 0.5)
+    r = arm(t, beta)
+    holed = beta.copy()
+    holed[12:18] = np.nan                                   # 6 of 30 samples
+    s = arm(t, holed, beta)
+    miss = score_trial(r, s, max_missing=1.0).joints["right_beta"].missing
+    assert miss == pytest.approx(6 / 30, abs=1 / 30)       # resampled onto the same grid
+    score_trial(r, s, max_missing=miss)                    # exactly at the limit: scored
+    with pytest.raises(InputError, match="more than max_missing"):
+        score_trial(r, s, max_missing=miss * (1 - 1e-9))
+
+
+def _slow_subject():
+    """Robot beta and theta rise 60 deg over samples 20..40 of 100; the subject's rise takes
+    twice as long (20..60): the DTW path maps the robot's rise onto 40 subject samples."""
+    t = np.arange(100) / 30.0
+    i = np.arange(100)
+    return arm(t, 60 * np.clip((i - 20) / 20, 0, 1)), arm(t, 60 * np.clip((i - 20) / 40, 0, 1))
+
+
+def test_the_window_reaches_the_timing_path():
+    """Window 0 on equal lengths allows only the diagonal, so each robot sample is matched to
+    the subject sample at the same time and the duration ratio is exactly 1; without a
+    window the subject's slower rise is found (ratio about 2)."""
+    r, s = _slow_subject()
+    assert score_trial(r, s, window=0).timing["duration_ratio"] == 1.0
+    free = score_trial(r, s).timing["duration_ratio"]
+    assert free == pytest.approx(2.0, abs=0.15)
+    assert score_trial(r, s, window=5).timing["duration_ratio"] < free
+
+
+def test_min_std_deg_reaches_the_timing_normalisation():
+    """With min_std_deg far above every std, "robot" normalisation is (x - mean) / floor for
+    both series of a joint: the same DTW path as no normalisation (a common shift and scale).
+    All four joints scored: beta rises 60 deg and follows the slow subject, alpha, gamma and
+    theta rise 3 deg at the robot's pace. Unnormalised, beta decides the path (ratio about
+    2); normalised by each joint's own std (the default floor of 1 deg is below them), the
+    three small joints weigh as much as beta each and the path keeps closer to the robot's
+    pace."""
+    t = np.arange(100) / 30.0
+    i = np.arange(100)
+    fast = np.clip((i - 20) / 20, 0, 1)
+    slow = np.clip((i - 20) / 40, 0, 1)
+    r = AngleTrajectory(t, RIGHT, np.column_stack([3 * fast, 60 * fast, 3 * fast, 3 * fast]))
+    s = AngleTrajectory(t, RIGHT, np.column_stack([3 * fast, 60 * slow, 3 * fast, 3 * fast]))
+    none = score_trial(r, s, joints="all", normalize="none").timing["duration_ratio"]
+    floored = score_trial(r, s, joints="all", min_std_deg=1000.0).timing["duration_ratio"]
+    default = score_trial(r, s, joints="all").timing["duration_ratio"]
+    assert none == pytest.approx(2.0, abs=0.15)
+    assert floored == pytest.approx(none, rel=1e-12)
+    assert default < none - 0.2
