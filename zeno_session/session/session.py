@@ -19,6 +19,7 @@ Typical use::
 
 from __future__ import annotations
 
+import builtins
 import os
 import threading
 from collections.abc import Callable
@@ -223,7 +224,7 @@ class Session:
         return self._robot_config
 
     @property
-    def trials(self) -> list[Trial]:
+    def trials(self) -> builtins.list[Trial]:
         """All trials, in order."""
         return [Trial(self, n, d) for n, d in store.trial_dirs(self.folder)]
 
@@ -240,7 +241,7 @@ class Session:
         with self._lock:
             return store.append_event(self.folder, action, **data)
 
-    def events(self) -> list[dict[str, Any]]:
+    def events(self) -> builtins.list[dict[str, Any]]:
         """Every logged event, oldest first."""
         return store.read_events(self.folder)
 
