@@ -83,7 +83,27 @@ def test_missing_angles_and_command_files_are_warned_about(session, capsys):
     sheets = _sheets(out)
     assert [r[2] for r in sheets["Trials"][1:]] == [1, 2]  # the scores are still there
     assert not any("subject" in str(h) for h in sheets["Trial 001"][1])
-    assert sheets["Trial 002"][1][0] == "subject time_s"
+    # the command gone, the measured positions (feedback.csv) and the subject remain
+    header = sheets["Trial 002"][1]
+    assert header[0] == "robot measured time_s" and "subject time_s" in header
+    assert "robot time_s" not in header
+
+
+def test_a_damaged_feedback_file_is_warned_about_and_a_missing_one_is_not(session, capsys):
+    """feedback.csv is optional (a replay without reads logs none): a missing one leaves the
+    sheet with the command only, silently; a damaged one is named and left out."""
+    (session / "trial_001/robot/take_01/feedback.csv").unlink()
+    (session / "trial_002/robot/take_01/feedback.csv").write_text("time_s,right_beta\n0,x\n")
+    rc, err, out = _export(session, capsys)
+    assert rc == 0
+    [text] = _warned(err, session)
+    assert text.startswith("trial 2, trial_002/robot/take_01/feedback.csv: ")
+    assert text.endswith("left out of the trial's sheet")
+    sheets = _sheets(out)
+    for n in (1, 2):
+        header = sheets[f"Trial 00{n}"][1]
+        assert header[0] == "robot time_s" and "subject time_s" in header
+        assert not any("measured" in str(h) for h in header)
 
 
 def test_a_damaged_take_json_and_an_interrupted_take_are_listed(session, capsys):

@@ -192,18 +192,23 @@ def test_the_workbook_has_a_chart_per_joint_and_the_score_chart(session_dir: Pat
                                                "upper-arm rotation (gamma)",
                                                "elbow flexion (theta)"]
         command, subject = t.command(), t.subject_angles().arm(t.hand)
+        feedback = t.feedback()  # what the servos reported: the series the score compared
+        assert feedback is not None and len(feedback)
         for chart, j in zip(charts, ("alpha", "beta", "gamma", "theta"), strict=True):
             assert type(chart).__name__ == "ScatterChart"
-            robot_s, subject_s = chart.series
-            assert robot_s.tx.v == "robot (commanded)" and subject_s.tx.v == "subject"
+            robot_s, measured_s, subject_s = chart.series
+            assert [s.tx.v for s in chart.series] == ["robot (commanded)", "robot (measured)",
+                                                      "subject"]
             # the references point at exactly the take's times and this joint's angles
             col = f"{t.hand}_{j}"
-            for ser, traj in ((robot_s, command), (subject_s, subject)):
+            for ser, traj in ((robot_s, command), (measured_s, feedback), (subject_s, subject)):
                 xs = _cells(wb, ser.xVal.numRef.f)
                 ys = _cells(wb, ser.yVal.numRef.f)
                 assert xs == pytest.approx(traj.time_s.tolist(), abs=1e-9)
-                assert ys == pytest.approx(traj.column(col).tolist(), rel=1e-5, abs=1e-6)
+                assert ys == pytest.approx(traj.column(col).tolist(), rel=1e-5, abs=1e-6,
+                                           nan_ok=True)
             assert robot_s.graphicalProperties.line.solidFill.srgbClr == "0072B2"
+            assert measured_s.graphicalProperties.line.solidFill.srgbClr == "56B4E9"
             assert subject_s.graphicalProperties.line.solidFill.srgbClr == "D55E00"
     assert wb["Trial 004"]._charts == []  # nothing recorded, nothing drawn
     assert wb["Trials"]._charts == []  # the table stays a plain table

@@ -1,9 +1,9 @@
 """Native Excel charts for session.xlsx (SPEC §13): openpyxl chart objects, live in Excel and
 LibreOffice, drawn from the cells the workbook holds (never pictures).
 
-- Each trial sheet: one chart per joint of the active arm, robot vs subject over time
-  (an x-y chart with straight lines: the two takes have their own time columns), titled
-  with the joint's plain name.
+- Each trial sheet: one chart per joint of the active arm, robot (commanded and, when the
+  replay logged it, measured) vs subject over time (an x-y chart with straight lines: each
+  series has its own time column), titled with the joint's plain name.
 - The Summary sheet: the weighted score A_w of each trial (the subject take in use), one
   bar series per gesture × hand × load group, from the small table on that sheet.
 
@@ -51,8 +51,10 @@ def add_trial_charts(ws: Any, hand: str, blocks: list[tuple[str, Any]],
         spans.append((label, col, traj))
         col += len(traj.columns) + 2
     anchor_col = col + 1
-    colours = {"robot": style.ROBOT, "subject": style.SUBJECT}
-    names = {"robot": "robot (commanded)", "subject": "subject"}
+    colours = {"robot": style.ROBOT, "robot measured": style.ROBOT_PRESENT,
+               "subject": style.SUBJECT}
+    names = {"robot": "robot (commanded)", "robot measured": "robot (measured)",
+             "subject": "subject"}
     added = 0
     for j in JOINTS:
         name = f"{hand}_{j}"

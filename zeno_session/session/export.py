@@ -6,8 +6,9 @@ Weight Lifted, Speed, Theta, Gamma, Beta, Alpha) framed by session/subject/trial
 and followed by the weighted score and timing; more columns follow. session.xlsx holds a
 "Trials" sheet (the same rows), a "Summary" sheet (the weighted score per trial, as a
 table and a chart), a "Session" sheet (session.json), an "Events" sheet and one sheet per
-trial with the robot command and the subject's angles (takes in use) and a robot-vs-subject
-chart per joint (`charts`).
+trial with the robot command, the robot's measured positions (feedback.csv, what a score
+compares with when it is there) and the subject's angles (takes in use) and a
+robot-vs-subject chart per joint (`charts`).
 """
 
 from __future__ import annotations
@@ -302,8 +303,9 @@ def _cell(v: Any) -> Any:
 
 
 def _trial_data(tr: _Trial, found: _Found) -> tuple[int, TrialSetup, list]:
-    """A trial's set-up and its (label, trajectory) blocks: robot command and subject
-    angles of the takes in use; a missing or unreadable file is left out and noted."""
+    """A trial's set-up and its (label, trajectory) blocks: the robot take's command and
+    measured positions (feedback.csv, when the replay logged one) and the subject's angles,
+    takes in use; a missing or unreadable file is left out and noted."""
     setup, n = tr.setup, tr.number
     blocks = []
     for step, label in (("robot", "robot"), ("subject", "subject")):
@@ -317,23 +319,29 @@ def _trial_data(tr: _Trial, found: _Found) -> tuple[int, TrialSetup, list]:
                       f"the {label} take in use ({number!r}) is not a complete take; left out "
                       "of the trial's sheet")
             continue
-        path = take.command_file if step == "robot" else take.angles_file
-        if not path.is_file():
-            found.add(n, path, "missing; left out of the trial's sheet")
-            continue
-        try:
-            traj = read_angles_csv(path)
-        except InputError as exc:
-            found.error(n, exc, "left out of the trial's sheet")
-            continue
-        if step == "subject" and setup.hand in traj.arms:
-            traj = traj.arm(setup.hand)
-        blocks.append((label, traj))
+        if step == "robot":  # the command, and what the servos reported when there is a log
+            files = [(label, take.command_file, True),
+                     ("robot measured", take.feedback_file, False)]
+        else:
+            files = [(label, take.angles_file, True)]
+        for name, path, needed in files:
+            if not path.is_file():
+                if needed:
+                    found.add(n, path, "missing; left out of the trial's sheet")
+                continue
+            try:
+                traj = read_angles_csv(path)
+            except InputError as exc:
+                found.error(n, exc, "left out of the trial's sheet")
+                continue
+            if step == "subject" and setup.hand in traj.arms:
+                traj = traj.arm(setup.hand)
+            blocks.append((name, traj))
     return n, setup, blocks
 
 
 def _trial_sheet(wb: Any, n: int, setup: TrialSetup, blocks: list) -> None:
-    """Robot command (take in use) and subject angles (take in use) side by side."""
+    """Robot command, robot measured and subject angles (takes in use) side by side."""
     used = setup.used or {}
     ws = wb.create_sheet(f"Trial {n:03d}")
     ws.append([f"trial {n}", setup.gesture, setup.hand, f"load {setup.weight_lb} lb",
