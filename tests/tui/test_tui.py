@@ -892,3 +892,23 @@ def test_a_replay_the_robot_refuses_is_shown_and_the_robot_is_not_moving(
     assert status.startswith("failed: ") and "refused" in status, status
     assert "p plays again" in status and "b back to the DMP" in status, status
     assert not moving and scores == 1
+
+
+def test_a_worker_ending_while_the_app_closes_raises_nothing() -> None:
+    """At teardown the app is still mounted but its screen stack is empty: a replay worker
+    that ends then (state change or error) must not ask a missing screen to refresh or
+    push an error modal (Textual raises ScreenStackError); the error is still logged."""
+    from types import SimpleNamespace
+
+    from textual.worker import WorkerState
+
+    app = ZenoApp()
+    app._is_mounted = True                   # as during shutdown: mounted, no screen left
+    assert app.screen_stack == []
+    replay = SimpleNamespace(name="replay", error=None)
+    app.robot_moving = True
+    app.on_worker_state_changed(SimpleNamespace(worker=replay, state=WorkerState.SUCCESS))
+    assert app.robot_moving is False
+    failed = SimpleNamespace(name="replay", error=RuntimeError("the port went away"))
+    app.on_worker_state_changed(SimpleNamespace(worker=failed, state=WorkerState.ERROR))
+    assert app.errors_shown == ["RuntimeError: the port went away"]

@@ -312,13 +312,18 @@ class ZenoApp(App[int]):
         if event.worker.name == "replay" and event.state in (
                 WorkerState.SUCCESS, WorkerState.ERROR, WorkerState.CANCELLED):
             self.robot_moving = False
-            self.refresh_bindings()
+            if self.screen_stack:  # none while the app closes: nothing to refresh
+                self.refresh_bindings()
         if event.state != WorkerState.ERROR:
             return
         error = event.worker.error
         if error is None:
             return
         title, text = describe_error(error)
+        if not self.screen_stack:  # the app is closing: log it, there is no screen to show it
+            self.errors_shown.append(text)
+            self.log.error(title, text)
+            return
         entry = self._jobs.get(event.worker.name)
         if entry is not None:
             entry[2].post_message(JobFailed(event.worker.name, error, title, text))
