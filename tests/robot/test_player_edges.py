@@ -1,0 +1,641 @@
+"""The player's stream at its edges (found by mutation testing, docs/testing.md): the
+watchdog's checks and its thread, the approach's polls, tolerance and timeout, the late-frame
+rule and the read guard at their boundaries, what each frame hands the robot, the missed-read
+limit, the logs of a stream that ends after one frame, and `safe_stop`'s words.
+
+Timing is never measured here. A stream is driven on a `ManualClock`: a real-time clock to
+the player (so the late-frame rule and the read guard apply) whose time moves only when the
+player sleeps or the test moves it. It starts at 2**30 s and the frames run at 64 Hz, so
+every deadline (2**30 + k/64) is an exact binary fraction and "exactly one period late" is
+exact. Expected values are worked out by hand in each test from SPEC §7 / docs/robot.md:
+approach within 1.5°, timeout 1.5 x the expected time + 1 s, a frame more than one period
+late dropped (never the last), a read started only if its timeout ends READ_GUARD_S (1 ms)
+before the next frame, a servo lost after 5 missed reads over 0.5 s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import threading
+import time
+
+import numpy as np
+import pytest
+from helpers.robot import CFG, RIGHT, nine_joint_wave, sim_robot
+from helpers.trajectories import ramp
+
+from zeno_session.robot import stream as stream_mod
+from zeno_session.robot.base import Clock, VirtualClock
+from zeno_session.robot.control_table import DPS_PER_SPEED_UNIT
+from zeno_session.robot.plan import plan_playback
+from zeno_session.robot.player import play_trajectory, safe_stop
+from zeno_session.robot.sim import SimulatedRobot
+from zeno_session.robot.stream import (
+    READ_GUARD_S,
+    Stopped,
+    Stream,
+    TimingStats,
+    Watchdog,
+    approach,
+)
+from zeno_session.trajectory import arm_columns
+
+LEFT = arm_columns("left")
+BASE = 2.0 ** 30  # > any monotonic reading (34 years of uptime), exact in binary
+RATE = 64.0  # period 1/64 s: exact in binary
+P = 1.0 / RATE
+
+
+class ManualClock(Clock):
+    """A real-time clock to the player whose time moves only by `sleep_until` or the test."""
+
+    virtual = False
+
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, t: float) -> None:
+        self.t = max(self.t, t)
+
+
+class NsClock(VirtualClock):
+    """A virtual clock that counts whole nanoseconds, as `time.monotonic_ns` does."""
+
+    def __init__(self) -> None:
+        super().__init__(0.0)
+        self.ns = 0
+
+    def now(self) -> float:
+        return self.ns / 1e9
+
+    def sleep_until(self, t: float) -> None:
+        self.ns = max(self.ns, round(t * 1e9))
+
+
+class Recorder(SimulatedRobot):
+    """Logs every read (clock time, joints asked, deadline) and write (time, goals, speeds)."""
+
+    def __init__(self, config, **kw) -> None:
+        super().__init__(config, **kw)
+        self.read_log: list[tuple[float, tuple[str, ...] | None, float | None]] = []
+        self.write_log: list[tuple[float, dict, dict | None]] = []
+
+    def read_present(self, joints=None, *, deadline=None):
+        self.read_log.append((self.clock.now(), None if joints is None else tuple(joints),
+                              deadline))
+        return super().read_present(joints, deadline=deadline)
+
+    def write_goals(self, goals_deg, speeds_dps=None):
+        self.write_log.append((self.clock.now(), dict(goals_deg),
+                               None if speeds_dps is None else dict(speeds_dps)))
+        super().write_goals(goals_deg, speeds_dps)
+
+
+def left_ramp(robot: SimulatedRobot, duration: float = 1.0):
+    """A left-arm ramp starting exactly where `robot` reads back (inside every limit): the
+    approach then has nothing to move and leaves the clock where it was."""
+    here = robot.read_present(LEFT)
+    return ramp(duration=duration, start=tuple(here[j] for j in LEFT), cols=LEFT)
+
+
+def make_stream(robot: SimulatedRobot, traj, progress=None, **kw) -> Stream:
+    """A 64 Hz stream of `traj` on `robot` (already on a ManualClock at BASE); the watchdog
+    (wall clock) is set far out of the way unless `watchdog_s` is given."""
+    plan = plan_playback(traj, CFG, rate_hz=kw.pop("rate_hz", RATE), baud=robot.baud,
+                         read_time_s=robot.read_time_s())
+    assert not plan.refused, plan.problems
+    kw.setdefault("watchdog_s", 60.0)
+    return Stream(robot, plan, CFG, robot.clock, TimingStats(), progress=progress, **kw)
+
+
+def run(stream: Stream) -> Stream:
+    """setup, every update, close (always), as the player runs a stream."""
+    try:
+        stream.setup()
+        for k in range(len(stream.plan.times)):
+            stream.update(k)
+    finally:
+        stream.close()
+    return stream
+
+
+def manual_stream(robot: SimulatedRobot, traj, progress=None) -> Stream:
+    return run(make_stream(robot, traj, progress))
+
+
+def on_manual_clock(cls=SimulatedRobot, **kw):
+    robot = cls(CFG, clock=ManualClock(BASE), **kw)
+    robot.connect()
+    return robot
+
+
+def target(k: int) -> float:
+    """Frame k's deadline on the manual clock: t0 = BASE + one period, then k periods."""
+    return BASE + P + k * P
+
+
+# -- records and the watchdog -------------------------------------------------------------
+def test_timing_stats_to_dict_holds_every_field_and_the_cpu_fraction():
+    stats = TimingStats(frames_sent=7, stream_wall_s=2.0, stream_cpu_s=0.5)
+    d = stats.to_dict()
+    assert set(d) == {f.name for f in dataclasses.fields(TimingStats)} | {"cpu_fraction"}
+    assert d["frames_sent"] == 7 and d["cpu_fraction"] == 0.25  # 0.5 s CPU in 2 s
+    assert TimingStats().to_dict()["cpu_fraction"] == 0.0  # no wall time: not a division
+
+
+def test_stopped_says_why_as_any_exception_does():
+    stop = Stopped("fault", "watchdog: the command stream stalled")
+    assert (stop.status, stop.message) == ("fault", "watchdog: the command stream stalled")
+    assert str(stop) == "watchdog: the command stream stalled"
+
+
+class _FakeTime:
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+    def monotonic(self) -> float:
+        return self.t
+
+
+class _Waits:
+    """Stands in for the watchdog's Event: each wait(dt) moves the fake time on by dt."""
+
+    def __init__(self, clock: _FakeTime) -> None:
+        self.clock, self.asked, self.flag = clock, [], False
+
+    def wait(self, dt: float) -> bool:
+        self.asked.append(dt)
+        if not self.flag:
+            self.clock.t += dt
+        return self.flag
+
+    def set(self) -> None:
+        self.flag = True
+
+
+def test_the_watchdog_checks_four_times_a_timeout_and_fires_once_past_it(monkeypatch):
+    """timeout 1 s, checked every 0.25 s: at 1.0 s exactly the stream has not yet been silent
+    for more than the timeout; the check at 1.25 s fires, once, and the watchdog ends. The
+    timer runs from start(), not from when the watchdog was made."""
+    fake = _FakeTime(100.0)
+    monkeypatch.setattr(stream_mod, "time", fake)
+    fired_at: list[float] = []
+    wd = Watchdog(1.0, lambda: fired_at.append(fake.t))
+    waits = _Waits(fake)
+    wd._done = waits
+    fake.t = 150.0  # made long before it is started
+    wd.start()
+    wd._thread.join(5.0)
+    assert not wd._thread.is_alive()
+    assert fired_at == [151.25] and wd.fired
+    assert waits.asked == [0.25] * 6  # five checks, then the wait that sees it done
+    assert wd.message == "watchdog: the command stream stalled for more than 1000 ms"
+
+
+def test_stopping_a_watchdog_whose_stop_action_hangs_returns_within_a_second():
+    entered, release = threading.Event(), threading.Event()
+
+    def hangs() -> None:  # e.g. a torque-off stuck behind a bus that never frees
+        entered.set()
+        release.wait(10.0)
+
+    wd = Watchdog(0.02, hangs).start()
+    try:
+        assert entered.wait(5.0)
+        t0 = time.monotonic()
+        wd.stop()
+        took = time.monotonic() - t0
+        assert took < 1.8, took  # join(1.0): bounded, whatever the stop action does
+    finally:
+        release.set()
+
+
+def test_the_watchdog_is_a_daemon_thread_named_for_thread_dumps_and_ends_with_the_replay():
+    seen: list[list[threading.Thread]] = []
+    res = play_trajectory(sim_robot(), ramp(duration=0.1), CFG, realtime=False,
+                          progress=lambda i, *_: seen.append(threading.enumerate())
+                          if i == 1 else None)
+    assert res.ok
+    dogs = [t for t in seen[0] if t.name == "replay-watchdog"]
+    assert len(dogs) == 1 and dogs[0].daemon  # never keeps the interpreter alive
+    assert not dogs[0].is_alive()  # stopped and joined when the replay ended
+
+
+# -- the approach ---------------------------------------------------------------------------
+def test_the_approach_polls_the_moved_joints_every_50_ms_until_all_are_there():
+    """right_alpha 30° from where it reads, at 20 °/s (30 speed units of 0.666 °/s = 19.98
+    °/s in the servo model): within 1.5° after 28.5 / 19.98 = 1.426 s, so the polls at
+    0.05, 0.10, ..., 1.40 s find it far and the one at 1.45 s ends the approach. Only the
+    four joints played are read (never the whole robot)."""
+    robot = Recorder(CFG)
+    robot.connect()
+    here = robot.read_present(RIGHT)
+    robot.read_log.clear()
+    start = (here["right_alpha"] + 30.0, here["right_beta"], here["right_gamma"], 0.0)
+    res = play_trajectory(robot, ramp(duration=0.1, start=start, speed=(0, 0, 0, 0)), CFG,
+                          realtime=False, start_speed_dps=20.0)
+    assert res.ok, res.message
+    t_move = robot.write_log[0][0]  # the approach's goal write
+    t_first_frame = robot.write_log[1][0]
+    polls = [(t - t_move, j) for t, j, _ in robot.read_log[1:] if t < t_first_frame]
+    assert [round(t, 9) for t, _ in polls] == [round(0.05 * k, 9) for k in range(1, 30)]
+    assert all(j == RIGHT for _, j in polls)
+    assert robot.read_log[0][1] == RIGHT  # the first read, before torque on
+    # the stream starts one period after the last poll
+    assert t_first_frame - t_move == pytest.approx(1.45 + 0.02, abs=1e-9)
+
+
+def test_a_short_approach_checks_once_it_has_had_its_time():
+    """A 0.6° move at 30 °/s takes 0.02 s (< one 50 ms poll): the one check is at 0.02 s,
+    not at once (the joint is inside 1.5° from the start, so a check at once would pass)."""
+    robot = Recorder(CFG)
+    robot.connect()
+    here = robot.read_present(RIGHT)
+    robot.read_log.clear()
+    start = (here["right_alpha"] + 0.6, here["right_beta"], here["right_gamma"], 0.0)
+    res = play_trajectory(robot, ramp(duration=0.1, start=start, speed=(0, 0, 0, 0)), CFG,
+                          realtime=False)
+    assert res.ok, res.message
+    t_move, t_first_frame = robot.write_log[0][0], robot.write_log[1][0]
+    polls = [t - t_move for t, _j, _ in robot.read_log[1:] if t < t_first_frame]
+    assert polls == [pytest.approx(0.6 / 30.0, abs=1e-9)]
+
+
+class _ReadsAs(Recorder):
+    """Reports `fixed` joints at fixed angles, and drops `unread` joints after the first read
+    (the approach's first read needs every joint; its polls then miss them)."""
+
+    def __init__(self, fixed: dict[str, float], unread: tuple[str, ...] = ()) -> None:
+        super().__init__(CFG)
+        self.fixed, self.unread, self.calls = fixed, unread, 0
+        self.connect()
+
+    def read_present(self, joints=None, **kw):
+        got = super().read_present(joints, **kw)
+        got.update({j: v for j, v in self.fixed.items() if j in got})
+        self.calls += 1
+        if self.calls > 1:
+            for j in self.unread:
+                got.pop(j, None)
+        return got
+
+
+@pytest.mark.parametrize(("reads", "ok"), [(3.5, True), (3.49, False)])
+def test_a_joint_exactly_at_the_tolerance_counts_as_at_the_start_pose(reads, ok):
+    """right_beta starts at 5.0° (the ramp's start); read back at 3.5° it is 1.5° off, which
+    is within the tolerance (docs/robot.md: "within 1.5°"); at 3.49° it is not."""
+    robot = _ReadsAs({"right_beta": reads})
+    res = play_trajectory(robot, ramp(duration=0.2), CFG, realtime=False)
+    assert res.ok is ok, res.message
+    if not ok:
+        assert "start pose not reached" in res.message and "right_beta at 3.5° (goal 5.0°)" \
+            in res.message
+
+
+def test_the_timeout_message_names_each_joint_that_is_far_or_unread():
+    """right_beta stuck at 0° with its goal at 30° (at 20 °/s: 1.5 s, allowed 1.5 x 1.5 + 1
+    = 3.25 s, printed 3.2) and right_gamma unanswered after the first read."""
+    robot = _ReadsAs({"right_beta": 0.0}, unread=("right_gamma",))
+    res = play_trajectory(robot, ramp(start=(30.0, 30.0, 0.0, 15.0)), CFG, realtime=False,
+                          start_speed_dps=20.0)
+    assert res.status == "fault"
+    assert res.message == ("start pose not reached within 3.2 s: right_beta at 0.0° (goal "
+                           "30.0°), right_gamma unread; robot stopped (torque off)")
+    assert robot.estopped and len(res.command) == 0
+
+
+def test_the_approach_gives_up_only_once_more_than_the_allowed_time_has_passed():
+    """The same stuck joint on a nanosecond clock (polls exactly every 0.05 s from 0): the
+    poll at 3.25 s is at the limit, not past it; the fault comes at the next, 3.30 s."""
+    clock = NsClock()
+    robot = _ReadsAs({"right_beta": 0.0})
+    robot.use_clock(clock)
+    plan = plan_playback(ramp(start=(30.0, 30.0, 0.0, 15.0)), CFG)
+    with pytest.raises(Exception, match=r"^start pose not reached within 3\.2 s") as err:
+        approach(robot, plan, CFG, clock, lambda: None, 20.0)
+    assert type(err.value).__name__ == "RobotError"
+    assert clock.ns == 3_300_000_000
+
+
+def test_the_approach_reads_each_joint_three_times_then_names_the_silent_ones():
+    """Before torque comes on the player needs every joint's position: up to three reads
+    (the later ones asking only for what is missing). Two failed reads are survived."""
+    robot = sim_robot()
+    robot.fail_reads("right_beta", 3)
+    robot.fail_reads("right_gamma", 3)
+    res = play_trajectory(robot, ramp(duration=0.2), CFG, realtime=False)
+    assert res.status == "fault"
+    assert res.message == ("cannot read the present position of right_beta, right_gamma; "
+                           "robot stopped (torque off)")
+    assert robot.writes == 0 and len(res.command) == 0
+    robot = sim_robot()
+    robot.fail_reads("right_beta", 2)
+    assert play_trajectory(robot, ramp(duration=0.2), CFG, realtime=False).ok
+
+
+def test_nothing_to_move_holds_the_start_at_the_slowest_speed_on_the_played_joints_only():
+    """A left-arm replay starting where the arm reads back: one approach write, the start
+    pose at the slowest moving speed (1 unit = 0.666 °/s; never 0 = full speed, never the
+    max); torque is switched on for the left arm only."""
+    robot = Recorder(CFG)
+    robot.connect()
+    here = robot.read_present(LEFT)
+    traj = ramp(duration=0.1, start=tuple(here[j] for j in LEFT), cols=LEFT)
+    res = play_trajectory(robot, traj, CFG, realtime=False)
+    assert res.ok
+    _t, goals, speeds = robot.write_log[0]
+    assert goals == pytest.approx(here)
+    assert speeds == pytest.approx(dict.fromkeys(LEFT, DPS_PER_SPEED_UNIT))
+    torque = {j: s.torque_on for j, s in robot.status().items()}
+    assert torque == {j: j in LEFT for j in CFG.joints}
+
+
+def test_a_move_of_exactly_1_ms_at_the_cap_is_a_move():
+    """right_alpha 0.001° from its goal at a 1 °/s cap: 1 ms, not under 1 ms, so it is moved
+    at the cap (1 °/s, not the slowest speed) and its arrival checked once at 1 ms."""
+    robot = _ReadsAs({"right_alpha": 0.0, "right_beta": 5.0, "right_gamma": 0.0,
+                      "right_theta": 20.0})
+    res = play_trajectory(robot, ramp(duration=0.1, start=(0.001, 5.0, 0.0, 20.0),
+                                      speed=(0, 0, 0, 0)), CFG, realtime=False,
+                          start_speed_dps=1.0)
+    assert res.ok, res.message
+    (t_move, _goals, speeds), (t_frame, _, _) = robot.write_log[:2]
+    assert speeds["right_alpha"] == pytest.approx(1.0)
+    assert speeds["right_beta"] == pytest.approx(DPS_PER_SPEED_UNIT)
+    polls = [t - t_move for t, _j, _d in robot.read_log[1:] if t < t_frame]
+    assert polls == [pytest.approx(0.001, abs=1e-9)]
+
+
+# -- the stream on a manual real-time clock ---------------------------------------------------
+def test_a_frame_exactly_one_period_late_is_sent_later_ones_dropped_the_last_always_sent():
+    """Frame 6's time is made to come exactly one period late (sent), frame 11's one period
+    and 1/128 s late (dropped), and the last frame's three periods late (sent: it ends on
+    the final pose)."""
+    robot = on_manual_clock()
+    traj = left_ramp(robot)
+    clock = robot.clock
+
+    def stall(k, n, *_):
+        if k == 5:
+            clock.t = target(6) + P
+        elif k == 10:
+            clock.t = target(11) + P + P / 2
+        elif k == n - 2:
+            clock.t = target(n - 1) + 3 * P
+
+    stream = manual_stream(robot, traj, stall)
+    n = len(stream.plan.times)
+    assert n == 65  # 1 s at 64 Hz, both ends
+    dropped = np.flatnonzero(np.isnan(stream.sent)).tolist()
+    assert dropped == [11] and stream.stats.frames_skipped == 1
+    assert stream.stats.frames_sent == n - 1
+    assert stream.sent[6] == target(6) + P and stream.sent[n - 1] == target(n - 1) + 3 * P
+    np.testing.assert_array_equal(stream.cmd[-1], stream.plan.goals[-1])
+
+
+class _BusyBus(SimulatedRobot):
+    """Each read keeps the bus busy for its whole timeout (4 ms) after the frame's write."""
+
+    def read_timeout_s(self) -> float:
+        return 0.004
+
+    def bus_free_at(self) -> float:
+        return self.clock.now() + 0.004 * self.since_write
+
+    def write_goals(self, goals_deg, speeds_dps=None):
+        super().write_goals(goals_deg, speeds_dps)
+        self.since_write = 0
+
+    def read_present(self, joints=None, *, deadline=None):
+        self.since_write = getattr(self, "since_write", 0) + 1
+        self.deadlines = [*getattr(self, "deadlines", []), (tuple(joints or ()), deadline)]
+        return super().read_present(joints, deadline=deadline)
+
+
+def test_reads_stop_where_the_next_read_would_end_inside_the_guard_round_robin():
+    """A 64 Hz frame (15.625 ms) leaves reads until 14.625 ms (1 ms guard). Reads of 4 ms
+    each end at 4, 8 and 12 ms; a fourth would end at 16 ms: three of the four joints are
+    read per frame, continuing round-robin (frame k reads joints 3k, 3k+1, 3k+2 mod 4), each
+    with the frame's read deadline; the progress callback gets the three readings."""
+    robot = on_manual_clock(_BusyBus)
+    traj = left_ramp(robot, duration=0.5)  # 32 periods: frame k at k/64 s
+    seen: list = []
+    robot.deadlines = []
+    stream = manual_stream(robot, traj, lambda k, n, goals, present: seen.append(present))
+    stream_reads = robot.deadlines[1:]  # after the approach's one read
+    n = len(stream.plan.times)
+    assert stream.plan.reads_per_frame == 4  # the budget allows 4: the guard stops at 3
+    assert len(stream_reads) == 3 * n and stream.stats.reads_ok == 3 * n
+    for k in range(n):
+        expected = [LEFT[(3 * k + m) % 4] for m in range(3)]
+        assert [j for (j,), _ in stream_reads[3 * k:3 * k + 3]] == expected, k
+        assert all(d == target(k) + P - READ_GUARD_S for _, d in stream_reads[3 * k:3 * k + 3])
+        assert set(seen[k]) == set(expected)
+        unread = LEFT.index(LEFT[(3 * k + 3) % 4])
+        assert np.isnan(stream.fb[k, unread]) and np.isfinite(np.delete(stream.fb[k], unread)).all()
+
+
+class _FreeAtGuard(SimulatedRobot):
+    """The bus frees exactly at the read guard (1 ms before the next frame), and a read takes
+    no time: a read then ends exactly at the guard."""
+
+    def read_timeout_s(self) -> float:
+        return 0.0
+
+    def bus_free_at(self) -> float:
+        return self.clock.now() + P - READ_GUARD_S
+
+
+def test_a_read_that_ends_exactly_at_the_guard_is_started():
+    robot = on_manual_clock(_FreeAtGuard)
+    stream = manual_stream(robot, left_ramp(robot, duration=0.1))
+    n = len(stream.plan.times)
+    assert stream.stats.reads_ok == 4 * n and np.isfinite(stream.fb).all()
+
+
+def test_each_frame_hands_the_robot_its_goals_and_moving_speeds():
+    """The ramp moves at 30, 15, -10 and 20 °/s: every streamed frame's moving speeds are
+    those (never left out, which would be each joint's max speed)."""
+    robot = Recorder(CFG)
+    robot.connect()
+    traj = ramp(duration=0.2)
+    res = play_trajectory(robot, traj, CFG, realtime=False)
+    assert res.ok
+    frames = robot.write_log[1:]
+    assert len(frames) == len(traj)
+    for k, (_t, goals, speeds) in enumerate(frames):
+        assert goals == pytest.approx(dict(zip(RIGHT, traj.values[k], strict=True)))
+        assert speeds == pytest.approx(dict(zip(RIGHT, (30.0, 15.0, 10.0, 20.0), strict=True)))
+    # a virtual clock's time is not monotonic seconds: no read deadline is passed with it
+    stream_reads = [d for _t, _j, d in robot.read_log[1:]]
+    assert stream_reads and all(d is None for d in stream_reads)
+    assert res.timing.reads_ok == 4 * len(traj) and res.timing.reads_failed == 0
+
+
+def test_stop_messages_and_the_logs_of_a_stream_stopped_midway():
+    """A stop request after frame 3 ends the stream at frame 4's check: frames 0..4 have
+    their due times, the frames never reached have none (NaN); the messages are the ones
+    docs/robot.md gives for a stop request and for an emergency stop between frames."""
+    robot = on_manual_clock()
+    stop = threading.Event()
+    stream = make_stream(robot, left_ramp(robot, 0.5), lambda k, *_: stop.set() if k == 3
+                         else None, stop_event=stop)
+    with pytest.raises(Stopped) as err:
+        run(stream)
+    assert (err.value.status, err.value.message) == (
+        "stopped", "stopped on request; torque left on, holding the last goal")
+    assert stream.targets[:5].tolist() == [target(k) for k in range(5)]
+    assert np.isnan(stream.targets[5:]).all() and np.isnan(stream.sent[4:]).all()
+    assert stream.frames_logged() == 4
+    robot = sim_robot()
+    res = play_trajectory(robot, ramp(duration=0.5), CFG, realtime=False,
+                          progress=lambda k, *_: robot.emergency_stop() if k == 3 else None)
+    assert (res.status, res.message) == ("stopped", "emergency stop: torque switched off")
+    assert len(res.command) == 4
+
+
+@pytest.mark.parametrize(("rate", "timeout"), [(16.0, 0.625), (64.0, 0.25)])
+def test_the_default_watchdog_is_10_periods_but_never_under_a_quarter_second(rate, timeout):
+    """docs/robot.md: "no frame for max(0.25 s, 10 periods)"; at 16 Hz 10 periods = 0.625 s,
+    at 64 Hz 0.156 s, raised to 0.25 s."""
+    robot = on_manual_clock()
+    stream = make_stream(robot, left_ramp(robot, 0.5), rate_hz=rate, watchdog_s=None)
+    try:
+        stream.setup()
+        assert stream.watchdog is not None and stream.watchdog.timeout_s == timeout
+    finally:
+        stream.close()
+
+
+class _ReadTimeout(SimulatedRobot):
+    """Reads time out after `timeout_s`; the bus is free as soon as a frame is written."""
+
+    timeout_s = P
+
+    def read_timeout_s(self) -> float:
+        return self.timeout_s
+
+    def bus_free_at(self) -> float:
+        return self.clock.now()
+
+
+@pytest.mark.parametrize(("timeout_s", "warned"), [(P, True), (P - READ_GUARD_S, False)])
+def test_a_read_timeout_that_cannot_end_before_the_guard_is_warned_and_nothing_is_read(
+        timeout_s, warned):
+    """A 15.625 ms read timeout in a 15.625 ms frame cannot end 1 ms before the next frame:
+    the plan says so and no read is started; one of 14.625 ms just fits."""
+    robot = on_manual_clock(_ReadTimeout)
+    robot.timeout_s = timeout_s
+    stream = manual_stream(robot, left_ramp(robot, 0.25))
+    warning = [w for w in stream.plan.warnings if w.startswith("a position read may take")]
+    if warned:
+        assert warning == ["a position read may take up to 16 ms (its reply timeout), more "
+                           "than a 16 ms frame: nothing is read back during the stream"]
+        assert stream.stats.reads_ok == 0
+    else:
+        assert warning == [] and stream.stats.reads_ok > 0
+
+
+def test_a_replay_reports_the_cpu_time_of_its_stream():
+    res = play_trajectory(sim_robot(), ramp(duration=0.2), CFG, realtime=False)
+    t = res.timing
+    assert isinstance(t.stream_cpu_s, float) and 0.0 <= t.stream_cpu_s <= t.stream_wall_s + 0.01
+    assert t.to_dict()["cpu_fraction"] == t.cpu_fraction >= 0.0
+
+
+class _SlowReads(SimulatedRobot):
+    read_s = 0.05
+
+    def read_time_s(self) -> float:
+        return self.read_s
+
+
+def test_with_no_read_per_frame_progress_gets_none_and_nothing_is_read():
+    """A 50 ms read does not fit next to a 20 ms frame's command: no reads at all, and the
+    progress callback is told so (None), not handed an empty reading."""
+    robot = _SlowReads(CFG)
+    robot.connect()
+    seen: list = []
+    res = play_trajectory(robot, ramp(duration=0.1), CFG, realtime=False,
+                          progress=lambda k, n, goals, present: seen.append(present))
+    assert res.ok and len(seen) == 6 and all(p is None for p in seen)
+    assert res.timing.reads_per_frame == 0 and res.timing.reads_ok == 0
+    assert np.isnan(res.feedback.values).all()
+    assert any("no position read fits" in w for w in res.warnings)
+
+
+def test_a_servo_missing_5_reads_over_half_a_second_is_lost_at_the_fifth():
+    """Nine joints, one 8 ms read per 20 ms frame (16 ms free after the 0.53 ms command):
+    each joint is read every 9 frames (0.18 s). right_beta (index 1) stops answering after
+    frame 0: misses at frames 1, 10, 19, 28, 37; at the fifth it has been silent since the
+    stream's start, 38 periods = 0.76 s >= 0.5 s: lost, frames 0..37 logged."""
+    robot = _SlowReads(CFG)
+    robot.read_s = 0.008
+    robot.connect()
+    res = play_trajectory(robot, nine_joint_wave(1.2), CFG, realtime=False,
+                          progress=lambda k, *_: robot.fail_reads("right_beta", 999)
+                          if k == 0 else None)
+    assert res.timing.reads_per_frame == 1
+    assert res.status == "fault"
+    assert res.message == ("right_beta: servo id 2 missed 5 reads in a row (0.76 s without an "
+                           "answer); robot stopped (torque off)")
+    assert len(res.command) == 38 and res.timing.reads_failed == 5
+
+
+class _LosesPortAfterFrame0(SimulatedRobot):
+    def write_goals(self, goals_deg, speeds_dps=None):
+        super().write_goals(goals_deg, speeds_dps)
+        if self.writes == 2:  # the approach's write, then frame 0's
+            self.inject_port_loss()
+
+
+def test_a_fault_right_after_the_first_frame_keeps_that_frame_in_the_logs():
+    robot = _LosesPortAfterFrame0(CFG)
+    robot.connect()
+    traj = ramp(duration=0.2)
+    res = play_trajectory(robot, traj, CFG, realtime=False)
+    assert res.status == "fault" and res.message.startswith("simulated serial port lost")
+    assert len(res.command) == 1
+    np.testing.assert_allclose(res.command.values[0], traj.values[0])
+
+
+def test_update_before_setup_is_refused():
+    robot = sim_robot()
+    plan = plan_playback(ramp(duration=0.1), CFG)
+    stream = Stream(robot, plan, CFG, Clock(), TimingStats())
+    with pytest.raises(RuntimeError, match=r"^Stream\.update\(\) before setup\(\)$"):
+        stream.update(0)
+    assert robot.writes == 0
+
+
+# -- safe_stop ------------------------------------------------------------------------------
+NOT_SENT = ("the torque-off could not be sent ({}): the servos may still hold their last "
+            "goal; switch the robot's power off if it does not go limp")
+
+
+class _StopFails(SimulatedRobot):
+    def emergency_stop(self) -> None:
+        raise OSError("adapter unplugged")
+
+
+def test_safe_stop_says_when_the_torque_off_raised_and_why():
+    robot = _StopFails(CFG)
+    robot.connect()
+    assert safe_stop(robot) == NOT_SENT.format("adapter unplugged")
+    res = play_trajectory(robot, ramp(), CFG, realtime=False,
+                          progress=lambda k, *_: robot.inject_alarm("right_beta") if k == 3
+                          else None)
+    assert res.status == "fault"
+    assert res.message.endswith("; " + NOT_SENT.format("adapter unplugged"))
+    assert re.match(r"servo 2 \(right_beta\) reports ", res.message), res.message
+
+
+def test_safe_stop_says_when_the_robot_could_not_send_its_stop():
+    robot = sim_robot()
+    robot.stop_error = "write failed: port closed"  # as a serial robot records it
+    assert safe_stop(robot) == NOT_SENT.format("write failed: port closed")
+    assert safe_stop(sim_robot()) == "robot stopped (torque off)"
