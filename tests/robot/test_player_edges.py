@@ -25,11 +25,13 @@ import pytest
 from helpers.robot import CFG, RIGHT, nine_joint_wave, sim_robot
 from helpers.trajectories import ramp
 
+from zeno_session.robot import player as player_mod
 from zeno_session.robot import stream as stream_mod
-from zeno_session.robot.base import Clock, VirtualClock
+from zeno_session.robot.base import Clock, EmergencyStopped, VirtualClock
 from zeno_session.robot.control_table import DPS_PER_SPEED_UNIT
 from zeno_session.robot.plan import plan_playback
-from zeno_session.robot.player import play_trajectory, safe_stop
+from zeno_session.robot.player import period_stats, play_trajectory, safe_stop
+from zeno_session.robot.serial_robot import SerialRobot
 from zeno_session.robot.sim import SimulatedRobot
 from zeno_session.robot.stream import (
     READ_GUARD_S,
@@ -39,7 +41,7 @@ from zeno_session.robot.stream import (
     Watchdog,
     approach,
 )
-from zeno_session.trajectory import arm_columns
+from zeno_session.trajectory import AngleTrajectory, arm_columns
 
 LEFT = arm_columns("left")
 BASE = 2.0 ** 30  # > any monotonic reading (34 years of uptime), exact in binary
@@ -639,3 +641,226 @@ def test_safe_stop_says_when_the_robot_could_not_send_its_stop():
     robot.stop_error = "write failed: port closed"  # as a serial robot records it
     assert safe_stop(robot) == NOT_SENT.format("write failed: port closed")
     assert safe_stop(sim_robot()) == "robot stopped (torque off)"
+
+
+# -- period_stats ---------------------------------------------------------------------------
+def test_period_stats_by_hand_skipping_unsent_frames_and_their_neighbours():
+    """Six 20 ms frames, frame 2 never sent. Period errors only between consecutive sent
+    frames: (0, 1) 21 - 20 = +1 ms, (3, 4) 16 - 20 = -4 ms, (4, 5) 19 - 20 = -1 ms; the
+    1 -> 3 step spans a dropped frame and is left out. |errors| 1, 4, 1 ms: median 1, max 4,
+    p99 by linear interpolation 1 + 0.98 x (4 - 1) = 3.94. Lateness (sent - due) 0, 1, 5, 1,
+    0 ms: median 1, max 5."""
+    nominal = np.arange(6) * 0.02
+    sent = np.array([0.0, 0.021, np.nan, 0.065, 0.081, 0.1])
+    stats = TimingStats()
+    period_stats(sent, nominal, nominal.copy(), stats)
+    assert stats.median_period_error_ms == pytest.approx(1.0)
+    assert stats.p99_period_error_ms == pytest.approx(3.94)
+    assert stats.max_period_error_ms == pytest.approx(4.0)
+    assert stats.median_lateness_ms == pytest.approx(1.0)
+    assert stats.max_lateness_ms == pytest.approx(5.0)
+
+
+def test_period_stats_with_two_sent_frames_and_with_none():
+    stats = TimingStats()
+    period_stats(np.array([1.0, 1.023]), np.array([0.0, 0.02]), np.array([1.0, 1.02]), stats)
+    assert stats.max_period_error_ms == pytest.approx(3.0)  # 23 ms for a 20 ms step
+    assert stats.median_period_error_ms == pytest.approx(3.0)
+    assert stats.max_lateness_ms == pytest.approx(3.0)
+    empty = TimingStats()
+    period_stats(np.full(3, np.nan), np.arange(3) * 0.02, np.arange(3) * 0.02, empty)
+    assert empty == TimingStats()  # nothing sent: nothing to say
+
+
+# -- how a replay ends: its message, record and stop ----------------------------------------
+def test_a_completed_replay_says_how_many_frames_and_its_logs_carry_the_record():
+    res = play_trajectory(sim_robot(), ramp(duration=0.2), CFG, realtime=False)
+    assert res.message == "played 11 frames at 50.0 Hz"  # 0.2 s at 50 Hz, both ends
+    record = {"rate_hz": 50.0, "robot": "SimulatedRobot", "stretch_factor": 1.0,
+              "status": "completed", "message": "played 11 frames at 50.0 Hz"}
+    assert res.command.meta == record and res.feedback.meta == record
+    one = play_trajectory(sim_robot(), ramp(duration=0.0), CFG, realtime=False)
+    assert one.message == "played 1 frame at 50.0 Hz" and len(one.command) == 1
+    nan = ramp(duration=0.2)
+    nan.values[3, 1] = np.nan
+    held = play_trajectory(sim_robot(), nan, CFG, realtime=False)
+    assert held.warnings == ["1 NaN sample(s) held at the previous value"]
+
+
+def test_a_replay_on_a_real_time_clock_says_how_many_late_frames_it_dropped(monkeypatch):
+    robot = on_manual_clock()
+    monkeypatch.setattr(player_mod, "Clock", lambda: robot.clock)
+    res = play_trajectory(robot, left_ramp(robot), CFG, rate_hz=RATE, watchdog_s=60.0,
+                          progress=lambda k, *_: setattr(robot.clock, "t", target(11) + 1.5 * P)
+                          if k == 10 else None)
+    assert res.ok
+    assert res.message == "played 64 frames at 64.0 Hz (1 late frames dropped)"  # of 65
+
+
+def test_a_stopped_replay_still_reports_how_it_kept_time(monkeypatch):
+    """Frame 4 is sent half a period late (the clock jumps 1.5 periods after frame 3), then a
+    stop request ends the replay: over frames 0..4 the lateness is 0, 0, 0, 0, 7.8125 ms
+    (P/2 = 1/128 s) and so is the 3 -> 4 period error; p99 of 0, 0, 0, 7.8125 is
+    0.97 x 7.8125 = 7.578125 ms (linear interpolation)."""
+    robot = on_manual_clock()
+    monkeypatch.setattr(player_mod, "Clock", lambda: robot.clock)
+    stop = threading.Event()
+
+    def progress(k, *_):
+        if k == 3:
+            robot.clock.t += 1.5 * P
+        elif k == 4:
+            stop.set()
+
+    res = play_trajectory(robot, left_ramp(robot), CFG, rate_hz=RATE, watchdog_s=60.0,
+                          stop_event=stop, progress=progress)
+    assert res.status == "stopped" and len(res.command) == 5
+    t = res.timing
+    assert t.max_lateness_ms == pytest.approx(7.8125) and t.median_lateness_ms == 0.0
+    assert t.max_period_error_ms == pytest.approx(7.8125)
+    assert t.p99_period_error_ms == pytest.approx(7.578125) and t.median_period_error_ms == 0.0
+
+
+def _wait_for_stop(robot) -> None:
+    """Block (at most 5 s) until the watchdog has switched the robot off."""
+    deadline = time.monotonic() + 5.0
+    while not robot.estopped and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert robot.estopped
+
+
+def test_a_stall_between_frames_is_a_watchdog_fault_and_the_robot_stopped():
+    robot = sim_robot()
+    res = play_trajectory(robot, ramp(), CFG, realtime=False, watchdog_s=0.05,
+                          progress=lambda k, *_: _wait_for_stop(robot) if k == 3 else None)
+    assert res.status == "fault"
+    assert res.message == ("watchdog: the command stream stalled for more than 50 ms; "
+                           "robot stopped (torque off)")
+    assert len(res.command) == 4
+
+
+class _WriteHook(SimulatedRobot):
+    """Runs `hook(self)` before its `at`-th goal write (1 = the approach's)."""
+
+    def __init__(self, at: int, hook) -> None:
+        super().__init__(CFG)
+        self.at, self.hook, self.n = at, hook, 0
+        self.connect()
+
+    def write_goals(self, goals_deg, speeds_dps=None):
+        self.n += 1
+        if self.n == self.at:
+            self.hook(self)
+        super().write_goals(goals_deg, speeds_dps)
+
+
+def test_a_stall_inside_a_goal_write_is_a_watchdog_fault_not_a_stop():
+    robot = _WriteHook(4, _wait_for_stop)  # the approach, frames 0 and 1, then frame 2 hangs
+    res = play_trajectory(robot, ramp(), CFG, realtime=False, watchdog_s=0.05)
+    assert res.status == "fault"
+    assert res.message == ("watchdog: the command stream stalled for more than 50 ms; "
+                           "robot stopped (torque off)")
+    assert len(res.command) == 2
+
+
+def test_an_emergency_stop_that_refuses_a_frame_ends_the_replay_stopped_saying_so():
+    robot = _WriteHook(3, lambda r: r.emergency_stop())  # just before frame 1's write
+    res = play_trajectory(robot, ramp(), CFG, realtime=False)
+    assert (res.status, res.message) == ("stopped", str(EmergencyStopped(
+        "emergency stop is active: torque is off; switch torque on to command the robot "
+        "again")))
+    assert len(res.command) == 1
+
+
+def test_an_unexpected_error_still_switches_the_robot_off_and_is_raised():
+    robot = sim_robot()
+
+    def boom(k, *_):
+        if k == 3:
+            raise ValueError("a bug in the progress display")
+
+    with pytest.raises(ValueError, match="a bug in the progress display"):
+        play_trajectory(robot, ramp(), CFG, realtime=False, progress=boom)
+    assert robot.estopped and not any(s.torque_on for s in robot.status().values())
+
+
+# -- what play_trajectory plans with and refuses ---------------------------------------------
+class _Bus57600(SimulatedRobot):
+    """A robot whose bus runs at 57,600 bps whatever the config says (as `SerialRobot(cfg,
+    port, 57600)` would)."""
+
+    @property
+    def baud(self) -> int:
+        return 57600
+
+
+def test_the_plan_uses_the_robots_own_baud_rate_and_the_rate_asked_for():
+    """9 servos at 57,600 bps: the goal + speed SYNC_WRITE is 8 + 9 x 5 = 53 B = 9.201 ms,
+    and this robot says a read takes 1.66 ms (the config's, at 1 Mbps): 80 % of a frame
+    holds both up to 0.8 / 10.861 ms = 73.7 Hz, so 100 Hz is refused (at the config's 1 Mbps
+    the limit would be 365 Hz). 25 Hz asked: 0.4 s in 11 frames, 40 ms apart."""
+    robot = _Bus57600(CFG)
+    robot.connect()
+    res = play_trajectory(robot, nine_joint_wave(), CFG, rate_hz=100, realtime=False)
+    assert res.status == "refused" and robot.writes == 0
+    assert "exceeds the bus limit of 73.7 Hz for 9 servos at 57600 bps" in res.message
+    res = play_trajectory(sim_robot(), nine_joint_wave(), CFG, rate_hz=25, realtime=False)
+    assert res.ok and res.rate_hz == 25.0 and len(res.command) == 11
+    assert res.timing.period_s == 0.04 and res.timing.frames_planned == 11
+
+
+def test_a_refused_replay_names_every_problem_and_keeps_its_record():
+    """Two joints too fast (90° and 50° in 0.25 s: 360 and 200 °/s against 180): both
+    named, joined by "; "."""
+    robot = sim_robot()
+    fast = AngleTrajectory(np.array([0.0, 0.25, 0.5]), RIGHT,
+                           np.array([[0.0, 0, 0, 10], [90.0, 50, 0, 10], [90.0, 50, 0, 10]]))
+    res = play_trajectory(robot, fast, CFG, realtime=False)
+    assert res.status == "refused"
+    assert res.message == ("right_alpha: 360°/s at t=0.00 s exceeds its max speed 180°/s; "
+                           "right_beta: 200°/s at t=0.00 s exceeds its max speed 180°/s")
+    assert res.timing == TimingStats()  # nothing planned: no frames, no period
+    assert res.command.meta["robot"] == "SimulatedRobot"
+    assert res.command.meta["status"] == "refused" and len(res.command) == 0
+
+
+@pytest.mark.parametrize("speed", [0.0, -5.0])
+def test_a_start_speed_that_is_not_positive_is_refused(speed):
+    robot = sim_robot()
+    res = play_trajectory(robot, ramp(duration=0.2), CFG, realtime=False, start_speed_dps=speed)
+    assert (res.status, res.message) == ("refused", f"start speed must be positive, not {speed}")
+    assert res.timing.frames_planned == 11 and res.timing.period_s == 0.02
+    assert res.command.meta["robot"] == "SimulatedRobot" and robot.writes == 0
+
+
+def test_a_slow_start_speed_under_1_deg_per_s_is_allowed():
+    robot = Recorder(CFG)
+    robot.connect()
+    here = robot.read_present(LEFT)
+    traj = ramp(duration=0.1, start=tuple(here[j] + 0.2 for j in LEFT), cols=LEFT)
+    res = play_trajectory(robot, traj, CFG, realtime=False, start_speed_dps=0.5)
+    assert res.ok, res.message
+    # below the servo's slowest speed unit: it moves at that unit (0 would be full speed)
+    assert robot.write_log[0][2] == pytest.approx(dict.fromkeys(LEFT, DPS_PER_SPEED_UNIT))
+
+
+def test_a_virtual_clock_on_a_serial_robot_is_refused_with_the_record():
+    serial = SerialRobot(CFG, "/dev/null-not-used", 1_000_000)
+    res = play_trajectory(serial, ramp(duration=0.2), CFG, realtime=False)
+    assert res.status == "refused" and res.message.startswith("realtime=False needs the sim")
+    assert res.timing.frames_planned == 11 and res.command.meta["robot"] == "SerialRobot"
+
+
+def test_real_time_priority_is_asked_for_only_when_wanted(monkeypatch):
+    """By default a replay streams under the normal scheduler (SCHED_FIFO only with
+    rt_priority=True); driven here by a manual real-time clock, so no time passes."""
+    import os
+
+    robot = on_manual_clock()
+    monkeypatch.setattr(player_mod, "Clock", lambda: robot.clock)
+    before = os.sched_getscheduler(0)
+    seen: list[int] = []
+    res = play_trajectory(robot, left_ramp(robot, 0.1), CFG, watchdog_s=60.0,
+                          progress=lambda *_: seen.append(os.sched_getscheduler(0)))
+    assert res.ok and seen and set(seen) == {before}
+    assert not any("real-time priority" in w for w in res.warnings)
