@@ -42,7 +42,8 @@ def solve_ivp_rollout(model, times: np.ndarray, tau: float = 1.0) -> np.ndarray:
     def rhs(t, z):
         x, v = z[:n], z[n:]
         s = _phase(t, tau_s, alpha, kind)
-        psi = np.exp(-h * (s - c) ** 2)
+        e = -h * (s - c) ** 2
+        psi = np.exp(e - e.max())  # the ratio of eq. (2) is unchanged; no 0/0 far from every c_i
         f = s * (psi @ w) / psi.sum() if s > 0 else np.zeros(n)
         vdot = (K * (g - x) - Dm * v - K * (g - x0) * s + K * f) / tau_s
         return np.concatenate([v / tau_s, vdot])

@@ -8,12 +8,15 @@ from __future__ import annotations
 import json
 import math
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.dmp_oracle import closed_form_f0
 from helpers.trajectories import smooth_demo
 
+from zeno_session import dmp_equations as E
 from zeno_session.dmp import DMP, ParameterError, _check_bounded
 from zeno_session.errors import InputError
 from zeno_session.trajectory import AngleTrajectory, arm_columns
@@ -398,7 +401,7 @@ def test_each_parameter_refusal_in_words(kw, param, message):
 
 
 @pytest.mark.parametrize("kw", [
-    {"n_basis": 1}, {"n_basis": 500}, {"K": 1.0}, {"K": 1e6}, {"D": 1e4},
+    {"n_basis": 1}, {"K": 1.0}, {"K": 1e6}, {"D": 1e4},
     {"alpha": 1.02, "phase": "exponential"}, {"n_basis": np.int64(3)}], ids=str)
 def test_the_documented_parameter_limits_are_accepted(kw):
     """docs/dmp.md: N 1-500, K 1 to 1e6, D at most 1e4 (inclusive), alpha > 1 only limited
@@ -406,3 +409,343 @@ def test_the_documented_parameter_limits_are_accepted(kw):
     m = DMP.fit(_ramp_demo(), **kw)
     assert m.weights.shape == (int(kw.get("n_basis", 25)), 2)
     assert np.all(np.isfinite(m.weights))
+
+
+def test_a_model_file_with_500_basis_functions_loads(model: DMP):
+    """N = 500 is the largest allowed (checked on loading as on fitting; a fit that large
+    would only slow the suite down)."""
+    d = model.to_dict()
+    d["params"]["n_basis"] = 500
+    d["weights"] = {c: [0.0] * 500 for c in RIGHT}
+    assert DMP.from_dict(d).weights.shape == (500, 4)
+
+
+# -- settling and the run's length (integrate_rollout) ------------------------------------------
+def _still(n: int = 5, dt: float = 0.1, **fit) -> DMP:
+    """A motionless demonstration (x = 5 deg throughout): every target of eq. (6) is 0, so the
+    weights are 0 and the rollout stays at rest at x0 = g; it is settled wherever it is
+    checked, which shows where the check starts."""
+    t = np.arange(n) * dt
+    return DMP.fit(AngleTrajectory(t, ("a",), np.full(n, 5.0)), **fit)
+
+
+@pytest.mark.parametrize(("fit", "kw", "want_s"), [
+    ({}, {}, 0.4),                                   # linear, alpha = 1: t = tau = 0.4 s
+    ({"alpha": 0.5}, {}, 0.8),                       # linear: s = 0 at tau / alpha
+    ({"phase": "exponential"}, {}, 0.4),             # exponential: s never 0, tau is used
+    ({}, {"tau": 2.0}, 0.8),                         # tau_run = 2 x 0.4 s
+    ({}, {"max_time_factor": 1.0}, 0.4),             # the phase end is the run's last sample
+], ids=str)
+def test_a_motionless_run_settles_exactly_at_the_phase_end(fit, kw, want_s):
+    """docs/dmp.md: the settle check starts at the phase end (eq. 3: s = 0 at tau_run /
+    alpha for the linear phase; tau_run for the exponential one) — not earlier, not later."""
+    ro = _still(**fit).rollout(**kw)
+    assert ro.settled_s == pytest.approx(want_s, rel=1e-12)
+    assert ro.trajectory.time_s[-1] == pytest.approx(want_s, rel=1e-12)
+
+
+def test_a_goal_change_after_the_phase_end_is_still_carried_out():
+    """The check starts at the goal change when that is later than the phase end: a run at
+    rest at 0.4 s must not stop there when its goal moves to 6 deg at 0.8 s."""
+    ro = _still().rollout(goal_change=(0.8, {"a": 6.0}), max_time_factor=8.0)
+    assert ro.settled_s is not None and ro.settled_s > 0.8
+    assert abs(ro.trajectory.values[-1, 0] - 6.0) <= 0.1
+    np.testing.assert_allclose(ro.trajectory.values[ro.trajectory.time_s < 0.8, 0], 5.0,
+                               rtol=0, atol=1e-12)
+
+
+def test_a_goal_change_smaller_than_the_tolerance_still_delays_the_check():
+    """At rest at 5 deg, a goal moved to 5.05 deg at 0.8 s is within the 0.1 deg tolerance of
+    where the run already is, but the check starts at the change (docs/dmp.md), so the run
+    settles at 0.8 s, not at the phase end 0.4 s."""
+    ro = _still().rollout(goal_change=(0.8, {"a": 5.05}))
+    assert ro.settled_s == pytest.approx(0.8, rel=1e-12)
+
+
+def test_a_goal_change_at_a_step_time_acts_from_that_step(model: DMP):
+    """The new goal holds from t_s on (t >= t_s): with dt = 2^-7 s (one sub-step) t_s = 1 s is
+    a step time, and the run equals the one switched an instant (one float) earlier, at
+    which no step lies, sample for sample; it differs from switching a step later."""
+    dt = 2.0 ** -7
+    kw = {"dt": dt, "settle_tol_deg": 0.0}
+    at = model.rollout(goal_change=(1.0, {"right_beta": 30.0}), **kw)
+    assert at.meta["substeps"] == 1
+    before = model.rollout(goal_change=(np.nextafter(1.0, 0.0), {"right_beta": 30.0}), **kw)
+    assert np.array_equal(at.trajectory.values, before.trajectory.values)
+    late = model.rollout(goal_change=(1.0 + dt / 2, {"right_beta": 30.0}), **kw)
+    assert not np.array_equal(at.trajectory.values, late.trajectory.values)
+
+
+def test_a_goal_change_at_the_end_of_the_run_is_refused(model: DMP):
+    cap = 3.0 * (1.0 * model.duration)  # max_time_factor x tau x duration, 9 s
+    with pytest.raises(ValueError) as ei:
+        model.rollout(goal_change=(cap, {"right_beta": 1.0}))
+    assert str(ei.value) == ("goal change at 9 s is after the end of the run (9 s = "
+                             "max_time_factor x tau x duration)")
+
+
+def _settle_energy(model: DMP, t: np.ndarray) -> np.ndarray:
+    """(x - g)^2 + v^2 / K of the f = 0 critically damped rollout from the closed form
+    (helpers.dmp_oracle), v = tau_run x' by a central difference of it (h = 1e-6 s)."""
+    x0, g = np.array(list(model.start.values())), np.array(list(model.goal.values()))
+    K, tau = model.params["K"], model.duration
+
+    def x(tt):
+        return closed_form_f0(tt, x0, g, K, tau)[:, 0]
+
+    v = tau * (x(t + 1e-6) - x(t - 1e-6)) / 2e-6
+    return (x(t) - g[0]) ** 2 + v ** 2 / K
+
+
+@pytest.mark.parametrize("k_want", [340, 376, 377])
+def test_the_first_settled_sample_is_the_closed_forms(k_want):
+    """With f = 0 and D = 2 sqrt(K) the settle quantity is known in closed form; after the
+    phase end (sample 300 of a 0.01 s, 3 s demonstration) it only falls. With the tolerance
+    between its values at samples k - 1 and k, the run settles at sample k exactly —
+    whichever part of the run k falls in (the run is integrated in pieces of tau / 4 = 75
+    samples after the phase end: 376 is the first sample of the second piece)."""
+    demo = smooth_demo(301, 3.0).select(["right_theta"])  # 5 -> 35 deg, rest to rest
+    fitted = DMP.fit(demo)
+    m = DMP(fitted.columns, fitted.params, np.zeros_like(fitted.weights), fitted.demo_time_s,
+            fitted.demo_values, fitted.meta)
+    t = np.arange(k_want - 1, k_want + 1) * 0.01
+    e_before, e_at = _settle_energy(m, t)
+    assert e_before > 1.02 * e_at  # a clear step for the tolerance to fall in
+    tol = math.sqrt(math.sqrt(e_before * e_at))
+    ro = m.rollout(settle_tol_deg=tol)
+    assert ro.settled_s == pytest.approx(k_want * 0.01, rel=1e-12)
+
+
+# the step budget: a motionless 1-joint model, N = 1, demonstration 1 s
+def test_exactly_a_million_steps_are_allowed_and_one_more_is_not():
+    """MAX_STEPS = 1,000,000 RK4 sub-steps over the whole allowed run (cap / dt x sub-steps).
+    dt = 2^-20 s and tau_run = 250,000 dt, so a 4 x tau_run cap is exactly 1,000,000 steps of
+    one sub-step each (omega h = 10 / 250,000); a cap of 4.000004 x tau_run is 1,000,001."""
+    m = _still(5, 0.25, n_basis=1)
+    dt = 2.0 ** -20
+    tau = 250_000 * dt  # m.duration is 1 s
+    ro = m.rollout(tau=tau, dt=dt, max_time_factor=4.0)
+    assert ro.meta["substeps"] == 1
+    assert ro.settled_s == pytest.approx(tau, rel=1e-12)
+    with pytest.raises(ValueError, match=r"^the rollout would take 1,000,001 integration steps"):
+        m.rollout(tau=tau, dt=dt, max_time_factor=4.000004)
+
+
+def test_the_step_budget_message_counts_sub_steps():
+    """K = 1e6 over tau_run = 2 s with dt = 2^-12 s: omega h = 1000 / 2 x 2^-12 = 0.12 per
+    sample, so 2 sub-steps; a 64 x tau_run = 128 s cap is 524,288 samples, 1,048,576 steps."""
+    m = _still(5, 0.25, n_basis=1, K=1e6)
+    with pytest.raises(ValueError) as ei:
+        m.rollout(tau=2.0, dt=2.0 ** -12, max_time_factor=64.0)
+    assert str(ei.value) == ("the rollout would take 1,048,576 integration steps (limit "
+                             "1,000,000): dt = 0.000244141 s is too small or max_time_factor "
+                             "= 64 too large")
+
+
+@pytest.mark.parametrize(("demo_n", "T", "fit", "want"), [
+    (31, 3.0, {"K": 400.0, "D": 40.0, "n_basis": 2}, 7),  # omega h = 20 x 0.1 / 3 = 0.67 -> 7
+    (301, 3.0, {"D": 1e4}, 34),                           # D h / tau = 1e4 x 0.01 / 3 = 33.3
+    (31, 3.0, {"K": 1.0}, 4),     # 4 per basis spacing: 4 x 24 x 0.1 / 3 = 3.2 -> 4
+    (96, 0.95, {"K": 1.0}, 2),    # 4 x 24 x 0.01 / 0.95 = 1.01 -> 2
+    (31, 3.0, {"K": 1.0, "phase": "exponential"}, 15),  # x alpha = ln 100: 14.7 -> 15
+], ids=str)
+def test_the_sub_steps_follow_the_three_documented_rules(demo_n, T, fit, want):
+    """docs/dmp.md "Integration": sub-steps per output sample so that omega h <= 0.1 (omega
+    = sqrt(K) / tau_run), D h / tau_run <= 1 and 4 (N - 1) alpha h / tau_run <= 1 (at least 4
+    steps per basis spacing, alpha times more for a phase that starts alpha times faster),
+    the largest of the three; each case is one rule binding, worked by hand."""
+    m = DMP.fit(smooth_demo(demo_n, T).select(["right_theta"]), **fit)
+    assert m.rollout().meta["substeps"] == want
+
+
+def test_a_heavily_damped_model_stays_between_start_and_goal():
+    """D = 1e4 (the largest allowed) with K = 100: an overdamped spring following the start ->
+    goal line (f = 0) never overshoots, so every sample lies between start and goal; RK4
+    without the D h / tau <= 1 rule (33 per sample here) would blow up."""
+    demo = smooth_demo(301, 3.0).select(["right_theta"])
+    fitted = DMP.fit(demo, D=1e4)
+    m = DMP(fitted.columns, fitted.params, np.zeros_like(fitted.weights), fitted.demo_time_s,
+            fitted.demo_values, fitted.meta)
+    x = m.rollout(settle_tol_deg=0.0).trajectory.values[:, 0]
+    assert np.all((x >= 5.0 - 1e-9) & (x <= 35.0 + 1e-9))
+    assert np.all(np.diff(x) >= -1e-9)  # and rises monotonically towards the goal
+
+
+def test_settle_tol_0_means_exactly_at_the_goal_at_rest():
+    """(x - g)^2 + v^2 / K <= tol^2 is inclusive: a model of a demonstration held at 0 deg
+    stays at exactly 0 (every term of eq. 5 is 0), so it settles at the phase end even with
+    tol = 0."""
+    t = np.arange(5) * 0.1
+    m = DMP.fit(AngleTrajectory(t, ("a",), np.zeros(5)))
+    assert m.rollout(settle_tol_deg=0.0).settled_s == pytest.approx(0.4, rel=1e-12)
+
+
+def test_a_run_that_never_settles_ends_exactly_at_the_cap(model: DMP):
+    """settle_tol 0 on a moving model: the run is every sample up to max_time_factor x
+    tau_run, 3 x 3 s at 0.01 s: 901 samples, the last at 9 s."""
+    ro = model.rollout(settle_tol_deg=0.0)
+    assert ro.settled_s is None
+    assert len(ro.trajectory) == 901
+    assert ro.trajectory.time_s[-1] == pytest.approx(9.0, rel=1e-12)
+
+
+# -- the equations one by one (dmp_equations) ----------------------------------------------------
+def test_phase_end_is_tau_over_alpha_for_the_linear_phase_only():
+    """eq. (3): the linear s = 1 - alpha t / tau reaches 0 at t = tau / alpha; the exponential
+    phase never does, so tau stands in."""
+    assert E.phase_end(2.0, 0.5, "linear") == 4.0
+    assert E.phase_end(2.0, 4.0, "linear") == 0.5
+    assert E.phase_end(2.0, 0.5, "exponential") == 2.0
+
+
+def test_one_basis_function_is_allowed_and_none_is_not():
+    assert E.basis_centers(1).tolist() == [1.0]  # the phase at t = 0
+    with pytest.raises(ValueError) as ei:
+        E.basis_centers(0)
+    assert str(ei.value) == "n_basis must be at least 1, not 0"
+
+
+def test_default_width_for_one_and_two_basis_functions():
+    """h = 4 ln 2 (n - 1)^2 with n - 1 at least 1: 4 ln 2 for n = 2 (centres 1 and 0 cross at
+    half height: exp(-4 ln 2 x 0.5^2) = 1/2) and for n = 1."""
+    assert E.default_width(2) == pytest.approx(4 * math.log(2))
+    assert E.default_width(1) == pytest.approx(4 * math.log(2))
+    assert math.exp(-E.default_width(2) * 0.5 ** 2) == pytest.approx(0.5)
+    assert DMP.fit(_ramp_demo(), n_basis=2).params["width"] == pytest.approx(4 * math.log(2))
+
+
+def test_basis_widths_rescale_by_the_squared_spacing_ratio():
+    """Two centres 0.5 apart (not the linear alpha = 1 spacing 1/(n-1) = 1): each h_i = h x
+    (1 / 0.5)^2 = 4 h; one centre keeps h as it is."""
+    np.testing.assert_allclose(E.basis_widths(np.array([1.0, 0.5]), 10.0), [40.0, 40.0])
+    one = E.basis_widths(np.array([1.0]), 7.0)
+    assert one.shape == (1,) and one.dtype == np.float64 and one[0] == 7.0
+
+
+@pytest.mark.parametrize("width", [0.0, -1.0, math.inf, math.nan])
+def test_basis_widths_refuse_a_width_that_is_not_positive_and_finite(width):
+    with pytest.raises(ValueError) as ei:
+        E.basis_widths(np.array([1.0, 0.5, 0.0]), width)
+    assert str(ei.value) == f"basis width h must be a positive number, not {width}"
+
+
+@pytest.mark.parametrize("centers", [[1.0, 1.0, 0.5], [1.0, 1.0 - 1e-300, 0.5]],
+                         ids=["coincide", "1e-300-apart"])
+def test_coinciding_centres_are_refused_in_words_without_a_numpy_warning(centers):
+    """A zero spacing divides by 0, a 1e-300 one overflows the square: both are reported as
+    the ValueError, with no RuntimeWarning printed on the way."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError) as ei:
+            E.basis_widths(np.array(centers), 10.0)
+    assert str(ei.value) == ("the basis centres coincide (alpha too small or too large for "
+                             "this phase): the basis widths are not finite")
+
+
+def test_basis_normalises_every_row_on_its_own():
+    """eq. (2)'s ratio psi_i / sum psi_j, one row per phase value: a row at a centre and a row
+    far from every (very narrow) Gaussian both sum to 1 and put their weight on the nearest
+    centre(s)."""
+    c = E.basis_centers(25)
+    h = np.full(25, 1e7)
+    psi = E.basis(np.array([1.0, 0.5 / 24]), c, h)  # at c_0, and midway between c_23, c_24
+    assert np.all(np.isfinite(psi))
+    np.testing.assert_allclose(psi.sum(axis=1), 1.0)
+    assert psi[0, 0] == pytest.approx(1.0)
+    np.testing.assert_allclose(psi[1, 23:], [0.5, 0.5])
+
+
+def test_forcing_term_and_fit_take_the_phase_as_a_column_or_a_scalar():
+    """s may come as (T,), (T, 1) or a scalar, as forcing_target takes it: the same f."""
+    c, h = np.array([1.0, 0.0]), np.array([1.0, 1.0])
+    w = np.array([[2.0], [4.0]])
+    f_row = E.forcing_term(np.array([0.5, 1.0]), w, c, h)
+    np.testing.assert_array_equal(E.forcing_term(np.array([[0.5], [1.0]]), w, c, h), f_row)
+    assert E.forcing_term(0.5, w, c, h)[0, 0] == pytest.approx(1.5)  # test_dmp's hand value
+    s = np.linspace(0, 1, 9)
+    target = E.forcing_term(s, w, c, h)
+    np.testing.assert_allclose(E.fit_weights(s[:, None], target, c, h), w, rtol=1e-9)
+
+
+def test_step_map_is_rk4_of_the_linear_system_in_matrix_form():
+    """For y' = M y + b(t), y = (x, v), M = [[0, 1/tau], [-K/tau, -D/tau]], b = (0, K q/tau),
+    classical RK4 is y+ = R y + h/6 [(I + hM + h^2M^2/2 + h^3M^3/4) b(t) + (4I + 2hM +
+    h^2M^2/2) b(t + h/2) + b(t + h)], R = I + hM + (hM)^2/2 + (hM)^3/6 + (hM)^4/24 (the
+    stages k1..k4 expanded by hand)."""
+    h, K, Dm, tau = 0.07, 100.0, 20.0, 1.3
+    M = np.array([[0.0, 1 / tau], [-K / tau, -Dm / tau]])
+    I2 = np.eye(2)
+    hM = h * M
+    R = I2 + hM + hM @ hM / 2 + hM @ hM @ hM / 6 + hM @ hM @ hM @ hM / 24
+    b = np.array([0.0, K / tau])
+    B = np.column_stack([h / 6 * (I2 + hM + hM @ hM / 2 + hM @ hM @ hM / 4) @ b,
+                         h / 6 * (4 * I2 + 2 * hM + hM @ hM / 2) @ b, h / 6 * b])
+    A_got, B_got = E.step_map(h, K, Dm, tau)
+    assert A_got.shape == (2, 2) and B_got.shape == (2, 3)
+    np.testing.assert_allclose(A_got, R, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(B_got, B, rtol=1e-13, atol=1e-15)
+
+
+# -- the fits against the documented procedures --------------------------------------------------
+def _quadratic(n: int, T: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    t = np.arange(n) * (T / (n - 1))
+    return t, 3.0 + 4.0 * t ** 2  # x' = 8 t and x'' = 8 exactly
+
+
+@pytest.mark.parametrize(("n", "n_basis", "phase"), [
+    (20, 5, "linear"),         # 4 N samples: fitted on the samples themselves
+    (11, 5, "linear"),         # fewer: the target interpolated onto 4 N = 20 points first
+    (11, 5, "exponential"),
+], ids=str)
+def test_the_forcing_fit_is_eq6_on_exact_derivatives_then_least_squares(n, n_basis, phase):
+    """docs/dmp.md "Fit": x' and x'' by second-order differences (exact for a quadratic, edges
+    included), eq. (6) targets, linearly interpolated onto 4 N points when there are fewer
+    samples, least squares on eq. (2). The expected weights use the quadratic's exact
+    derivatives and np.interp."""
+    t, x = _quadratic(n)
+    fit = DMP.fit(AngleTrajectory(t, ("a",), x), n_basis=n_basis, phase=phase)
+    p = fit.params
+    tau = t[-1]
+    s = E.phase(t, tau, p["alpha"], phase)
+    f = E.forcing_target(x[:, None], 8 * t[:, None], np.full((n, 1), 8.0), s, x[0], x[-1],
+                         p["K"], p["D"], tau)
+    if n < 4 * n_basis:
+        tf = np.linspace(0.0, tau, 4 * n_basis)
+        f, s = np.interp(tf, t, f[:, 0])[:, None], E.phase(tf, tau, p["alpha"], phase)
+    c = E.basis_centers(n_basis, p["alpha"], phase)
+    want = E.fit_weights(s, f, c, E.basis_widths(c, p["width"]))
+    np.testing.assert_allclose(fit.weights, want, rtol=1e-9, atol=1e-9 * np.max(np.abs(want)))
+
+
+def _response(model: DMP) -> tuple[np.ndarray, np.ndarray]:
+    """The tau = 1 rollout over the demonstration without forcing (x_base) and its response to
+    each unit weight (R, one column per basis function), from rollouts alone: eq. (5) is
+    affine in the weights, so rollout(w) = x_base + R w."""
+    n = len(model.demo_time_s)
+
+    def run(w):
+        m = DMP(model.columns, model.params, w, model.demo_time_s, model.demo_values)
+        return m.rollout(max_time_factor=1.0 + 1e-9, settle_tol_deg=0.0).trajectory.values[:n, 0]
+
+    N = model.weights.shape[0]
+    base = run(np.zeros((N, 1)))
+    return base, np.column_stack([run(np.eye(N)[:, [i]]) - base for i in range(N)])
+
+
+@pytest.mark.parametrize(("n", "fit", "rtol"), [
+    (31, {"K": 400.0, "D": 40.0, "n_basis": 10}, 1e-9),  # 7 sub-steps (omega h)
+    (31, {"K": 1.0}, 1e-6),                          # 4 sub-steps (basis spacing), cond 2e5
+    (301, {"D": 1e4, "n_basis": 10}, 1e-9),          # 34 sub-steps (D h / tau)
+    (31, {"phase": "exponential", "n_basis": 10}, 1e-9),
+    (31, {"width": 5.0, "n_basis": 10}, 1e-5),       # wide: the 1e-8 cut-off decides
+], ids=str)
+def test_the_trajectory_fit_is_the_least_squares_of_the_rollout_itself(n, fit, rtol):
+    """docs/dmp.md: method="trajectory" minimises |R w - (x - x_base)| for the rollout as
+    `rollout` integrates it, dropping singular values below 1e-8 of the largest. Expected:
+    numpy's pseudo-inverse (rcond 1e-8) of R built from N + 1 rollouts."""
+    demo = smooth_demo(n, 3.0).select(["right_alpha"])
+    m = DMP.fit(demo, method="trajectory", **fit)
+    base, R = _response(m)
+    want = np.linalg.pinv(R, rcond=1e-8) @ (m.demo_values[:, 0] - base)
+    np.testing.assert_allclose(m.weights[:, 0], want, rtol=0,
+                               atol=rtol * np.max(np.abs(want)))
