@@ -261,7 +261,9 @@ def integrate_rollout(weights: np.ndarray, centers: np.ndarray, widths: np.ndarr
     h = dt / m
     A, B = step_map(h, K, D, tau_s)
     check_from = max(t_end, t_change if math.isfinite(t_change) else 0.0)
-    i_check = min(n_out - 1, max(1, math.ceil(check_from / dt - 1e-9)))
+    # a check point after the cap (a linear phase with alpha < 1 whose s = 0 comes after
+    # max_time_factor x tau) leaves every sample unchecked: the run ends there, not settled
+    i_check = max(1, math.ceil(check_from / dt - 1e-9))
     chunk = max(1, math.ceil(0.25 * tau_s / dt))  # after the check point, grow by tau/4
     xs, z = [x0[None, :]], np.stack([x0, np.zeros_like(x0)])  # from rest
     i0, i1 = 0, min(n_out - 1, i_check + chunk)

@@ -444,6 +444,16 @@ def test_a_motionless_run_settles_exactly_at_the_phase_end(fit, kw, want_s):
     assert ro.trajectory.time_s[-1] == pytest.approx(want_s, rel=1e-12)
 
 
+def test_a_run_whose_phase_ends_after_the_cap_is_not_settled():
+    """alpha = 0.5: the forcing acts until 2 tau = 0.8 s, after a 1.5 x tau = 0.6 s cap. The
+    check never starts (docs/dmp.md), so even a run at rest ends at the cap with settled_s
+    None: "settled" promises that nothing moves it afterwards, which the still active
+    forcing does not."""
+    ro = _still(alpha=0.5).rollout(max_time_factor=1.5)
+    assert ro.settled_s is None
+    assert ro.trajectory.time_s[-1] == pytest.approx(0.6, rel=1e-12)
+
+
 def test_a_goal_change_after_the_phase_end_is_still_carried_out():
     """The check starts at the goal change when that is later than the phase end: a run at
     rest at 0.4 s must not stop there when its goal moves to 6 deg at 0.8 s."""
