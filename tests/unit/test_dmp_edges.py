@@ -639,7 +639,7 @@ def test_basis_widths_refuse_a_width_that_is_not_positive_and_finite(width):
     assert str(ei.value) == f"basis width h must be a positive number, not {width}"
 
 
-@pytest.mark.parametrize("centers", [[1.0, 1.0, 0.5], [1.0, 1.0 - 1e-300, 0.5]],
+@pytest.mark.parametrize("centers", [[1.0, 1.0, 0.5], [0.5, 1e-300, 0.0]],
                          ids=["coincide", "1e-300-apart"])
 def test_coinciding_centres_are_refused_in_words_without_a_numpy_warning(centers):
     """A zero spacing divides by 0, a 1e-300 one overflows the square: both are reported as
