@@ -184,3 +184,115 @@ def test_writes_are_fsynced_by_default(tmp_path, monkeypatch):
     atomic.atomic_write_json(tmp_path / "b.json", {})
     atomic.append_line(tmp_path / "c.jsonl", "{}")
     assert len(calls) == 2 + 2 + 1
+
+
+# -- issue 18: atomic.py's surviving mutants of the third round -----------------------------
+def test_check_writable_names_a_symbolic_link_loop(tmp_path):
+    """The output given is a link loop: refused before any work, naming the path given."""
+    loop = tmp_path / "loop.csv"
+    loop.symlink_to(loop)
+    with pytest.raises(InputError) as err:
+        atomic.check_writable(loop)
+    assert (str(err.value.source), err.value.message) == (str(loop), "is a symbolic link loop")
+    assert str(err.value) == f"{loop}: is a symbolic link loop"
+
+
+def test_check_writable_gives_the_os_reason_alone(tmp_path, monkeypatch):
+    """A folder it cannot write in (as root no permission bit refuses, so the refusal is
+    the one tempfile would raise): the reason in words, not the exception's repr."""
+    def refuse(*a, **kw):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "tmpXYZ"))
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
+    with pytest.raises(InputError) as err:
+        atomic.check_writable(tmp_path / "out.csv")
+    assert str(err.value) == f"{tmp_path}: cannot write there: Permission denied"
+
+
+def test_an_output_not_given_does_not_end_the_checks(tmp_path):
+    src = tmp_path / "in.csv"
+    src.write_text("data")
+    with pytest.raises(InputError, match="is an input of this command"):
+        atomic.check_outputs([("--log", None), ("-o", src)], [src])
+
+
+def test_the_input_folder_refusal_word_for_word(tmp_path):
+    folder = tmp_path / "S"
+    folder.mkdir()
+    inside = folder / "session.json"
+    inside.write_text("{}")
+    with pytest.raises(InputError) as err:
+        atomic.check_outputs([("-o", inside)], folders=[folder])
+    assert str(err.value) == (f"{inside}: is a file of this command's input folder; -o "
+                              f"{inside} would overwrite it (give the output another name)")
+
+
+def test_a_dangling_link_in_an_input_folder_does_not_break_the_hard_link_search(tmp_path):
+    """An output with two hard links makes check_outputs walk the input folders; a file
+    there that cannot be stat'ed (a dangling link) is passed over."""
+    folder = tmp_path / "S"
+    folder.mkdir()
+    (folder / "gone.csv").symlink_to(tmp_path / "nowhere.csv")
+    inside = folder / "trial.json"
+    inside.write_text("{}")
+    out = tmp_path / "out.json"
+    out.write_text("mine")
+    os.link(out, tmp_path / "out_link.json")          # two links, none of them in S
+    atomic.check_outputs([("-o", out)], folders=[folder])
+    os.link(inside, tmp_path / "hard.json")           # a hard link of S's file: found
+    with pytest.raises(InputError, match="input folder"):
+        atomic.check_outputs([("-o", tmp_path / "hard.json")], folders=[folder])
+
+
+def test_a_failed_cleanup_does_not_hide_the_file_written_twice(tmp_path, monkeypatch):
+    real = os.unlink
+
+    def unlink(p, *a, **kw):  # the second temporary file vanished (removed by someone else)
+        real(p, *a, **kw)
+        raise FileNotFoundError(2, "No such file or directory", os.fspath(p))
+
+    with pytest.raises(ValueError, match="written twice"), atomic.output_set():
+        atomic.atomic_write_text(tmp_path / "a.txt", "1")
+        monkeypatch.setattr(os, "unlink", unlink)
+        atomic.atomic_write_text(tmp_path / "a.txt", "2")
+
+
+def _failing_set(tmp_path, monkeypatch, *, restore_fails=False, no_links=False):
+    """An output set of a (existing), b (new), c whose rename fails with EIO."""
+    import errno
+
+    a, b, c = tmp_path / "a.txt", tmp_path / "b.txt", tmp_path / "c.txt"
+    a.write_text("old a")
+    real = os.replace
+
+    def replace(src, dst):
+        if os.fspath(dst) == str(c):
+            raise OSError(errno.EIO, "Input/output error")
+        if restore_fails and ".bak.tmp" in os.fspath(src):
+            raise OSError(errno.EIO, "restore failed")
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    if no_links:                                      # a file system without hard links
+        def link(*a, **kw):
+            raise OSError(errno.EPERM, "Operation not permitted")
+        monkeypatch.setattr(os, "link", link)
+    with pytest.raises(OSError) as ei, atomic.output_set():
+        for p in (a, b, c):
+            atomic.atomic_write_text(p, "new")
+    return a, b, c, ei.value
+
+
+def test_a_restore_that_fails_does_not_replace_the_first_error(tmp_path, monkeypatch):
+    _a, b, c, err = _failing_set(tmp_path, monkeypatch, restore_fails=True)
+    assert (err.strerror, err.filename) == ("Input/output error", str(c))
+    assert not b.exists() and not c.exists()          # the new file is still removed
+
+
+def test_without_a_backup_a_replaced_target_is_removed_on_rollback(tmp_path, monkeypatch):
+    """No hard link could be made, so a's old content cannot come back: as documented, the
+    renamed targets are removed rather than left half a set."""
+    a, b, c, err = _failing_set(tmp_path, monkeypatch, no_links=True)
+    assert err.filename == str(c)
+    assert not a.exists() and not b.exists() and not c.exists()
+    assert list(tmp_path.iterdir()) == []             # no temporary or backup file left
