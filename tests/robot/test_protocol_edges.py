@@ -170,3 +170,17 @@ def test_parser_counts_accumulate_over_repeated_damage():
     parser.feed(b"\xff\xff" + bytes([p.MAX_ID + 1, 2]) + status(4))  # id 254, LEN 2
     assert parser.next_packet().servo_id == 4
     assert parser.bad_checksums == 0                # refused as a header, not a checksum
+
+
+def test_an_error_name_without_words_is_spelt_out():
+    """A name the table has no words for (a bit a future firmware adds) is still readable:
+    its underscores become spaces, beside the worded ones."""
+    assert p.describe_errors(["angle_limit", "some_new_bit"]) == (
+        "a goal outside its angle limits, some new bit")
+    assert p.describe_errors([]) == ""
+
+
+def test_the_adapters_latency_is_added_in_milliseconds():
+    """An FTDI latency timer of 16 ms on top of a 2-byte read at 1 Mbps with no return
+    delay: 16 bytes x 10 bits / 1e6 = 0.16 ms on the wire, plus 16 ms."""
+    assert p.read_roundtrip_s(1_000_000, 2, 0, 16) == pytest.approx(0.01616, rel=1e-12)
