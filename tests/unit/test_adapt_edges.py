@@ -651,7 +651,7 @@ def _fraction(p: Proposal, joint: str, full: float) -> float:
 def test_clamping_words_and_the_bisections_resolution(model):
     ideal = rollout_params(model, RolloutParams(), rate_hz=RATE)
     cfg = robot(right_alpha={"max_deg": 110.0},
-                right_theta={"max_deg": float(ideal.column(THETA).max()) + 7.0})
+                right_theta={"max_deg": float(ideal.column(THETA).max()) + 7.005})
     sc = score({ALPHA: 1.4, THETA: 1.4}, ranges={ALPHA: 90.0, THETA: 40.0})
     p = propose(sc, RolloutParams(), model, cfg)
     assert (p.status, p.phase, p.params.tau) == ("clamped", "meet", 1.0)
@@ -662,14 +662,20 @@ def test_clamping_words_and_the_bisections_resolution(model):
                              f"proposed — in full it breaks the robot limits "
                              f"({'; '.join(p.violations)}).")
     # the largest safe share to 1/4096 (12 halvings, docs/session.md): a multiple of 1/4096,
-    # safe, and 1/4096 more is not
+    # safe, and 1/4096 more is not. Theta's limit (+7.005°) was chosen by search so that the
+    # multiple is odd and half a step more is still safe: a bisection to 1/2048 or to
+    # 1/8192 ends on another share
     k = lo * 4096
     assert k == pytest.approx(round(k), abs=1e-6)
     k = round(k)
+    assert k % 2 == 1
+
+    def share(f: float) -> RolloutParams:
+        return RolloutParams(range_scale={ALPHA: 1 + 0.4 * f, THETA: 1 + 0.4 * f})
+
     assert check_params(model, p.params, cfg)[0] == []
-    more = RolloutParams(range_scale={ALPHA: 1 + 0.4 * (k + 1) / 4096,
-                                      THETA: 1 + 0.4 * (k + 1) / 4096})
-    assert check_params(model, more, cfg)[0] != []
+    assert check_params(model, share((k + 1) / 4096), cfg)[0] != []
+    assert check_params(model, share((2 * k + 1) / 8192), cfg)[0] == []
     # a share exactly min_clamp_fraction is still a clamp
     q = propose(sc, RolloutParams(), model, cfg, config=AdaptConfig(min_clamp_fraction=k / 4096))
     assert q.status == "clamped" and q.params == p.params
