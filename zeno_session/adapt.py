@@ -81,6 +81,52 @@ class AdaptConfig(DictFields):
     snap_goal_deg: float = 1.0
     min_clamp_fraction: float = 0.05  # a safe fraction below this: refuse instead of clamp
 
+    def __post_init__(self) -> None:
+        """Refuse a setting no rule can work with (a hand-edited session.json, a typo in a
+        script): ValueError naming the field, before any proposal is made with it."""
+        problems = _config_problems(self)
+        if problems:
+            raise ValueError("adapt settings: " + "; ".join(problems))
+
+
+#: AdaptConfig fields by the range they must lie in (docs/session.md, "AdaptConfig field")
+_AT_LEAST_0 = ("timing_tol", "amplitude_tol", "amplitude_min_range_deg", "goal_tol_deg",
+               "max_goal_step_deg", "snap_tau", "snap_amplitude", "snap_goal_deg")
+_SHARES = ("meet_fraction", "step_back", "min_clamp_fraction")  # 0 .. 1
+_FACTORS = ("max_tau_factor", "max_amplitude_factor")          # at least 1
+_POSITIVE = ("tau_min", "tau_max", "amplitude_min", "amplitude_max")
+
+
+def _config_problems(c: AdaptConfig) -> list[str]:
+    """What is wrong with each field of `c`, in words (empty when every field can be used)."""
+    out: list[str] = []
+    bad: set[str] = set()
+    if not isinstance(c.adapt_goal, bool):
+        out.append(f"adapt_goal must be true or false, not {c.adapt_goal!r}")
+    for name in (*_AT_LEAST_0, *_SHARES, *_FACTORS, *_POSITIVE, "good_cost"):
+        v = getattr(c, name)
+        if v is None and name == "good_cost":
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            problem = "must be a finite number"
+        elif name in _SHARES and not 0 <= v <= 1:
+            problem = "must be between 0 and 1"
+        elif name in _FACTORS and v < 1:
+            problem = "must be at least 1"
+        elif name in _POSITIVE and v <= 0:
+            problem = "must be above 0"
+        elif v < 0:
+            problem = "must be at least 0"
+        else:
+            continue
+        out.append(f"{name} {problem}, not {v!r}")
+        bad.add(name)
+    for lo, hi in (("tau_min", "tau_max"), ("amplitude_min", "amplitude_max")):
+        a, b = getattr(c, lo), getattr(c, hi)
+        if not {lo, hi} & bad and a > b:  # each bound usable on its own, in the wrong order
+            out.append(f"{lo} {a!r} is above {hi} {b!r}")
+    return out
+
 
 @dataclass(frozen=True)
 class Proposal:

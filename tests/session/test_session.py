@@ -67,6 +67,28 @@ def test_create_writes_session_json(tmp_path):
     assert [e["action"] for e in again.events()] == ["session_created", "session_reopened"]
 
 
+def test_an_unusable_adapt_setting_in_session_json_is_named_when_a_proposal_needs_it(
+        tmp_path, recs):
+    """session.json edited by hand: the session still opens (its data can be exported), and
+    the proposal step refuses with the file and the setting named, making no proposal."""
+    s = Session.create(tmp_path, "S01")
+    t = scored_trial(s, recs["trainer"], recs["same"])
+    info = json.loads((s.folder / "session.json").read_text())
+    info["adapt"]["timing_tol"] = -0.1
+    (s.folder / "session.json").write_text(json.dumps(info))
+    again = Session.open(s.folder)
+    trial = again.trials[t.number - 1]
+    with pytest.raises(InputError) as err:
+        trial.propose()
+    assert str(err.value) == (f"{s.folder / 'session.json'}: adapt settings: timing_tol must "
+                              "be at least 0, not -0.1")
+    assert not list((s.folder / f"trial_{t.number:03d}").rglob("proposal_*"))
+    info["adapt"] = "fast"
+    (s.folder / "session.json").write_text(json.dumps(info))
+    with pytest.raises(InputError, match="'adapt' must be an object of settings, not 'fast'"):
+        Session.open(s.folder).adapt_config
+
+
 def test_bad_subject_code_makes_no_folder(tmp_path):
     with pytest.raises(InputError, match="no digit"):
         Session.create(tmp_path, "Anna")

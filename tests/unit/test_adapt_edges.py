@@ -952,3 +952,44 @@ def test_the_range_check_of_a_proposal_is_measured_at_the_control_rate(model, cf
     check = p.metrics["range_check"][THETA]
     assert check["target_ratio"] == pytest.approx(0.7, rel=1e-12)
     assert check["preview_ratio"] == pytest.approx(0.7, rel=1e-9) and check["ok"] is True
+
+
+# -- settings no rule can work with (hand-edited session.json) ----------------------------
+@pytest.mark.parametrize(("field", "value", "words"), [
+    ("timing_tol", -0.1, "timing_tol must be at least 0, not -0.1"),
+    ("goal_tol_deg", -1, "goal_tol_deg must be at least 0, not -1"),
+    ("good_cost", -0.5, "good_cost must be at least 0, not -0.5"),
+    ("meet_fraction", 1.5, "meet_fraction must be between 0 and 1, not 1.5"),
+    ("step_back", -0.01, "step_back must be between 0 and 1, not -0.01"),
+    ("max_tau_factor", 0.9, "max_tau_factor must be at least 1, not 0.9"),
+    ("tau_min", 0.0, "tau_min must be above 0, not 0.0"),
+    ("amplitude_max", -1.0, "amplitude_max must be above 0, not -1.0"),
+    ("snap_tau", math.nan, "snap_tau must be a finite number, not nan"),
+    ("amplitude_tol", "0.15", "amplitude_tol must be a finite number, not '0.15'"),
+    ("timing_tol", True, "timing_tol must be a finite number, not True"),
+    ("adapt_goal", "yes", "adapt_goal must be true or false, not 'yes'"),
+])
+def test_an_unusable_setting_is_refused_naming_it(field, value, words):
+    with pytest.raises(ValueError) as err:
+        AdaptConfig(**{field: value})
+    assert str(err.value) == f"adapt settings: {words}"
+
+
+def test_bounds_in_the_wrong_order_and_every_problem_at_once():
+    with pytest.raises(ValueError) as err:
+        AdaptConfig(tau_min=3.0, tau_max=2.0, amplitude_min=1.2, amplitude_max=1.1,
+                    timing_tol=-1.0)
+    assert str(err.value) == ("adapt settings: timing_tol must be at least 0, not -1.0; "
+                              "tau_min 3.0 is above tau_max 2.0; "
+                              "amplitude_min 1.2 is above amplitude_max 1.1")
+
+
+def test_the_edges_of_each_range_are_usable():
+    """0 tolerances and snaps, shares of exactly 0 and 1, factors of exactly 1, equal bounds,
+    no good_cost: each is a setting a rule can work with (a band of zero width, never meet,
+    never change), so it is kept."""
+    c = AdaptConfig(timing_tol=0, amplitude_tol=0.0, goal_tol_deg=0.0, snap_tau=0.0,
+                    meet_fraction=0.0, step_back=1.0, min_clamp_fraction=1.0,
+                    max_tau_factor=1.0, max_amplitude_factor=1, tau_min=2.0, tau_max=2.0,
+                    amplitude_min=1.0, amplitude_max=1.0, good_cost=None, adapt_goal=False)
+    assert AdaptConfig.from_dict(c.to_dict()) == c

@@ -210,7 +210,15 @@ class Session:
 
     @property
     def adapt_config(self) -> AdaptConfig:
-        return AdaptConfig.from_dict(self.info.get("adapt"))
+        """session.json's adapt settings; `InputError` naming the file when one is unusable."""
+        raw = self.info.get("adapt")
+        if raw is not None and not isinstance(raw, dict):
+            raise InputError(self.folder / store.SESSION_FILE,
+                             f"'adapt' must be an object of settings, not {raw!r}")
+        try:
+            return AdaptConfig.from_dict(raw)
+        except ValueError as exc:
+            raise InputError(self.folder / store.SESSION_FILE, str(exc)) from None
 
     @property
     def robot_config(self) -> Any:
