@@ -558,6 +558,7 @@ def test_the_step_budget_message_counts_sub_steps():
     (31, 3.0, {"K": 1.0}, 4),     # 4 per basis spacing: 4 x 24 x 0.1 / 3 = 3.2 -> 4
     (96, 0.95, {"K": 1.0}, 2),    # 4 x 24 x 0.01 / 0.95 = 1.01 -> 2
     (31, 3.0, {"K": 1.0, "phase": "exponential"}, 15),  # x alpha = ln 100: 14.7 -> 15
+    (31, 3.0, {"K": 1.0, "phase": "exponential", "n_basis": 2}, 1),  # 4 x 1 x 4.6 / 30: 0.61
 ], ids=str)
 def test_the_sub_steps_follow_the_three_documented_rules(demo_n, T, fit, want):
     """docs/dmp.md "Integration": sub-steps per output sample so that omega h <= 0.1 (omega
@@ -606,6 +607,22 @@ def test_phase_end_is_tau_over_alpha_for_the_linear_phase_only():
     assert E.phase_end(2.0, 0.5, "linear") == 4.0
     assert E.phase_end(2.0, 4.0, "linear") == 0.5
     assert E.phase_end(2.0, 0.5, "exponential") == 2.0
+
+
+def test_float32_times_and_centres_are_computed_in_double_precision():
+    """A caller's float32 arrays (times read as float32, say) give the float64 results: the
+    phase and the widths are not rounded to single precision on the way."""
+    t = np.linspace(0.0, 3.0, 31)
+    t32 = t.astype(np.float32)
+    for kind in ("linear", "exponential"):
+        want = E.phase(t32.astype(np.float64), 3.0, 0.7, kind)
+        got = E.phase(t32, 3.0, 0.7, kind)
+        assert got.dtype == np.float64
+        np.testing.assert_array_equal(got, want)
+    c32 = E.basis_centers(7, math.log(100), "exponential").astype(np.float32)
+    got = E.basis_widths(c32, 30.0)
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, E.basis_widths(c32.astype(np.float64), 30.0))
 
 
 def test_one_basis_function_is_allowed_and_none_is_not():
