@@ -611,7 +611,7 @@ def test_phase_end_is_tau_over_alpha_for_the_linear_phase_only():
 
 def test_float32_times_and_centres_are_computed_in_double_precision():
     """A caller's float32 arrays (times read as float32, say) give the float64 results: the
-    phase and the widths are not rounded to single precision on the way."""
+    phase, the widths and the basis are not rounded to single precision on the way."""
     t = np.linspace(0.0, 3.0, 31)
     t32 = t.astype(np.float32)
     for kind in ("linear", "exponential"):
@@ -623,6 +623,12 @@ def test_float32_times_and_centres_are_computed_in_double_precision():
     got = E.basis_widths(c32, 30.0)
     assert got.dtype == np.float64
     np.testing.assert_array_equal(got, E.basis_widths(c32.astype(np.float64), 30.0))
+    s32 = np.linspace(0.0, 1.0, 13, dtype=np.float32)
+    h32 = got.astype(np.float32)
+    psi = E.basis(s32, c32, h32)
+    assert psi.dtype == np.float64
+    np.testing.assert_array_equal(psi, E.basis(s32.astype(np.float64), c32.astype(np.float64),
+                                               h32.astype(np.float64)))
 
 
 def test_one_basis_function_is_allowed_and_none_is_not():
