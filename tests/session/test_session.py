@@ -86,7 +86,7 @@ def test_an_unusable_adapt_setting_in_session_json_is_named_when_a_proposal_need
     info["adapt"] = "fast"
     (s.folder / "session.json").write_text(json.dumps(info))
     with pytest.raises(InputError, match="'adapt' must be an object of settings, not 'fast'"):
-        Session.open(s.folder).adapt_config
+        _ = Session.open(s.folder).adapt_config
 
 
 def test_bad_subject_code_makes_no_folder(tmp_path):
