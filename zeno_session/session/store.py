@@ -247,13 +247,22 @@ def trial_dir(session_dir: Path, number: int) -> Path:
     return session_dir / _TRIAL_NAME.format(number)
 
 
+def _numbered(folder: Path, kind: str) -> list[tuple[int, Path]]:
+    """`folder`'s `<kind>_NN.json` files with their numbers, in number order (not name
+    order: `proposal_100.json` comes after `proposal_99.json`)."""
+    if not folder.is_dir():
+        return []
+    pattern = re.compile(rf"{re.escape(kind)}_(\d+)\.json")
+    return sorted((int(m.group(1)), folder / e.name) for e in os.scandir(folder)
+                  if (m := pattern.fullmatch(e.name)))
+
+
 def decision_files(trial_folder: Path, kind: str,
                    damaged: list[InputError] | None = None) -> list[dict[str, Any]]:
-    """A trial's `kind` records ("proposal" or "decision"), oldest first; one that cannot
-    be read is skipped (its error appended to `damaged` when a list is given)."""
-    d = trial_folder / DECISIONS_DIR
+    """A trial's `kind` records ("proposal" or "decision"), oldest first (by number); one
+    that cannot be read is skipped (its error appended to `damaged` when a list is given)."""
     out = []
-    for p in sorted(d.glob(f"{kind}_[0-9]*.json")) if d.is_dir() else []:
+    for _n, p in _numbered(trial_folder / DECISIONS_DIR, kind):
         try:
             out.append(read_json(p))
         except InputError as exc:
@@ -263,13 +272,12 @@ def decision_files(trial_folder: Path, kind: str,
 
 
 def next_decision_file(trial_folder: Path, kind: str) -> tuple[Path, int]:
-    """The next free `decisions/<kind>_NN.json` of a trial and its number NN (the folder
-    made if needed)."""
+    """The next `decisions/<kind>_NN.json` of a trial and its number NN: one past the
+    highest there, so a new record is read after every older one and never replaces one
+    (the folder made if needed)."""
     d = trial_folder / DECISIONS_DIR
     d.mkdir(exist_ok=True)
-    k = len(list(d.glob(f"{kind}_*.json"))) + 1
-    while (d / f"{kind}_{k:02d}.json").exists():
-        k += 1
+    k = max((n for n, _p in _numbered(d, kind)), default=0) + 1
     return d / f"{kind}_{k:02d}.json", k
 
 
