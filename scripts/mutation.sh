@@ -37,7 +37,7 @@ declare -A MODULES=(
   [robot.protocol]="zeno_session/robot/protocol.py|tests/robot/test_robot_protocol.py tests/robot/test_protocol_edges.py tests/robot/test_robot_bus.py"
   [robot.player]="zeno_session/robot/[ps][lt]*.py|tests/robot/test_robot_player.py tests/robot/test_robot_estop.py tests/robot/test_robot_limits.py tests/robot/test_robot_behaviours.py tests/robot/test_player_edges.py"  # a glob: plan.py, player.py, stream.py
   [atomic]="zeno_session/atomic.py|tests/unit/test_atomic.py tests/unit/test_atomic_edges.py tests/session/test_session.py"
-  [session.store]="zeno_session/session/store.py|tests/session/test_session_store.py"
+  [session.store]="zeno_session/session/store.py|tests/session/test_session_store.py tests/session/test_session_store_edges.py"
 )
 
 if [ "${1:-}" = "--list" ]; then
