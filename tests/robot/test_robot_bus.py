@@ -254,6 +254,24 @@ def test_serial_robot_connect_write_read(zeno_emu):
         robot.close()
 
 
+def test_serial_robot_refuses_a_goal_that_is_not_a_number_before_sending(zeno_emu):
+    cfg, emu = zeno_emu
+    robot = SerialRobot(cfg, emu.port, 1_000_000, timeout_s=0.2)
+    robot.connect()
+    try:
+        robot.torque(True)
+        frames = len(emu.frames)
+        with pytest.raises(ValueError, match=r"goal angle of right_alpha, torso is not a "
+                                             r"finite number \(nan, inf\); no frame sent"):
+            robot.write_goals({"right_alpha": float("nan"), "left_alpha": 90.0,
+                               "torso": float("inf")})
+        robot.ping()
+        assert len(emu.frames) == frames          # no SYNC WRITE reached the bus
+        assert emu.servo(1).goal == emu.servo(5).goal == 512
+    finally:
+        robot.close()
+
+
 def test_serial_robot_reports_missing_servos_and_eeprom_mismatches(zeno_emu):
     cfg, emu = zeno_emu
     del emu.servos[7]

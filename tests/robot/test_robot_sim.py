@@ -63,6 +63,24 @@ def test_goals_are_clamped_and_torque_off_holds_still(sim):
     assert robot.true_position("right_theta") == 135.0
 
 
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_a_goal_that_is_not_a_number_is_refused_and_nothing_moves(sim, bad):
+    """Clamped, NaN would become the lower limit (-5° for right_beta) and drive the joint
+    there; the whole frame is refused instead, the other joint's goal too."""
+    robot, clock = sim
+    robot.write_goals({"right_beta": 30.0, "right_theta": 20.0})
+    clock.advance(5.0)
+    writes = robot.writes
+    with pytest.raises(ValueError) as err:
+        robot.write_goals({"right_theta": 90.0, "right_beta": bad})
+    assert str(err.value) == (f"goal angle of right_beta is not a finite number ({bad!r}); "
+                              "no frame sent")
+    clock.advance(5.0)
+    assert robot.writes == writes
+    assert robot.true_position("right_beta") == 30.0
+    assert robot.true_position("right_theta") == 20.0
+
+
 def test_emergency_stop_from_another_thread_refuses_commands_until_re_armed(sim):
     robot, clock = sim
     t = threading.Thread(target=robot.emergency_stop)

@@ -7,6 +7,7 @@ and one position read take) so the player can pace itself within what the baud r
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from abc import ABC, abstractmethod
@@ -180,6 +181,18 @@ class Robot(ABC):
         unknown = [n for n in names if n not in self.config.joints]
         if unknown:
             raise KeyError(f"unknown joint(s) {', '.join(unknown)}")
+        return names
+
+    def _goal_joints(self, goals_deg: Mapping[str, float]) -> list[str]:
+        """The joints of a goal frame, after refusing a goal that is not a finite number:
+        clamping NaN to the limits gives the lower limit, so it would drive that joint
+        there. ValueError before anything is sent."""
+        names = self._joints(goals_deg)
+        bad = [n for n in names if not math.isfinite(float(goals_deg[n]))]
+        if bad:
+            raise ValueError(f"goal angle of {', '.join(bad)} is not a finite number "
+                             f"({', '.join(repr(float(goals_deg[n])) for n in bad)}); "
+                             "no frame sent")
         return names
 
     def _signal_estop(self) -> None:

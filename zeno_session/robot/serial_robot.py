@@ -218,7 +218,7 @@ class SerialRobot(Robot):
 
     def write_goals(self, goals_deg: Mapping[str, float],
                     speeds_dps: Mapping[str, float] | None = None) -> None:
-        names = self._joints(goals_deg)
+        names = self._goal_joints(goals_deg)
         data: dict[int, bytes] = {}
         for n in names:
             j = self.config.joints[n]

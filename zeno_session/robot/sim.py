@@ -143,7 +143,7 @@ class SimulatedRobot(Robot):
         with self._lock:
             self._check_connected()
             self._check_armed()
-            names = self._joints(goals_deg)
+            names = self._goal_joints(goals_deg)
             self._check_alarm(names)
             self._advance()
             for n in names:
