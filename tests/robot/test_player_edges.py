@@ -16,6 +16,8 @@ before the next frame, a servo lost after 5 missed reads over 0.5 s.
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 import re
 import threading
 import time
@@ -29,7 +31,8 @@ from zeno_session.robot import player as player_mod
 from zeno_session.robot import stream as stream_mod
 from zeno_session.robot.base import Clock, EmergencyStopped, VirtualClock
 from zeno_session.robot.control_table import DPS_PER_SPEED_UNIT
-from zeno_session.robot.plan import plan_playback
+from zeno_session.robot.limits import Problem
+from zeno_session.robot.plan import MAX_RATE_HZ, plan_playback, reads_per_frame
 from zeno_session.robot.player import period_stats, play_trajectory, safe_stop
 from zeno_session.robot.serial_robot import SerialRobot
 from zeno_session.robot.sim import SimulatedRobot
@@ -820,6 +823,7 @@ def test_a_refused_replay_names_every_problem_and_keeps_its_record():
     assert res.message == ("right_alpha: 360°/s at t=0.00 s exceeds its max speed 180°/s; "
                            "right_beta: 200°/s at t=0.00 s exceeds its max speed 180°/s")
     assert res.timing == TimingStats()  # nothing planned: no frames, no period
+    assert res.rate_hz == 0.0 and res.command.meta["rate_hz"] == 0.0
     assert res.command.meta["robot"] == "SimulatedRobot"
     assert res.command.meta["status"] == "refused" and len(res.command) == 0
 
@@ -854,8 +858,6 @@ def test_a_virtual_clock_on_a_serial_robot_is_refused_with_the_record():
 def test_real_time_priority_is_asked_for_only_when_wanted(monkeypatch):
     """By default a replay streams under the normal scheduler (SCHED_FIFO only with
     rt_priority=True); driven here by a manual real-time clock, so no time passes."""
-    import os
-
     robot = on_manual_clock()
     monkeypatch.setattr(player_mod, "Clock", lambda: robot.clock)
     before = os.sched_getscheduler(0)
@@ -864,3 +866,155 @@ def test_real_time_priority_is_asked_for_only_when_wanted(monkeypatch):
                           progress=lambda *_: seen.append(os.sched_getscheduler(0)))
     assert res.ok and seen and set(seen) == {before}
     assert not any("real-time priority" in w for w in res.warnings)
+
+
+def test_with_rt_priority_the_stream_runs_under_sched_fifo_or_says_why_not(monkeypatch):
+    robot = on_manual_clock()
+    monkeypatch.setattr(player_mod, "Clock", lambda: robot.clock)
+    before = os.sched_getscheduler(0)
+    seen: list[int] = []
+    res = play_trajectory(robot, left_ramp(robot, 0.1), CFG, watchdog_s=60.0, rt_priority=True,
+                          progress=lambda *_: seen.append(os.sched_getscheduler(0)))
+    assert res.ok and os.sched_getscheduler(0) == before  # given back afterwards
+    refused = [w for w in res.warnings if w.startswith("real-time priority not available")]
+    assert set(seen) == {os.SCHED_FIFO} or (refused and set(seen) == {before})
+
+    def not_permitted(*_a):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", not_permitted)  # no CAP_SYS_NICE
+    robot = on_manual_clock()
+    monkeypatch.setattr(player_mod, "Clock", lambda: robot.clock)
+    res = play_trajectory(robot, left_ramp(robot, 0.1), CFG, watchdog_s=60.0, rt_priority=True)
+    assert res.ok
+    assert res.warnings == ["real-time priority not available ([Errno 1] Operation not "
+                            "permitted); using normal scheduling"]
+
+
+def test_a_virtual_replay_gives_the_robot_its_wall_clock_back():
+    robot = sim_robot()
+    assert play_trajectory(robot, ramp(duration=0.1), CFG, realtime=False).ok
+    assert not robot.clock.virtual
+
+
+def test_an_emergency_stopped_robot_and_a_virtual_clock_on_a_real_robot_are_refused_saying_so():
+    robot = sim_robot()
+    robot.emergency_stop()
+    res = play_trajectory(robot, ramp(duration=0.2), CFG, realtime=False)
+    assert (res.status, res.message) == ("refused",
+                                         "emergency stop is active: switch torque on first")
+    assert res.command.meta["robot"] == "SimulatedRobot" and robot.writes == 0
+    serial = SerialRobot(CFG, "/dev/null-not-used", 1_000_000)
+    res = play_trajectory(serial, ramp(duration=0.2), CFG, realtime=False)
+    assert res.message == ("realtime=False needs the simulated robot: a real robot can only be "
+                           "played in real time")
+
+
+# -- the plan's rate ---------------------------------------------------------------------------
+@pytest.mark.parametrize("rate", [0.0, -5.0, math.inf, math.nan])
+def test_a_rate_that_is_not_a_positive_number_is_refused(rate):
+    plan = plan_playback(ramp(duration=0.2), CFG, rate_hz=rate)
+    assert plan.problems == [Problem("rate", "", f"rate must be a positive number of Hz, "
+                                                 f"not {rate}")]
+
+
+def test_a_slow_rate_under_1_hz_is_allowed():
+    """0.5 Hz over 2 s: frames at 0 and 2 s (the final pose)."""
+    plan = plan_playback(ramp(duration=2.0), CFG, rate_hz=0.5)
+    assert not plan.refused and plan.times.tolist() == [0.0, 2.0]
+
+
+def test_a_control_rate_exactly_at_the_bus_limit_is_kept_without_a_warning():
+    """With no USB latency a 4-servo frame (28 B = 0.28 ms at 1 Mbps) and a read (0.66 ms)
+    fit 80 % of a frame up to 851 Hz, so the limit is the 500 Hz ceiling; a control rate of
+    500 Hz is at the limit, not above it: kept, no "rate lowered" warning."""
+    cfg = dataclasses.replace(CFG, bus=dataclasses.replace(CFG.bus, rate_hz=MAX_RATE_HZ,
+                                                           latency_ms=0))
+    plan = plan_playback(ramp(duration=0.1), cfg)
+    assert plan.bus_limit_hz == MAX_RATE_HZ == 500.0
+    assert plan.rate_hz == 500.0 and plan.warnings == []
+    asked = plan_playback(ramp(duration=0.1), cfg, rate_hz=500.0)  # asked for: not refused
+    assert not asked.refused and asked.rate_hz == 500.0
+
+
+def test_reads_that_exactly_fill_the_free_time_all_fit():
+    """400 Hz, 2 servos at 1 Mbps: 80 % of 2.5 ms = 2 ms, minus the 18 B = 0.18 ms command
+    leaves 1.82 ms: exactly two reads of 0.91 ms (in floating point a hair either side of 2)."""
+    assert reads_per_frame(400.0, 1_000_000, 2, 0.00091) == 2
+    assert reads_per_frame(400.0, 1_000_000, 2, 0.00091 * 1.001) == 1
+
+
+
+def test_a_rate_above_the_bus_limit_is_refused_saying_the_limit():
+    """docs/robot.md: 9 servos at 57,600 bps: 53 B frame (9.201 ms) + one 4.278 ms read in
+    80 % of a frame: 59.35 Hz. A refused plan still says its limit, with no frames."""
+    traj = nine_joint_wave()
+    plan = plan_playback(traj, CFG, baud=57600, rate_hz=100)
+    assert plan.problems == [Problem(
+        "rate", "", "rate 100 Hz exceeds the bus limit of 59.4 Hz for 9 servos at 57600 bps "
+        "(goal + speed frame and one read per frame)")]
+    assert plan.bus_limit_hz == pytest.approx(59.35, abs=0.01)
+    assert (plan.rate_hz, plan.reads_per_frame, len(plan.times)) == (0.0, 0, 0)
+
+
+def test_the_bus_limit_of_a_one_joint_trajectory_counts_one_servo():
+    """torso alone at 57,600 bps: 8 + 5 = 13 B = 2.257 ms + a 4.278 ms read: 0.8 / 6.535 ms
+    = 122.4 Hz (two servos would give 108.1 Hz)."""
+    traj = AngleTrajectory(np.array([0.0, 0.5]), ("torso",), np.array([[0.0], [5.0]]))
+    plan = plan_playback(traj, CFG, baud=57600)
+    assert plan.bus_limit_hz == pytest.approx(122.4, abs=0.05)
+
+
+# -- the plan's frames ---------------------------------------------------------------------
+def _two_samples(duration: float, a0: float = 10.0, a1: float = 11.0):
+    return AngleTrajectory(np.array([0.0, duration]), RIGHT,
+                           np.array([[a0, 0.0, 0.0, 10.0], [a1, 0.0, 0.0, 10.0]]))
+
+
+def test_a_last_step_of_a_quarter_period_stretches_the_last_frame_more_adds_one():
+    """At 64 Hz: 10 periods + 1/256 s (exactly a quarter period over) ends by stretching the
+    tenth step to the final time (11 frames); 10 periods + half a period adds a frame (12)."""
+    quarter = plan_playback(_two_samples(10 / 64 + 1 / 256), CFG, rate_hz=64)
+    assert quarter.times.tolist() == [k / 64 for k in range(10)] + [10 / 64 + 1 / 256]
+    half = plan_playback(_two_samples(10 / 64 + 1 / 128), CFG, rate_hz=64)
+    assert half.times.tolist() == [k / 64 for k in range(11)] + [10 / 64 + 1 / 128]
+
+
+def test_goals_are_interpolated_between_the_clamped_samples():
+    """right_alpha -60° -> 0° over 1 s is played as -45° -> 0° (its limit is -45°): -22.5° at
+    0.5 s; right_beta 200° -> 100° as 120° -> 100° (limit 120°): 110° at 0.5 s."""
+    traj = AngleTrajectory(np.array([0.0, 1.0]), RIGHT,
+                           np.array([[-60.0, 200.0, 0.0, 10.0], [0.0, 100.0, 0.0, 10.0]]))
+    plan = plan_playback(traj, CFG)
+    assert plan.goals[25, :2].tolist() == pytest.approx([-22.5, 110.0])
+    assert plan.goals[0, :2].tolist() == [-45.0, 120.0]
+
+
+def test_the_frames_of_a_trajectory_whose_clock_does_not_start_at_0():
+    """Video timestamps 12.3 s .. 12.5 s: frames from 0 to 0.2 s, on the samples' values."""
+    t = 12.3 + np.arange(11) / 50.0
+    traj = AngleTrajectory(t, RIGHT, np.column_stack([np.arange(11.0), np.zeros(11),
+                                                      np.zeros(11), np.full(11, 10.0)]))
+    plan = plan_playback(traj, CFG)
+    assert len(plan.times) == 11 and plan.times[-1] == pytest.approx(0.2, abs=1e-12)
+    assert plan.goals[:, 0] == pytest.approx(np.arange(11.0))
+
+
+def test_moving_speeds_step_by_step_never_0_and_never_over_the_max():
+    """Samples 20 ms apart (50 Hz frames on the samples): right_alpha steps 1, 2, 3° = 50,
+    100, 150 °/s, frame 0 taking frame 1's speed; a joint that stays put gets the slowest
+    speed unit (0.666 °/s: 0 would be full speed); a two-frame plan has its step's speed."""
+    traj = AngleTrajectory(np.arange(4) / 50.0, RIGHT,
+                           np.array([[0.0, 0, 0, 10], [1.0, 0, 0, 10], [3.0, 0, 0, 10],
+                                     [6.0, 0, 0, 10]]))
+    plan = plan_playback(traj, CFG)
+    assert plan.speeds[:, 0].tolist() == pytest.approx([50.0, 50.0, 100.0, 150.0])
+    assert plan.speeds[:, 1].tolist() == [DPS_PER_SPEED_UNIT] * 4
+    two = plan_playback(_two_samples(0.02), CFG)
+    assert two.speeds[:, 0].tolist() == pytest.approx([50.0, 50.0])
+    # at the speed cap within the check's rounding allowance: played, speeds capped at 180
+    at_cap = AngleTrajectory(np.array([0.0, 0.25, 0.5]), RIGHT,
+                             np.array([[0.0, 0, 0, 10], [45.0 * (1 + 1e-12), 0, 0, 10],
+                                       [90.0 * (1 + 1e-12), 0, 0, 10]]))
+    capped = plan_playback(at_cap, CFG)
+    assert not capped.refused and capped.speeds[:, 0].max() == 180.0
