@@ -980,6 +980,17 @@ def test_a_last_step_of_a_quarter_period_stretches_the_last_frame_more_adds_one(
     assert half.times.tolist() == [k / 64 for k in range(11)] + [10 / 64 + 1 / 128]
 
 
+def test_the_last_frame_is_exactly_on_the_trajectorys_end():
+    """Timestamps 12.3 s .. 13.0 s: the trajectory lasts 13.0 - 12.3 = 0.6999999999999993 s
+    in floating point, just under 35 periods at 50 Hz; the last frame is at that time, not at
+    35 / 50 = 0.7 s (which it was before: the rounding went the other way)."""
+    traj = AngleTrajectory(np.array([12.3, 13.0]), RIGHT, _two_samples(1.0).values)
+    plan = plan_playback(traj, CFG)
+    assert 13.0 - 12.3 < 0.7 and len(plan.times) == 36
+    assert plan.times[-1] == 13.0 - 12.3
+    assert plan.times[-2] == 34 / 50
+
+
 def test_goals_are_interpolated_between_the_clamped_samples():
     """right_alpha -60° -> 0° over 1 s is played as -45° -> 0° (its limit is -45°): -22.5° at
     0.5 s; right_beta 200° -> 100° as 120° -> 100° (limit 120°): 110° at 0.5 s."""

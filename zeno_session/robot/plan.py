@@ -94,8 +94,8 @@ def _frame_times(duration: float, rate: float) -> np.ndarray:
     gap = duration - times[-1]
     if gap > 0.25 / rate:
         times = np.append(times, duration)
-    elif gap > 0:
-        times[-1] = duration  # a rounding remainder: stretch the last step a little
+    else:  # a remainder (or a rounding error of either sign): the last step absorbs it
+        times[-1] = duration
     return times
 
 
