@@ -570,7 +570,9 @@ def test_with_no_read_per_frame_progress_gets_none_and_nothing_is_read():
     assert res.ok and len(seen) == 6 and all(p is None for p in seen)
     assert res.timing.reads_per_frame == 0 and res.timing.reads_ok == 0
     assert np.isnan(res.feedback.values).all()
-    assert any("no position read fits" in w for w in res.warnings)
+    assert res.warnings == ["no position read fits in a 20 ms frame next to the command (a "
+                            "read takes 50.0 ms here): the feedback log stays empty during the "
+                            "stream; a slow USB adapter? see the connect warning"]
 
 
 def test_a_servo_missing_5_reads_over_half_a_second_is_lost_at_the_fifth():
@@ -955,6 +957,7 @@ def test_a_rate_above_the_bus_limit_is_refused_saying_the_limit():
         "(goal + speed frame and one read per frame)")]
     assert plan.bus_limit_hz == pytest.approx(59.35, abs=0.01)
     assert (plan.rate_hz, plan.reads_per_frame, len(plan.times)) == (0.0, 0, 0)
+    assert plan.goals.shape == plan.speeds.shape == (0, 9)
 
 
 def test_the_bus_limit_of_a_one_joint_trajectory_counts_one_servo():
@@ -1029,3 +1032,22 @@ def test_moving_speeds_step_by_step_never_0_and_never_over_the_max():
                                        [90.0 * (1 + 1e-12), 0, 0, 10]]))
     capped = plan_playback(at_cap, CFG)
     assert not capped.refused and capped.speeds[:, 0].max() == 180.0
+
+
+def test_unknown_joints_and_empty_trajectories_are_refused_before_anything_else():
+    wrist = AngleTrajectory(np.array([0.0, 0.5]), ("right_wrist",), np.array([[0.0], [500.0]]))
+    plan = plan_playback(wrist, CFG)
+    assert plan.refused and len(plan.times) == 0
+    assert plan.problems == [Problem("column", "right_wrist", "right_wrist: no such joint in "
+                                     f"the robot config ({CFG.source})")]
+    empty = plan_playback(AngleTrajectory(np.zeros(0), RIGHT, np.zeros((0, 4))), CFG)
+    assert empty.refused and empty.problems == [Problem("empty", "", "trajectory has no "
+                                                                     "samples")]
+
+
+def test_a_stretched_plan_says_by_how_much():
+    """360 °/s against 180 (-40° to 140° in 0.5 s): stretched by 2 x SPEED_MARGIN (1.01) =
+    2.020."""
+    fast = ramp(duration=0.5, speed=(360.0, 0.0, 0.0, 0.0), start=(-40.0, 0, 0, 0))
+    plan = plan_playback(fast, CFG, stretch=True)
+    assert plan.warnings == ["time-stretched ×2.020 to respect the joints' max speeds"]
