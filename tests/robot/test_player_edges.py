@@ -1051,3 +1051,12 @@ def test_a_stretched_plan_says_by_how_much():
     fast = ramp(duration=0.5, speed=(360.0, 0.0, 0.0, 0.0), start=(-40.0, 0, 0, 0))
     plan = plan_playback(fast, CFG, stretch=True)
     assert plan.warnings == ["time-stretched ×2.020 to respect the joints' max speeds"]
+
+
+def test_a_joint_held_at_its_lower_limit_is_planned_exactly_at_it():
+    """right_beta at its -10° limit for 0.3 s: interpolating -10 and -10 can round to one
+    unit below (-10 x (1 - w) + -10 x w in floating point); the plan clamps again."""
+    traj = AngleTrajectory(np.array([0.0, 0.3]), RIGHT,
+                           np.array([[0.0, -10.0, 0.0, 10.0], [0.0, -10.0, 0.0, 10.0]]))
+    plan = plan_playback(traj, CFG)
+    assert len(plan.times) == 16 and (plan.goals[:, 1] == -10.0).all()
