@@ -575,6 +575,18 @@ def test_with_no_read_per_frame_progress_gets_none_and_nothing_is_read():
                             "stream; a slow USB adapter? see the connect warning"]
 
 
+def test_the_no_read_warning_gives_the_frame_in_whole_ms():
+    """At 3 Hz a frame is 333.3 ms (printed 333); a 300 ms read does not fit in its 80 %
+    (266.7 ms) next to the command."""
+    robot = _SlowReads(CFG)
+    robot.read_s = 0.3
+    robot.connect()
+    plan = plan_playback(ramp(duration=1.0), CFG, rate_hz=3.0, read_time_s=robot.read_time_s())
+    assert plan.reads_per_frame == 0
+    assert plan.warnings[0].startswith("no position read fits in a 333 ms frame next to the "
+                                       "command (a read takes 300.0 ms here)")
+
+
 def test_a_servo_missing_5_reads_over_half_a_second_is_lost_at_the_fifth():
     """Nine joints, one 8 ms read per 20 ms frame (16 ms free after the 0.53 ms command):
     each joint is read every 9 frames (0.18 s). right_beta (index 1) stops answering after
@@ -686,6 +698,8 @@ def test_a_completed_replay_says_how_many_frames_and_its_logs_carry_the_record()
     assert res.command.meta == record and res.feedback.meta == record
     one = play_trajectory(sim_robot(), ramp(duration=0.0), CFG, realtime=False)
     assert one.message == "played 1 frame at 50.0 Hz" and len(one.command) == 1
+    assert one.command.values.tolist() == [[10.0, 5.0, 0.0, 20.0]]  # the one sample, as is
+    assert plan_playback(ramp(duration=0.0), CFG).goals.tolist() == [[10.0, 5.0, 0.0, 20.0]]
     nan = ramp(duration=0.2)
     nan.values[3, 1] = np.nan
     held = play_trajectory(sim_robot(), nan, CFG, realtime=False)
