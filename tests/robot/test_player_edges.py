@@ -1,13 +1,15 @@
-"""The player's stream at its edges (found by mutation testing, docs/testing.md): the
-watchdog's checks and its thread, the approach's polls, tolerance and timeout, the late-frame
-rule and the read guard at their boundaries, what each frame hands the robot, the missed-read
-limit, the logs of a stream that ends after one frame, and `safe_stop`'s words.
+"""The player at its edges (found by mutation testing, docs/testing.md): the watchdog's
+checks and its thread, the approach's polls, tolerance and timeout, the late-frame rule and
+the read guard at their boundaries, what each frame hands the robot, the missed-read limit,
+the logs and messages of every way a replay ends, `safe_stop`'s words, `period_stats`, and the
+plan's rate checks, frame times, clamping and speeds.
 
-Timing is never measured here. A stream is driven on a `ManualClock`: a real-time clock to
-the player (so the late-frame rule and the read guard apply) whose time moves only when the
-player sleeps or the test moves it. It starts at 2**30 s and the frames run at 64 Hz, so
-every deadline (2**30 + k/64) is an exact binary fraction and "exactly one period late" is
-exact. Expected values are worked out by hand in each test from SPEC §7 / docs/robot.md:
+No test depends on the machine's speed (the one wall-clock check is that a watchdog's stop()
+returns within its 1 s bound). A stream is driven on a `ManualClock`: a real-time clock to the
+player (so the late-frame rule and the read guard apply) whose time moves only when the player
+sleeps or the test moves it. It starts at 2**30 s and the frames run at 64 Hz, so every
+deadline (2**30 + k/64) is an exact binary fraction and "exactly one period late" is exact.
+Expected values are worked out by hand in each test from SPEC §7 / docs/robot.md:
 approach within 1.5°, timeout 1.5 x the expected time + 1 s, a frame more than one period
 late dropped (never the last), a read started only if its timeout ends READ_GUARD_S (1 ms)
 before the next frame, a servo lost after 5 missed reads over 0.5 s.
