@@ -222,12 +222,15 @@ def test_stopping_a_watchdog_whose_stop_action_hangs_returns_within_a_second():
 
 
 def test_the_watchdog_is_a_daemon_thread_named_for_thread_dumps_and_ends_with_the_replay():
+    # another test's watchdog may still be finishing on a loaded machine (its stop() waits
+    # up to 1 s): only the thread this replay started counts
+    before = set(threading.enumerate())
     seen: list[list[threading.Thread]] = []
     res = play_trajectory(sim_robot(), ramp(duration=0.1), CFG, realtime=False,
                           progress=lambda i, *_: seen.append(threading.enumerate())
                           if i == 1 else None)
     assert res.ok
-    dogs = [t for t in seen[0] if t.name == "replay-watchdog"]
+    dogs = [t for t in seen[0] if t.name == "replay-watchdog" and t not in before]
     assert len(dogs) == 1 and dogs[0].daemon  # never keeps the interpreter alive
     assert not dogs[0].is_alive()  # stopped and joined when the replay ended
 
