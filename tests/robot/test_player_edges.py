@@ -380,6 +380,29 @@ def test_a_move_of_exactly_1_ms_at_the_cap_is_a_move():
     assert polls == [pytest.approx(0.001, abs=1e-9)]
 
 
+class _StopsAsTorqueComesOn(SimulatedRobot):
+    """An emergency stop (from another thread) arrives just as the player switches torque
+    on, after its last stop check."""
+
+    def torque(self, on, joints=None, *, rearm=True):
+        if on:
+            t = threading.Thread(target=self.emergency_stop)
+            t.start()
+            t.join()
+        super().torque(on, joints, rearm=rearm)
+
+
+def test_the_approachs_torque_on_never_rearms_a_stop_that_just_arrived():
+    """docs/robot.md: the approach switches torque on with `rearm=False`, so a stop that
+    arrives then ends the replay, stopped, torque off, nothing sent."""
+    robot = _StopsAsTorqueComesOn(CFG)
+    robot.connect()
+    res = play_trajectory(robot, ramp(duration=0.2), CFG, realtime=False)
+    assert res.status == "stopped", res.message
+    assert robot.estopped and robot.writes == 0 and len(res.command) == 0
+    assert not any(s.torque_on for s in robot.status().values())
+
+
 # -- the stream on a manual real-time clock ---------------------------------------------------
 def test_a_frame_exactly_one_period_late_is_sent_later_ones_dropped_the_last_always_sent():
     """Frame 6's time is made to come exactly one period late (sent), frame 11's one period
@@ -402,6 +425,7 @@ def test_a_frame_exactly_one_period_late_is_sent_later_ones_dropped_the_last_alw
     assert n == 65  # 1 s at 64 Hz, both ends
     dropped = np.flatnonzero(np.isnan(stream.sent)).tolist()
     assert dropped == [11] and stream.stats.frames_skipped == 1
+    assert np.isnan(stream.cmd[11]).all() and np.isfinite(np.delete(stream.cmd, 11, 0)).all()
     assert stream.stats.frames_sent == n - 1
     assert stream.sent[6] == target(6) + P and stream.sent[n - 1] == target(n - 1) + 3 * P
     np.testing.assert_array_equal(stream.cmd[-1], stream.plan.goals[-1])
@@ -925,6 +949,7 @@ def test_an_emergency_stopped_robot_and_a_virtual_clock_on_a_real_robot_are_refu
     assert (res.status, res.message) == ("refused",
                                          "emergency stop is active: switch torque on first")
     assert res.command.meta["robot"] == "SimulatedRobot" and robot.writes == 0
+    assert res.timing.frames_planned == 11 and res.timing.period_s == 0.02
     serial = SerialRobot(CFG, "/dev/null-not-used", 1_000_000)
     res = play_trajectory(serial, ramp(duration=0.2), CFG, realtime=False)
     assert res.message == ("realtime=False needs the simulated robot: a real robot can only be "
@@ -1078,4 +1103,29 @@ def test_a_joint_held_at_its_lower_limit_is_planned_exactly_at_it():
     traj = AngleTrajectory(np.array([0.0, 0.3]), RIGHT,
                            np.array([[0.0, -10.0, 0.0, 10.0], [0.0, -10.0, 0.0, 10.0]]))
     plan = plan_playback(traj, CFG)
-    assert len(plan.times) == 16 and (plan.goals[:, 1] == -10.0).all()
+    assert len(plan.times) == 16 and (plan.goals[:, 1] >= -10.0).all()  # never below
+    assert plan.goals[:, 1] == pytest.approx(np.full(16, -10.0))
+
+
+def test_the_read_timeout_warning_rounds_to_whole_ms():
+    """A 40.49 ms read timeout in a 40.486 ms frame (24.7 Hz): both print as 40 ms."""
+    robot = on_manual_clock(_ReadTimeout)
+    robot.timeout_s = 0.04049
+    stream = make_stream(robot, left_ramp(robot, 0.5), rate_hz=24.7)
+    try:
+        stream.setup()
+    finally:
+        stream.close()
+    assert stream.plan.warnings == ["a position read may take up to 40 ms (its reply timeout), "
+                                    "more than a 40 ms frame: nothing is read back during the "
+                                    "stream"]
+
+
+def test_a_joint_held_at_its_upper_limit_is_planned_exactly_at_it():
+    """right_beta at its 120° limit for 0.7 s: one interpolated frame rounds a unit above
+    (the plan clamps it again; rounding below stays, inside the limits)."""
+    traj = AngleTrajectory(np.array([0.0, 0.7]), RIGHT,
+                           np.array([[0.0, 120.0, 0.0, 10.0], [0.0, 120.0, 0.0, 10.0]]))
+    plan = plan_playback(traj, CFG)
+    assert len(plan.times) == 36 and (plan.goals[:, 1] <= 120.0).all()  # never above
+    assert plan.goals[:, 1] == pytest.approx(np.full(36, 120.0))
