@@ -289,7 +289,9 @@ def tmux_runs(emu: Emulator, tmp: Path, tries: int = 10) -> dict | None:
             time.sleep(0.5)
             if i:
                 keys("p")  # re-arm after the e-stop: pressed twice
-            emu.streaming()  # the approach, then a second of frames
+            # the approach, then frames: six seconds of them before the first key, so the
+            # tmux row's p99 rests on 300 periods (one second's 50 made p99 the maximum)
+            emu.streaming(300 if i == 0 else 50)
             key = "F9" if i % 2 else "x"
             t_key = time.monotonic()
             with trace.open("a") as f:
