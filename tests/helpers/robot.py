@@ -18,6 +18,21 @@ CFG = load_robot_config()
 RIGHT = arm_columns("right")
 
 
+def config_with(**joint_changes: dict) -> RobotConfig:
+    """The shipped assets/zeno.toml with some joints' fields changed (a lower speed cap, a
+    tighter limit), parsed as a config file would be."""
+    import tomllib
+
+    from helpers.paths import ASSETS
+    from zeno_session.robot.config import parse_robot_config
+
+    with open(ASSETS / "zeno.toml", "rb") as fh:
+        data = tomllib.load(fh)
+    for name, change in joint_changes.items():
+        data["joints"][name].update(change)
+    return parse_robot_config(data, "test.toml")
+
+
 def sim_robot(**kw) -> SimulatedRobot:
     """A connected SimulatedRobot on the shipped config (keywords go to SimulatedRobot)."""
     r = SimulatedRobot(CFG, **kw)

@@ -8,11 +8,11 @@ expected proposal follows from the documented rule, not from the code under test
 from __future__ import annotations
 
 import itertools
-import tomllib
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from helpers.robot import config_with
 
 from zeno_session.adapt import (
     AdaptConfig,
@@ -23,7 +23,6 @@ from zeno_session.adapt import (
     safe_command,
 )
 from zeno_session.dmp import DMP
-from zeno_session.robot.config import parse_robot_config
 from zeno_session.score import score_trial
 from zeno_session.trajectory import AngleTrajectory, arm_columns
 
@@ -43,17 +42,9 @@ def model() -> DMP:
     return _gesture()
 
 
-def _config(**joint_changes: dict) -> object:
-    with open("assets/zeno.toml", "rb") as fh:
-        data = tomllib.load(fh)
-    for name, change in joint_changes.items():
-        data["joints"][name].update(change)
-    return parse_robot_config(data, "test.toml")
-
-
 @pytest.fixture(scope="module")
 def config() -> object:
-    return _config()
+    return config_with()
 
 
 def _about_start(traj: AngleTrajectory, factor: float) -> AngleTrajectory:
@@ -205,7 +196,7 @@ def test_meet_fraction_and_step_caps_are_honoured(model, config):
 
 def test_limit_break_is_refused(model):
     # alpha may reach 90.5°: the ideal peaks at ~90°, a 1.4x larger range cannot be made safe
-    tight = _config(right_alpha={"max_deg": 90.5})
+    tight = config_with(right_alpha={"max_deg": 90.5})
     ideal = rollout_params(model, RolloutParams())
     assert ideal.column("right_alpha").max() < 90.5
     big = _about_start(ideal, 1.4)
@@ -220,7 +211,7 @@ def test_limit_break_is_refused(model):
 
 
 def test_limit_break_is_clamped_to_the_largest_safe_step(model):
-    roomy = _config(right_alpha={"max_deg": 110.0})
+    roomy = config_with(right_alpha={"max_deg": 110.0})
     ideal = rollout_params(model, RolloutParams())
     sc = score_trial(ideal, _about_start(ideal, 1.4), arm="right", joints="all")
     p = propose(sc, RolloutParams(), model, roomy, arm="right")
@@ -236,7 +227,7 @@ def test_limit_break_is_clamped_to_the_largest_safe_step(model):
 
 
 def test_speed_limit_is_met_by_slowing_down(model):
-    slow_servo = _config(right_alpha={"max_speed_dps": 40.0})
+    slow_servo = config_with(right_alpha={"max_speed_dps": 40.0})
     ideal = rollout_params(model, RolloutParams())
     v = np.abs(np.diff(ideal.column("right_alpha"))) / np.diff(ideal.time_s)
     assert v.max() > 40  # the ideal is too fast for this servo
@@ -375,7 +366,7 @@ def test_good_scores_walk_back_to_the_capped_ideal_not_to_tau_1(wave, config):
 
 def test_unsafe_range_change_keeps_the_pace_change(model):
     # alpha may reach 90.5°: a slower subject with a 1.4x range gets the slower pace only
-    tight = _config(right_alpha={"max_deg": 90.5})
+    tight = config_with(right_alpha={"max_deg": 90.5})
     sc = _bigger_and_slower(model, 1.4)
     p = propose(sc, RolloutParams(), model, tight, arm="right")
     assert p.status == "clamped"
@@ -386,7 +377,7 @@ def test_unsafe_range_change_keeps_the_pace_change(model):
 
 
 def test_clamping_cuts_the_range_change_and_keeps_the_whole_pace_change(model):
-    roomy = _config(right_alpha={"max_deg": 110.0})
+    roomy = config_with(right_alpha={"max_deg": 110.0})
     sc = _bigger_and_slower(model, 1.4)
     p = propose(sc, RolloutParams(), model, roomy, arm="right")
     assert p.status == "clamped" and p.phase == "meet"
@@ -404,7 +395,7 @@ def test_a_faster_subject_never_makes_the_robot_slower(model):
     # one): the range change goes, the pace goes as fast as allowed — never slower
     ideal = rollout_params(model, RolloutParams())
     peak = float(np.max(np.abs(np.diff(ideal.column("right_alpha"))) / np.diff(ideal.time_s)))
-    tight = _config(right_alpha={"max_deg": 90.5, "max_speed_dps": peak * 1.01 / 1.9})
+    tight = config_with(right_alpha={"max_deg": 90.5, "max_speed_dps": peak * 1.01 / 1.9})
     robot = rollout_params(model, RolloutParams(tau=2.0))
     assert check_params(model, RolloutParams(tau=2.0), tight)[0] == []
     big = _about_start(robot, 1.4)

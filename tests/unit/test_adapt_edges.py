@@ -11,13 +11,13 @@ documented rule (docs/session.md "Adaptation", SPEC §6–§7) or by hand.
 from __future__ import annotations
 
 import math
-import tomllib
 import warnings
 from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from helpers.robot import config_with
 
 from zeno_session.adapt import (
     OWN_RULES,
@@ -35,7 +35,6 @@ from zeno_session.adapt import (
     stretch_for_speed,
 )
 from zeno_session.dmp import DMP
-from zeno_session.robot.config import parse_robot_config
 from zeno_session.rollout_params import (
     RolloutParams,
     _control_rate,
@@ -51,15 +50,6 @@ from zeno_session.trajectory import AngleTrajectory, arm_columns
 COLS = arm_columns("right")
 ALPHA, BETA, GAMMA, THETA = COLS
 RATE = 50.0  # [bus] rate_hz of assets/zeno.toml
-
-
-def robot(**joint_changes: dict) -> object:
-    """assets/zeno.toml with some joints' fields changed (e.g. a lower speed cap)."""
-    with open("assets/zeno.toml", "rb") as fh:
-        data = tomllib.load(fh)
-    for name, change in joint_changes.items():
-        data["joints"][name].update(change)
-    return parse_robot_config(data, "test.toml")
 
 
 def gesture(T: float = 4.0, n: int = 121, amp: float = 90.0) -> DMP:
@@ -87,7 +77,7 @@ def model() -> DMP:
 
 @pytest.fixture(scope="module")
 def cfg() -> object:
-    return robot()
+    return config_with()
 
 
 def peak_speed(traj: AngleTrajectory, col: str) -> float:
@@ -136,7 +126,7 @@ def test_rollout_params_is_the_dmp_rollout_with_every_parameter(model):
 def test_control_rate_of_a_config_without_a_bus():
     assert _control_rate(None) is None
     assert _control_rate(SimpleNamespace()) is None
-    assert _control_rate(robot()) == RATE
+    assert _control_rate(config_with()) == RATE
 
 
 def test_parameter_refusals_word_for_word(model, cfg):
@@ -163,7 +153,7 @@ def test_parameter_refusals_word_for_word(model, cfg):
 
 
 def test_excess_by_hand():
-    cfg = robot()  # alpha -45..180, beta -10..120, theta 0..135
+    cfg = config_with()  # alpha -45..180, beta -10..120, theta 0..135
     traj = AngleTrajectory(np.arange(3.0), ("torso_x", ALPHA, BETA, THETA),
                            np.array([[0.0, 0.0, -12.5, 10.0],
                                      [500.0, 183.0, 0.0, math.nan],
@@ -182,7 +172,7 @@ def test_a_limit_is_counted_beyond_the_demonstrated_gestures_own_excursion(model
     top = float(ideal.column(ALPHA).max())
     # the demonstrated gesture itself goes 2° past alpha's limit: at its ideal params that
     # is no violation (the player clamps it on every trial) ...
-    cfg = robot(right_alpha={"max_deg": top - 2.0})
+    cfg = config_with(right_alpha={"max_deg": top - 2.0})
     assert check_params(model, RolloutParams(), cfg)[0] == []
     # ... with reference=None any excursion counts, with the limit's own words
     v, _ = check_params(model, RolloutParams(), cfg, reference=None)
@@ -193,7 +183,7 @@ def test_a_limit_is_counted_beyond_the_demonstrated_gestures_own_excursion(model
     v, _ = check_params(model, RolloutParams(range_scale={ALPHA: 1.1}), cfg)
     assert len(v) == 1 and v[0].endswith("(the demonstrated gesture goes 2.0° past it)")
     # the reference's own excursion below 1° is said too (0.6°)
-    cfg6 = robot(right_alpha={"max_deg": top - 0.6})
+    cfg6 = config_with(right_alpha={"max_deg": top - 0.6})
     v, _ = check_params(model, RolloutParams(range_scale={ALPHA: 1.1}), cfg6)
     assert len(v) == 1 and v[0].endswith("(the demonstrated gesture goes 0.6° past it)")
 
@@ -203,16 +193,16 @@ def test_the_position_tolerance_and_every_problem_after_the_first(model):
     top = float(ideal.column(ALPHA).max())
     th_top = float(ideal.column(THETA).max())
     # alpha 0.3° past its limit (within tol_deg 0.5), theta 5° past: only theta counts
-    cfg = robot(right_alpha={"max_deg": top - 0.3}, right_theta={"max_deg": th_top - 5.0})
+    cfg = config_with(right_alpha={"max_deg": top - 0.3}, right_theta={"max_deg": th_top - 5.0})
     v, _ = check_params(model, RolloutParams(), cfg, reference=None)
     assert len(v) == 1 and v[0].startswith(f"{THETA}: ") and "above the limit" in v[0]
     # exactly at the tolerance: still within (inclusive)
     exact = top - (top - 0.3)  # the excess as _excess computes it: max - max_deg
-    assert check_params(model, RolloutParams(), robot(right_alpha={"max_deg": top - 0.3}),
+    assert check_params(model, RolloutParams(), config_with(right_alpha={"max_deg": top - 0.3}),
                         reference=None, tol_deg=exact)[0] == []
     # a reference without the joint: its excursion counts as 0 (1° > 0.5° is counted)
     ref = ideal.select([BETA])
-    v, _ = check_params(model, RolloutParams(), robot(right_alpha={"max_deg": top - 1.0}),
+    v, _ = check_params(model, RolloutParams(), config_with(right_alpha={"max_deg": top - 1.0}),
                         reference=ref)
     assert len(v) == 1 and v[0].startswith(f"{ALPHA}: ") and v[0].endswith(
         f"is above the limit {top - 1.0:g}°")
@@ -221,7 +211,7 @@ def test_the_position_tolerance_and_every_problem_after_the_first(model):
 def test_a_reference_excursion_and_a_speed_problem_are_both_listed(model):
     ideal = rollout_params(model, RolloutParams(), rate_hz=RATE)
     top = float(ideal.column(ALPHA).max())
-    cfg = robot(right_alpha={"max_deg": top - 2.0},
+    cfg = config_with(right_alpha={"max_deg": top - 2.0},
                 right_theta={"max_speed_dps": peak_speed(ideal, THETA) / 2})
     v, _ = check_params(model, RolloutParams(range_scale={ALPHA: 1.1}), cfg)
     assert len(v) == 2
@@ -240,7 +230,7 @@ def test_ideal_rollout_is_cached_on_the_model():
 
 def test_fastest_tau_ignores_the_params_own_tau(model):
     demo = rollout_params(model, RolloutParams(), rate_hz=RATE)
-    cfg = robot(right_alpha={"max_speed_dps": peak_speed(demo, ALPHA) / 2})
+    cfg = config_with(right_alpha={"max_speed_dps": peak_speed(demo, ALPHA) / 2})
     # peak speed at tau 1 / max speed x 1.01 (docs/session.md), whatever tau is passed
     assert fastest_tau(model, RolloutParams(tau=3.0), cfg) == pytest.approx(2.0 * 1.01,
                                                                             rel=1e-9)
@@ -249,7 +239,7 @@ def test_fastest_tau_ignores_the_params_own_tau(model):
 def test_stretch_for_speed(model):
     demo = rollout_params(model, RolloutParams(), rate_hz=RATE)
     v_peak = peak_speed(demo, ALPHA)
-    cfg = robot(right_alpha={"max_speed_dps": v_peak / 1.5})
+    cfg = config_with(right_alpha={"max_speed_dps": v_peak / 1.5})
     # one correction: tau x (peak / max) x margin
     s = stretch_for_speed(model, RolloutParams(), cfg)
     assert s == RolloutParams(tau=pytest.approx(1.5 * 1.01, rel=1e-9))
@@ -260,7 +250,7 @@ def test_stretch_for_speed(model):
     assert stretch_for_speed(model, RolloutParams(tau=-1.0), cfg) is None
     # at a fixed control rate the sampled peak scales by 1/tau only nearly: without a
     # margin this case takes a second correction (found by search), which must be made
-    cfg2 = robot(right_alpha={"max_speed_dps": v_peak / 1.1492})
+    cfg2 = config_with(right_alpha={"max_speed_dps": v_peak / 1.1492})
     s2 = stretch_for_speed(model, RolloutParams(), cfg2, margin=1.0)
     assert s2 is not None and s2.tau > 1.1492 * (1 - 1e-3)
     assert check_params(model, s2, cfg2)[0] == []
@@ -270,7 +260,7 @@ def test_safe_command_clamps_positions_and_notes_them(model):
     ideal = rollout_params(model, RolloutParams(), rate_hz=RATE)
     top = float(ideal.column(ALPHA).max())
     lo_th = float(ideal.column(THETA).min())
-    cfg = robot(right_alpha={"max_deg": top - 2.0},
+    cfg = config_with(right_alpha={"max_deg": top - 2.0},
                 right_theta={"min_deg": lo_th + 1.0, "rest_deg": lo_th + 1.0})
     cmd, used, notes, refusals = safe_command(model, RolloutParams(), cfg)
     assert refusals == [] and used == RolloutParams()
@@ -285,7 +275,7 @@ def test_safe_command_clamps_positions_and_notes_them(model):
 def test_safe_command_stretches_for_speed_and_says_so(model):
     ideal = rollout_params(model, RolloutParams(), rate_hz=RATE)
     top = float(ideal.column(ALPHA).max())
-    cfg = robot(right_alpha={"max_deg": top - 2.0,
+    cfg = config_with(right_alpha={"max_deg": top - 2.0,
                              "max_speed_dps": peak_speed(ideal, ALPHA) / 1.5},
                 right_theta={"max_speed_dps": peak_speed(ideal, THETA) / 1.25})
     _, _, _, raw_refusals = safe_command(model, RolloutParams(), cfg, time_stretch=False)
@@ -310,7 +300,7 @@ def test_safe_command_makes_a_second_correction_when_the_first_is_not_enough():
     # back must be within every speed limit all the same
     m = gesture(T=0.4, n=21, amp=30.0)
     demo = rollout_params(m, RolloutParams(), rate_hz=RATE)
-    cfg = robot(right_alpha={"max_speed_dps": peak_speed(demo, ALPHA) / 1.55183},
+    cfg = config_with(right_alpha={"max_speed_dps": peak_speed(demo, ALPHA) / 1.55183},
                 right_theta={"max_speed_dps": 680.0})
     cmd, used, _, refusals = safe_command(m, RolloutParams(), cfg)
     assert refusals == [] and used.tau > 1.55183 * 1.01
@@ -322,7 +312,7 @@ def test_safe_command_refuses_a_joint_the_robot_does_not_have():
     t = np.arange(61) / 30.0
     m = DMP.fit(AngleTrajectory(t, (ALPHA, "right_wrist"),
                                 np.column_stack([10 * np.sin(t), 5 * np.sin(t)])))
-    cmd, _, notes, refusals = safe_command(m, RolloutParams(), robot())
+    cmd, _, notes, refusals = safe_command(m, RolloutParams(), config_with())
     assert refusals == ["right_wrist: no such joint in the robot config (test.toml)"]
     assert notes == [] and cmd.columns == (ALPHA, "right_wrist")
 
@@ -555,7 +545,7 @@ def theta_limited(model: DMP, factor: float) -> object:
     """A robot on which theta's speed cap alone asks for tau = factor x 1.01 (alpha's cap
     raised out of the way), so the fastest safe tau scales with theta's range."""
     demo = rollout_params(model, RolloutParams(), rate_hz=RATE)
-    return robot(right_alpha={"max_speed_dps": 680.0},
+    return config_with(right_alpha={"max_speed_dps": 680.0},
                  right_theta={"max_speed_dps": peak_speed(demo, THETA) / factor})
 
 
@@ -622,7 +612,7 @@ def test_pinned_pace_words_and_the_snap_boundary(model):
 def test_a_slower_subject_on_a_too_fast_current_pace_is_slowed_for_the_limits(model):
     cfg = theta_limited(model, 1.9)
     demo = rollout_params(model, RolloutParams(), rate_hz=RATE)
-    cfg = robot(right_alpha={"max_speed_dps": 680.0},
+    cfg = config_with(right_alpha={"max_speed_dps": 680.0},
                 right_beta={"max_speed_dps": peak_speed(demo, BETA) / 1.6},
                 right_theta={"max_speed_dps": cfg.joints[THETA].max_speed_dps})
     # current tau 1 is itself too fast (needs 1.919); the subject is slower (x1.3): tau 1.3
@@ -650,7 +640,7 @@ def _fraction(p: Proposal, joint: str, full: float) -> float:
 
 def test_clamping_words_and_the_bisections_resolution(model):
     ideal = rollout_params(model, RolloutParams(), rate_hz=RATE)
-    cfg = robot(right_alpha={"max_deg": 110.0},
+    cfg = config_with(right_alpha={"max_deg": 110.0},
                 right_theta={"max_deg": float(ideal.column(THETA).max()) + 7.005})
     sc = score({ALPHA: 1.4, THETA: 1.4}, ranges={ALPHA: 90.0, THETA: 40.0})
     p = propose(sc, RolloutParams(), model, cfg)
@@ -682,7 +672,7 @@ def test_clamping_words_and_the_bisections_resolution(model):
 
 
 def test_a_pace_change_within_snap_tau_is_not_reported_as_kept(model):
-    cfg = robot(right_alpha={"max_deg": 110.0})
+    cfg = config_with(right_alpha={"max_deg": 110.0})
     sc = score({ALPHA: 1.4}, ranges={ALPHA: 90.0}, dr=1.25)
     c = AdaptConfig(timing_tol=0.1, snap_tau=0.25)  # tau 1 → 1.25: exactly snap_tau
     p = propose(sc, RolloutParams(), model, cfg, config=c)
@@ -699,7 +689,7 @@ def test_a_pace_change_within_snap_tau_is_not_reported_as_kept(model):
 def test_a_clamped_goal_change_is_blended_from_the_goal_in_force(model):
     ideal = rollout_params(model, RolloutParams(), rate_hz=RATE)
     top = float(ideal.column(THETA).max())
-    cfg = robot(right_theta={"max_deg": top + 4.0})  # the full 20° step goes ~8° higher
+    cfg = config_with(right_theta={"max_deg": top + 4.0})  # the full 20° step goes ~8° higher
     g = model.goal[THETA]
     ends = dict(model.goal)
     p = propose(score(MATCHED), RolloutParams(), model, cfg,
@@ -714,7 +704,7 @@ def test_the_clamped_pace_is_the_slowed_base_pace_whole(model):
     # breaks its limit, so the shape change is cut; the pace part alone (tau 1.4 at theta x1)
     # is too fast for theta and is slowed to ~1.919, and that whole pace is kept
     cfg0 = theta_limited(model, 1.9)
-    cfg = robot(right_alpha={"max_speed_dps": 680.0},
+    cfg = config_with(right_alpha={"max_speed_dps": 680.0},
                 right_theta={"max_speed_dps": cfg0.joints[THETA].max_speed_dps},
                 right_beta={"max_deg": 45.0})
     ends = dict(model.goal)
@@ -729,7 +719,7 @@ def test_the_clamped_pace_is_the_slowed_base_pace_whole(model):
 
 def test_only_the_pace_change_is_kept_in_words(model):
     ideal = rollout_params(model, RolloutParams(), rate_hz=RATE)
-    cfg = robot(right_alpha={"max_deg": 90.5},
+    cfg = config_with(right_alpha={"max_deg": 90.5},
                 right_theta={"max_deg": float(ideal.column(THETA).max()) + 0.2})
     sc = score({ALPHA: 1.4, THETA: 1.4}, ranges={ALPHA: 90.0, THETA: 40.0}, dr=1.3)
     p = propose(sc, RolloutParams(), model, cfg)
@@ -743,7 +733,7 @@ def test_only_the_pace_change_is_kept_in_words(model):
 
 def test_a_current_set_already_past_the_limits_is_refused_in_words(model):
     ideal = rollout_params(model, RolloutParams(), rate_hz=RATE)
-    cfg = robot(right_alpha={"max_deg": 110.0},
+    cfg = config_with(right_alpha={"max_deg": 110.0},
                 right_theta={"max_deg": float(ideal.column(THETA).max()) + 5.0})
     current = RolloutParams(range_scale={ALPHA: 1.3, THETA: 1.3})  # both past (edited)
     p = propose(score(MATCHED, dr=1.3), current, model, cfg)
