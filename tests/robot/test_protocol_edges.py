@@ -117,6 +117,8 @@ def test_parser_skips_a_third_ff_and_impossible_headers():
     parser = p.StatusParser()
     parser.feed(b"\xff" + status(2))                # FF FF FF 02 ...: header one byte later
     assert parser.next_packet().servo_id == 2 and parser.discarded == 1
+    parser.feed(b"\xff\xff" + status(7))            # two more: each one counted
+    assert parser.next_packet().servo_id == 7 and parser.discarded == 1 + 2
     parser = p.StatusParser()
     parser.feed(b"\xff\xff\x01\x01" + status(3))    # LEN 1 < 2: not a header
     assert parser.next_packet().servo_id == 3 and parser.discarded == 2 + 2
