@@ -320,10 +320,6 @@ class ZenoApp(App[int]):
         if error is None:
             return
         title, text = describe_error(error)
-        if not self.screen_stack:  # the app is closing: log it, there is no screen to show it
-            self.errors_shown.append(text)
-            self.log.error(title, text)
-            return
         entry = self._jobs.get(event.worker.name)
         if entry is not None:
             entry[2].post_message(JobFailed(event.worker.name, error, title, text))
@@ -332,10 +328,12 @@ class ZenoApp(App[int]):
         self.show_error(title, text)
 
     def show_error(self, title: str, text: str) -> None:
-        """Show `text` in a modal (never raises, never leaves the session)."""
+        """Show `text` in a modal (never raises, never leaves the session). While the app
+        closes (mounted, no screen left) it is logged only: there is no screen to show it on."""
         self.errors_shown.append(text)
         self.log.error(title, text)
-        self.push_screen(ErrorScreen(title, text))
+        if self.screen_stack:
+            self.push_screen(ErrorScreen(title, text))
 
     # -- robot -------------------------------------------------------------------
     def replay_stop_event(self) -> threading.Event:
