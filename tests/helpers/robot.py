@@ -4,12 +4,14 @@ simulated robot, and a SerialRobot connected to a pty bus of emulated servos."""
 from __future__ import annotations
 
 import contextlib
+import tomllib
 from collections.abc import Iterator
 
 import numpy as np
 
+from helpers.paths import ASSETS
 from helpers.servo_emulator import EmulatedServo, ServoEmulator
-from zeno_session.robot.config import RobotConfig, load_robot_config
+from zeno_session.robot.config import RobotConfig, load_robot_config, parse_robot_config
 from zeno_session.robot.serial_robot import SerialRobot
 from zeno_session.robot.sim import SimulatedRobot
 from zeno_session.trajectory import AngleTrajectory, arm_columns
@@ -21,11 +23,6 @@ RIGHT = arm_columns("right")
 def config_with(**joint_changes: dict) -> RobotConfig:
     """The shipped assets/zeno.toml with some joints' fields changed (a lower speed cap, a
     tighter limit), parsed as a config file would be."""
-    import tomllib
-
-    from helpers.paths import ASSETS
-    from zeno_session.robot.config import parse_robot_config
-
     with open(ASSETS / "zeno.toml", "rb") as fh:
         data = tomllib.load(fh)
     for name, change in joint_changes.items():
